@@ -1,0 +1,1 @@
+"""Offline analysis of SwarmCity MCAP logs: metrics, maps, plots, comparisons. No SUMO here."""

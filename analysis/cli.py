@@ -1,0 +1,9 @@
+"""Sub-commands of the ``analysis`` package (filled in by the analysis work)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add this package's sub-commands to the ``swarmcity`` parser."""

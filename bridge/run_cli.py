@@ -1,0 +1,9 @@
+"""Sub-commands of the bridge: ``swarmcity run``."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add this package's sub-commands to the ``swarmcity`` parser."""
