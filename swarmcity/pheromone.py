@@ -1,0 +1,269 @@
+"""Pheromone dynamics: finite-volume FTCS diffusion with sources, evaporation and consumption.
+
+Provenance: spec algorithm.md §5.1-§5.3; excerpt §12.1.4 (Eqs. 12.1-12.12). The equation is
+
+    dphi/dt = div(D grad phi) + S - rho*phi,   zero flux at the area boundary and into D = 0 cells
+
+discretised on the fine grid (cell side dl, metres) as in excerpt Eqs. 12.6-12.7, with face
+coefficients by the harmonic mean of the two adjacent cells (excerpt Eq. 12.9; using the two
+*adjacent* cells is the spec's design-choice reading of the printed i-1/i+1 indices).
+
+Arrays: a layer ``phi`` is (nx, ny) float64 (or a stack (M, nx, ny) of M maps that share D, S);
+face arrays ``Dx`` (nx+1, ny) and ``Dy`` (nx, ny+1) in m^2/s with zero boundary faces.
+
+Two backends give bit-for-bit comparable results (tested to round-off): a vectorised numpy path and
+a fused numba loop (default when numba imports; ~an order of magnitude faster on 400x400 grids).
+Set ``SWARMCITY_PHEROMONE_BACKEND=numpy`` to force the fallback.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+__all__ = [
+    "BACKEND",
+    "FtcsOperator",
+    "StabilityError",
+    "consume",
+    "face_diffusion",
+    "integrate",
+    "n_substeps",
+    "stable_dt_s",
+]
+
+#: Safety factor c_s of the sub-step rule (spec §5.2, design choice).
+C_S = 0.9
+
+
+class StabilityError(ValueError):
+    """A time step above the FTCS positivity limit was requested with checking on."""
+
+
+try:  # pragma: no cover - exercised when numba is present
+    if os.environ.get("SWARMCITY_PHEROMONE_BACKEND", "").lower() == "numpy":
+        raise ImportError
+    import numba
+
+    @numba.njit(cache=True, nogil=True, boundscheck=False)
+    def _ftcs_nb(
+        a: FloatArray,
+        b: FloatArray,
+        cx: FloatArray,
+        cy: FloatArray,
+        src: FloatArray,
+        dt: float,
+        lose: float,
+        n_steps: int,
+    ) -> None:
+        """n_steps FTCS steps alternating between (nx, ny) buffers ``a`` -> ``b`` -> ``a`` ...
+
+        The result is in ``a`` for even n_steps, else in ``b``. cx, cy are D*dt/dl^2 on the faces
+        (boundary faces 0, so the clamped edge neighbours contribute exactly 0); ``src`` is S^eff
+        per second; ``lose`` = rho*dt. Separate, non-aliased buffers let LLVM vectorise.
+        """
+        nx, ny = a.shape
+        for _ in range(n_steps):
+            for i in range(nx):
+                im = max(i - 1, 0)
+                ip = min(i + 1, nx - 1)
+                for j in range(ny):
+                    jm = max(j - 1, 0)
+                    jp = min(j + 1, ny - 1)
+                    p = a[i, j]
+                    acc = (
+                        cx[i + 1, j] * (a[ip, j] - p)
+                        - cx[i, j] * (p - a[im, j])
+                        + cy[i, j + 1] * (a[i, jp] - p)
+                        - cy[i, j] * (p - a[i, jm])
+                    )
+                    b[i, j] = p + acc + (src[i, j] * dt - lose * p)
+            a, b = b, a
+
+    BACKEND = "numba"
+except ImportError:  # pragma: no cover - exercised when numba is absent
+    _ftcs_nb = None
+    BACKEND = "numpy"
+
+
+def face_diffusion(d_m2_s: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Face diffusion coefficients by the harmonic mean (excerpt Eq. 12.9, spec §5.1).
+
+    Args:
+        d_m2_s: (nx, ny) cell diffusion coefficients, m^2/s; 0 in padding / outside the area.
+
+    Returns:
+        ``(Dx, Dy)``: (nx+1, ny) and (nx, ny+1) face coefficients, m^2/s. Boundary faces are 0
+        (Neumann, excerpt Eq. 12.11); a face is 0 when either adjacent cell has D = 0.
+    """
+    d = np.asarray(d_m2_s, dtype=np.float64)
+    if np.any(d < 0) or not np.all(np.isfinite(d)):
+        raise ValueError("diffusion coefficients must be finite and >= 0")
+    nx, ny = d.shape
+    dx = np.zeros((nx + 1, ny))
+    dy = np.zeros((nx, ny + 1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a, b = d[:-1, :], d[1:, :]
+        s = a + b
+        dx[1:-1, :] = np.where((a > 0) & (b > 0), 2.0 * a * b / np.where(s > 0, s, 1.0), 0.0)
+        a, b = d[:, :-1], d[:, 1:]
+        s = a + b
+        dy[:, 1:-1] = np.where((a > 0) & (b > 0), 2.0 * a * b / np.where(s > 0, s, 1.0), 0.0)
+    return dx, dy
+
+
+def stable_dt_s(d_max_m2_s: float, dl_m: float, rho_1_s: float = 0.0) -> float:
+    """Largest FTCS step keeping phi >= 0: 1 / (4 D_max/dl^2 + rho), seconds (spec §5.2).
+
+    Without evaporation this is the source's dt <= dl^2/(4D) (excerpt Eq. 12.10). +inf if there is
+    neither diffusion nor evaporation.
+    """
+    rate = 4.0 * d_max_m2_s / dl_m**2 + rho_1_s
+    return math.inf if rate <= 0 else 1.0 / rate
+
+
+def n_substeps(epoch_s: float, d_max_m2_s: float, dl_m: float, rho_1_s: float = 0.0) -> int:
+    """n_sub = max(1, ceil(T_b (4 D_max/dl^2 + rho) / c_s)), c_s = 0.9 (spec §5.2)."""
+    rate = 4.0 * d_max_m2_s / dl_m**2 + rho_1_s
+    return max(1, math.ceil(epoch_s * rate / C_S - 1e-12))
+
+
+def _max_face(dx: FloatArray, dy: FloatArray) -> float:
+    return float(max(dx.max(initial=0.0), dy.max(initial=0.0)))
+
+
+class FtcsOperator:
+    """Precomputed FTCS integrator of one layer over one epoch (spec §5.1-§5.2).
+
+    Args:
+        dx_m2_s, dy_m2_s: face coefficients (nx+1, ny), (nx, ny+1) from :func:`face_diffusion`.
+        dl_m: fine cell side, metres.
+        duration_s: integration time per call (the epoch T_b), seconds.
+        n_sub: number of equal sub-steps, dt = duration/n_sub; None = :func:`n_substeps`.
+        rho_1_s: evaporation rate rho, 1/s.
+        check: refuse (raise :class:`StabilityError`) when dt exceeds the positivity limit
+            1/(4 D_max/dl^2 + rho); ``False`` runs anyway (used to show the instability).
+        backend: "numpy", "numba" or None (module default :data:`BACKEND`).
+    """
+
+    def __init__(
+        self,
+        dx_m2_s: FloatArray,
+        dy_m2_s: FloatArray,
+        dl_m: float,
+        duration_s: float,
+        n_sub: int | None = None,
+        rho_1_s: float = 0.0,
+        *,
+        check: bool = True,
+        backend: str | None = None,
+    ) -> None:
+        d_max = _max_face(dx_m2_s, dy_m2_s)
+        if n_sub is None:
+            n_sub = n_substeps(duration_s, d_max, dl_m, rho_1_s)
+        if n_sub < 1:
+            raise ValueError("n_sub must be >= 1")
+        self.n_sub = int(n_sub)
+        self.dt_s = duration_s / n_sub
+        self.duration_s = float(duration_s)
+        limit = stable_dt_s(d_max, dl_m, rho_1_s)
+        if check and self.dt_s > limit * (1 + 1e-12):
+            raise StabilityError(
+                f"FTCS step {self.dt_s:g} s exceeds the stability limit {limit:g} s "
+                "(dt <= 1/(4 D_max/dl^2 + rho)); use n_substeps()"
+            )
+        coef = self.dt_s / dl_m**2
+        self.cx = np.ascontiguousarray(dx_m2_s * coef)
+        self.cy = np.ascontiguousarray(dy_m2_s * coef)
+        self.lose = rho_1_s * self.dt_s
+        self.shape = (self.cx.shape[0] - 1, self.cx.shape[1])
+        self._zero_src = np.zeros(self.shape)
+        use = backend or BACKEND
+        self.backend = "numpy" if (use == "numba" and _ftcs_nb is None) else use
+        self._buf = np.empty(self.shape)
+
+    def __call__(self, phi: FloatArray, source_per_s: FloatArray | None = None) -> FloatArray:
+        """Advance ``phi`` (nx, ny) or (M, nx, ny) by ``duration_s`` in place; return it.
+
+        ``source_per_s``: S^eff (nx, ny) or (M, nx, ny) in phi units per second; None = 0.
+        """
+        if self.duration_s <= 0:
+            return phi
+        stack = phi if phi.ndim == 3 else phi[None]
+        src = self._zero_src if source_per_s is None else np.asarray(source_per_s, np.float64)
+        src3 = src if src.ndim == 3 else src[None]
+        for m in range(stack.shape[0]):
+            s_m = np.ascontiguousarray(src3[m if src3.shape[0] > 1 else 0])
+            if self.backend == "numba":
+                a = stack[m]
+                if not a.flags.c_contiguous:
+                    a = np.ascontiguousarray(a)
+                _ftcs_nb(a, self._buf, self.cx, self.cy, s_m, self.dt_s, self.lose, self.n_sub)
+                if self.n_sub % 2 == 1:
+                    stack[m] = self._buf
+                elif a is not stack[m]:
+                    stack[m] = a
+            else:
+                _ftcs_numpy(stack[m], self.cx, self.cy, s_m, self.dt_s, self.lose, self.n_sub)
+        return phi
+
+
+def integrate(
+    phi: FloatArray,
+    dx_m2_s: FloatArray,
+    dy_m2_s: FloatArray,
+    dl_m: float,
+    duration_s: float,
+    n_sub: int | None = None,
+    source_per_s: FloatArray | None = None,
+    rho_1_s: float = 0.0,
+    *,
+    check: bool = True,
+    backend: str | None = None,
+) -> FloatArray:
+    """One-shot :class:`FtcsOperator` call: integrate ``phi`` in place over ``duration_s``."""
+    op = FtcsOperator(
+        dx_m2_s, dy_m2_s, dl_m, duration_s, n_sub, rho_1_s, check=check, backend=backend
+    )
+    return op(phi, source_per_s)
+
+
+def _ftcs_numpy(
+    phi: FloatArray,
+    cx: FloatArray,
+    cy: FloatArray,
+    src: FloatArray,
+    dt: float,
+    lose: float,
+    n: int,
+) -> None:
+    """Vectorised numpy FTCS, same association order as the numba kernel (equality tests)."""
+    nx, ny = phi.shape
+    pad = np.zeros((nx + 2, ny + 2))
+    s_dt = src * dt
+    for _ in range(n):
+        pad[1:-1, 1:-1] = phi
+        c = pad[1:-1, 1:-1]
+        acc = cx[1:, :] * (pad[2:, 1:-1] - c) - cx[:-1, :] * (c - pad[:-2, 1:-1])
+        acc += cy[:, 1:] * (pad[1:-1, 2:] - c)
+        acc -= cy[:, :-1] * (c - pad[1:-1, :-2])
+        phi[...] = c + acc + (s_dt - lose * c)
+
+
+def consume(phi: FloatArray, mask: BoolArray, delta: float) -> FloatArray:
+    """Consumption on entry: phi <- (1 - delta) phi on ``mask`` (spec §5.3 step 2), in place.
+
+    ``phi`` (nx, ny) or (M, nx, ny); ``mask`` (nx, ny) or (M, nx, ny) bool; delta in [0, 1]
+    (delta = 1 resets the cells).
+    """
+    if delta >= 1.0:
+        phi[..., :, :][np.broadcast_to(mask, phi.shape)] = 0.0
+    elif delta > 0.0:
+        phi[np.broadcast_to(mask, phi.shape)] *= 1.0 - delta
+    return phi
