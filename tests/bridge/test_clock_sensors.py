@@ -1,0 +1,53 @@
+"""The clock's tick arithmetic and the camera sensor."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bridge.clock import Clock
+from bridge.sensors import camera_hits
+from swarmcity.errors import ConfigError
+
+
+def test_epoch_times_are_exact_integers_of_nanoseconds() -> None:
+    clock = Clock(control_dt_s=0.1, epoch_s=0.5, sumo_step_s=0.5, duration_s=3600.0)
+    assert clock.ticks_per_epoch == 5
+    assert clock.n_epochs == 7200
+    assert clock.epoch_time_ns(7199) == 3_599_500_000_000
+    assert clock.epoch_time_s(3) == 1.5
+
+
+@pytest.mark.parametrize(
+    ("dt", "epoch", "sumo", "field"),
+    [(0.3, 0.5, 0.5, "swarm.epoch_s"), (0.1, 0.5, 0.2, "run.sumo_step_s")],
+)
+def test_incompatible_periods_are_refused(dt: float, epoch: float, sumo: float, field: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        Clock(control_dt_s=dt, epoch_s=epoch, sumo_step_s=sumo, duration_s=10.0)
+    assert info.value.field == field
+
+
+def test_a_smaller_sumo_step_is_allowed() -> None:
+    assert Clock(0.1, 0.5, 0.1, 10.0).ticks_per_epoch == 5
+
+
+def test_camera_sees_exactly_the_objects_in_the_footprint() -> None:
+    rng = np.random.default_rng(0)
+    drones = np.array([[0.0, 0.0], [100.0, 0.0], [200.0, 0.0]])
+    sensing = np.array([True, True, False])
+    objs = np.array([[3.0, 4.0], [10.0, 0.0], [10.01, 0.0], [95.0, 0.0], [200.0, 0.0]])
+    hits = camera_hits(drones, sensing, objs, 10.0, 1.0, rng)
+    assert list(zip(hits.drone.tolist(), hits.obj.tolist(), strict=True)) == [
+        (0, 0),
+        (0, 1),
+        (1, 3),
+    ]
+
+
+def test_detection_probability_thins_hits() -> None:
+    rng = np.random.default_rng(1)
+    drones = np.zeros((1, 2))
+    objs = rng.uniform(-5, 5, size=(4000, 2))
+    hits = camera_hits(drones, np.array([True]), objs, 10.0, 0.3, rng)
+    assert 0.27 < len(hits) / 4000 < 0.33
