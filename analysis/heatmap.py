@@ -22,6 +22,8 @@ from scipy import stats
 
 from analysis.metrics import Ragged
 from swarmcity.grid import GridGeometry, SearchGrid, footprint_cells
+from swarmcity.layers import add_sources
+from swarmcity.params import RoadTaskParams
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -38,9 +40,9 @@ __all__ = [
     "truth_density",
 ]
 
-#: Defaults of the L2 suppression (spec algorithm.md §12 table: R_cars, Δt_cars) and s_car.
-R_CARS_M = 5.0
-DT_CARS_S = 10.0
+#: Defaults of the L2 suppression (swarmcity.params.RoadTaskParams: R_cars, Δt_cars) and s_car.
+R_CARS_M: float = RoadTaskParams().r_cars_m
+DT_CARS_S: float = RoadTaskParams().dt_cars_s
 S_CAR = 1.0
 
 
@@ -127,7 +129,9 @@ def rebuild_s2(
 
     Each accepted detection at fine cell c* adds s_car/9 to c* and its 8 neighbours; a detection
     at x is rejected if a source was added within ``r_cars_m`` of x in the last ``dt_cars_s``
-    seconds (algorithm.md §4.2). Detections are processed in time order, and in logged order
+    seconds (algorithm.md §4.2). The stencil is :func:`swarmcity.layers.add_sources`; the
+    suppression is re-implemented here (swarmcity exposes no suppression function).
+    Detections are processed in time order, and in logged order
     within an instant (one global map, no radio).
 
     Args:
@@ -163,12 +167,7 @@ def rebuild_s2(
             accepted_xy.append(p)
     if not accepted_xy:
         return s2
-    cells = fine.index_of(np.asarray(accepted_xy))
-    for di in (-1, 0, 1):
-        for dj in (-1, 0, 1):
-            c = cells + np.array([di, dj])
-            ok = fine.contains_index(c)
-            np.add.at(s2, (c[ok, 0], c[ok, 1]), s_car / 9.0)
+    add_sources(s2, fine.index_of(np.asarray(accepted_xy)), s_car)  # the swarm's own stencil
     return s2
 
 

@@ -1,0 +1,304 @@
+"""Figures of SwarmCity runs (matplotlib, Agg; no window, no global pyplot state).
+
+Every function takes plain arrays, draws one readable figure (title, axis units, colour bar, the
+city's road mask underneath maps) and saves it to ``out`` (PNG, SVG, PDF by suffix). Each also
+returns the :class:`matplotlib.figure.Figure` for tests or further editing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+from numpy.typing import NDArray
+
+from swarmcity.grid import GridGeometry
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+__all__ = [
+    "plot_comparison",
+    "plot_efficiency",
+    "plot_map",
+    "plot_maps_side_by_side",
+    "plot_tracks",
+]
+
+_ROAD_CMAP = ListedColormap([(1, 1, 1, 0), (0.55, 0.55, 0.55, 1.0)])
+
+
+def _new_figure(w: float, h: float) -> Figure:
+    fig = Figure(figsize=(w, h), dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, out: str | Path | None) -> Figure:
+    if out is not None:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out)
+    return fig
+
+
+def _draw_city(ax: Axes, road: BoolArray | None, geometry: GridGeometry | None) -> None:
+    """Draw the road mask (grey on white) under a map, in metres."""
+    if road is None or geometry is None:
+        return
+    ax.imshow(
+        np.asarray(road, dtype=float).T,
+        origin="lower",
+        extent=geometry.extent_m,
+        cmap=_ROAD_CMAP,
+        vmin=0,
+        vmax=1,
+        interpolation="nearest",
+        zorder=0,
+    )
+
+
+def _map_axes(ax: Axes, geometry: GridGeometry, title: str) -> None:
+    x0, x1, y0, y1 = geometry.extent_m
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    ax.set_title(title)
+
+
+def plot_efficiency(
+    runs: Sequence[tuple[FloatArray, FloatArray]],
+    out: str | Path | None = None,
+    *,
+    title: str = "Window efficiency over time",
+    ylabel: str = "efficiency η (observed / present)",
+    reference: Mapping[str, float] | None = None,
+    n_points: int = 400,
+) -> Figure:
+    """Efficiency over time of several runs: mean line and min–max band.
+
+    Args:
+        runs: one (t_s (n,), values (n,)) per log.
+        reference: horizontal reference lines, label -> value (e.g. the source's 0.28).
+    """
+    fig = _new_figure(8, 4.5)
+    ax = fig.add_subplot()
+    runs = [(np.asarray(t, float), np.asarray(v, float)) for t, v in runs if len(t)]
+    if runs:
+        t_lo = max(r[0][0] for r in runs)
+        t_hi = min(r[0][-1] for r in runs)
+        if t_hi <= t_lo:
+            t_hi = max(r[0][-1] for r in runs)
+        tt = np.linspace(t_lo, t_hi, n_points)
+        ys = np.array([np.interp(tt, t, np.where(np.isfinite(v), v, np.nan)) for t, v in runs])
+        if len(runs) > 1:
+            ax.fill_between(
+                tt / 60, np.nanmin(ys, 0), np.nanmax(ys, 0), alpha=0.25, label="min–max"
+            )
+            for t, v in runs:
+                ax.plot(t / 60, v, lw=0.5, alpha=0.35, color="grey")
+        ax.plot(tt / 60, np.nanmean(ys, 0), lw=2, label=f"mean of {len(runs)} run(s)")
+    for label, val in (reference or {}).items():
+        ax.axhline(val, ls="--", lw=1, color="k")
+        ax.annotate(label, (0.01, val), xycoords=("axes fraction", "data"), va="bottom")
+    ax.set_xlabel("simulated time (min)")
+    ax.set_ylabel(ylabel)
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.set_title(title)
+    ax.legend(loc="lower right")
+    return _save(fig, out)
+
+
+def plot_map(
+    values: FloatArray,
+    geometry: GridGeometry,
+    out: str | Path | None = None,
+    *,
+    road: BoolArray | None = None,
+    road_geometry: GridGeometry | None = None,
+    title: str = "Traffic density",
+    unit: str = "vehicles / m² of road",
+    cmap: str = "inferno",
+    log: bool = False,
+) -> Figure:
+    """One (nx, ny) map over the city, zeros/NaN transparent, road mask underneath."""
+    fig = _new_figure(7, 6)
+    ax = fig.add_subplot()
+    _map_panel(fig, ax, values, geometry, road, road_geometry, title, unit, cmap, log, None)
+    return _save(fig, out)
+
+
+def _map_panel(
+    fig: Figure,
+    ax: Axes,
+    values: FloatArray,
+    geometry: GridGeometry,
+    road: BoolArray | None,
+    road_geometry: GridGeometry | None,
+    title: str,
+    unit: str,
+    cmap: str,
+    log: bool,
+    vrange: tuple[float, float] | None,
+) -> None:
+    from matplotlib.colors import LogNorm, Normalize
+
+    v = np.asarray(values, dtype=float)
+    shown = np.where(np.isfinite(v) & ((v > 0) if log else True), v, np.nan)
+    finite = shown[np.isfinite(shown)]
+    lo, hi = (
+        vrange
+        if vrange is not None
+        else ((float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0))
+    )
+    if log:
+        lo = max(lo, hi * 1e-3) if hi > 0 else 1e-6
+        norm = LogNorm(lo, max(hi, lo * 10))
+    else:
+        norm = Normalize(lo, hi if hi > lo else lo + 1)
+    _draw_city(ax, road, road_geometry or geometry)
+    im = ax.imshow(
+        np.ma.masked_invalid(shown).T,
+        origin="lower",
+        extent=geometry.extent_m,
+        cmap=cmap,
+        norm=norm,
+        interpolation="nearest",
+        alpha=0.9,
+        zorder=1,
+    )
+    _map_axes(ax, geometry, title)
+    fig.colorbar(im, ax=ax, label=unit, shrink=0.85)
+
+
+def plot_maps_side_by_side(
+    truth: FloatArray,
+    measured: FloatArray,
+    geometry: GridGeometry,
+    out: str | Path | None = None,
+    *,
+    measured_geometry: GridGeometry | None = None,
+    road: BoolArray | None = None,
+    road_geometry: GridGeometry | None = None,
+    title: str = "",
+    unit: str = "",
+    truth_title: str = "ground truth",
+    measured_title: str = "measured by the swarm",
+    cmap: str = "viridis",
+    same_scale: bool = True,
+    measured_unit: str | None = None,
+) -> Figure:
+    """Truth and measured maps side by side (same colour scale unless ``same_scale=False``)."""
+    fig = _new_figure(13, 5.8)
+    axs = fig.subplots(1, 2)
+    vr = None
+    if same_scale:
+        both = np.concatenate([np.ravel(truth), np.ravel(measured)]).astype(float)
+        both = both[np.isfinite(both)]
+        vr = (float(both.min()), float(both.max())) if both.size else None
+    _map_panel(
+        fig, axs[0], truth, geometry, road, road_geometry, truth_title, unit, cmap, False, vr
+    )
+    _map_panel(
+        fig,
+        axs[1],
+        measured,
+        measured_geometry or geometry,
+        road,
+        road_geometry,
+        measured_title,
+        measured_unit or unit,
+        cmap,
+        False,
+        vr,
+    )
+    if title:
+        fig.suptitle(title)
+    return _save(fig, out)
+
+
+def plot_tracks(
+    t_s: FloatArray,
+    xy_m: FloatArray,
+    geometry: GridGeometry,
+    out: str | Path | None = None,
+    *,
+    swaps: Sequence[tuple[float, int]] = (),
+    bases_m: FloatArray | None = None,
+    road: BoolArray | None = None,
+    title: str = "Drone tracks",
+    drone_ids: Sequence[int] | None = None,
+) -> Figure:
+    """Per-drone tracks over the city with battery exchanges marked.
+
+    Args:
+        t_s: (n,) times, seconds.
+        xy_m: (n, N, 2) true positions, metres.
+        swaps: (t_s, drone index) of each battery exchange.
+        bases_m: (B, 2) charging bases, metres.
+    """
+    fig = _new_figure(7.5, 6.5)
+    ax = fig.add_subplot()
+    _draw_city(ax, road, geometry)
+    xy = np.asarray(xy_m, dtype=float)
+    n_drones = xy.shape[1] if xy.ndim == 3 else 0
+    ids = list(drone_ids) if drone_ids is not None else list(range(n_drones))
+    cmap = __import__("matplotlib").colormaps["tab10"]
+    for d in range(n_drones):
+        ax.plot(xy[:, d, 0], xy[:, d, 1], lw=0.6, color=cmap(d % 10), label=f"drone {ids[d]}")
+    t = np.asarray(t_s, dtype=float)
+    for k, (ts, d) in enumerate(swaps):
+        i = int(np.clip(np.searchsorted(t, ts), 0, len(t) - 1))
+        ax.plot(
+            *xy[i, d],
+            marker="X",
+            ms=9,
+            color=cmap(d % 10),
+            mec="k",
+            label="battery exchange" if k == 0 else None,
+            zorder=3,
+        )
+    if bases_m is not None and len(bases_m):
+        b = np.asarray(bases_m, dtype=float).reshape(-1, 2)
+        ax.plot(b[:, 0], b[:, 1], "s", ms=10, color="cyan", mec="k", label="base", zorder=3)
+    _map_axes(ax, geometry, f"{title} ({t[0] / 60:.0f}–{t[-1] / 60:.0f} min)" if len(t) else title)
+    ax.legend(loc="upper right", fontsize=7, ncols=2, framealpha=0.8)
+    return _save(fig, out)
+
+
+def plot_comparison(
+    groups: Mapping[str, Sequence[float]],
+    out: str | Path | None = None,
+    *,
+    metric: str = "η_final",
+    title: str = "",
+    ci: Mapping[str, tuple[float, float]] | None = None,
+) -> Figure:
+    """Per-group mean with 95 % t-interval error bars and the individual runs as dots."""
+    fig = _new_figure(max(5, 1.2 * len(groups) + 2), 4.5)
+    ax = fig.add_subplot()
+    labels = list(groups)
+    for i, g in enumerate(labels):
+        vals = np.asarray(groups[g], dtype=float)
+        vals = vals[np.isfinite(vals)]
+        if not len(vals):
+            continue
+        m = vals.mean()
+        lo, hi = (ci or {}).get(g, (m, m))
+        ax.bar(i, m, color="C0", alpha=0.6)
+        ax.errorbar(i, m, yerr=[[m - lo], [hi - m]], color="k", capsize=6)
+        ax.plot(
+            np.full(len(vals), i) + np.linspace(-0.15, 0.15, len(vals)), vals, "o", color="C1", ms=4
+        )
+    ax.set_xticks(range(len(labels)), labels)
+    ax.set_ylabel(metric)
+    ax.set_title(title or f"{metric}: mean and 95 % t-interval")
+    ax.grid(axis="y", alpha=0.3)
+    return _save(fig, out)
