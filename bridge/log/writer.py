@@ -1,0 +1,444 @@
+"""The context-managed MCAP writer of a run.
+
+Usage::
+
+    with LogWriter(path, settings, run=RunInfo(...), city=CityInfo(...),
+                   attachments=[city_rasters_npz(...), scenario_toml(text)]) as log:
+        for t_s in epochs:
+            log.write_traffic(frame)               # rates are applied inside (settings)
+            log.write_state(state)                 # also writes /swarm/scene when due
+            log.write_detections(dets)
+            if log.due("maps", t_s):
+                log.write_maps(t_s, {("traffic", "L1"): l1, ...}, geometry)
+            ...
+        log.write_final_map(t_end, "traffic", "S2", s2, geometry)
+    # on leaving: /run/end (completed | interrupted | error) and the MCAP summary are written
+
+Inside the context SIGINT raises ``KeyboardInterrupt`` and SIGTERM raises :class:`RunInterrupted`
+(a ``KeyboardInterrupt``), so the run loop unwinds and the log is finished with
+``/run/end.status = "interrupted"``; any other exception gives ``"error"`` with its message. The
+previous signal handlers are restored on exit. Chunks are written to disk as soon as they are
+complete (and at least every ``flush_period_s`` simulated seconds), so a killed run still leaves
+every complete chunk readable (:class:`~bridge.log.reader.LogReader` recovers them).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from types import FrameType, TracebackType
+from typing import IO, Any
+
+import numpy as np
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+from mcap_protobuf.schema import register_schema
+
+from bridge.log import topics as T
+from bridge.log.settings import LogSettings
+from bridge.traffic.protocol import TrafficFrame
+from swarmcity.config import to_mapping
+from swarmcity.grid import GridGeometry
+
+_TOL_NS = 1_000  # 1 µs tolerance on due times
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Raised inside a :class:`LogWriter` context when the process receives SIGTERM."""
+
+    def __init__(self, signame: str) -> None:
+        super().__init__(f"received {signame}")
+        self.signame = signame
+
+
+class _FlushingStream:
+    """A binary file whose every write goes straight to the OS (the MCAP writer only writes whole
+    chunks, indexes and the summary, so this costs one syscall per chunk)."""
+
+    def __init__(self, fh: IO[bytes]) -> None:
+        self._fh = fh
+
+    def write(self, data: bytes) -> int:
+        n = self._fh.write(data)
+        self._fh.flush()
+        return n
+
+    def tell(self) -> int:
+        return self._fh.tell()
+
+    def flush(self) -> None:
+        self._fh.flush()
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+_COMPRESSION = {
+    "zstd": CompressionType.ZSTD,
+    "lz4": CompressionType.LZ4,
+    "none": CompressionType.NONE,
+}
+
+
+class LogWriter:
+    """Writes one run into an MCAP file at ``path``.
+
+    Args:
+        path: output file (overwritten).
+        settings: rates, quantisation, compression.
+        run: the ``"swarmcity"`` metadata (its ``log_settings`` is filled in from ``settings``).
+        city: the ``"city"`` metadata.
+        attachments: files to store (``city_rasters_npz(...)``, ``scenario_toml(...)``).
+        footprint_radius_m, altitude_m: drawing of the drones in ``/swarm/scene``.
+        handle_signals: install SIGINT/SIGTERM handlers inside the context (main thread only).
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        settings: LogSettings | None = None,
+        run: T.RunInfo | None = None,
+        city: T.CityInfo | None = None,
+        attachments: Iterable[T.Attachment] = (),
+        *,
+        footprint_radius_m: float = 10.0,
+        altitude_m: float = 20.0,
+        handle_signals: bool = True,
+    ) -> None:
+        self.path = Path(path)
+        self.settings = settings or LogSettings()
+        run = run or T.RunInfo()
+        self.run = dataclasses.replace(run, log_settings=to_mapping(self.settings))
+        self.city = city or T.CityInfo()
+        self._attachments = list(attachments)
+        self._footprint_radius_m = footprint_radius_m
+        self._altitude_m = altitude_m
+        self._handle_signals = handle_signals
+        self._mcap: McapWriter | None = None
+        self._stream: _FlushingStream | None = None
+        self._channels: dict[str, int] = {}
+        self._schemas: dict[str, int] = {}
+        self._next_due_ns: dict[str, int] = {}
+        self._counts: dict[str, int] = {}
+        self._t_last_s = 0.0
+        self._last_flush_ns = 0
+        self._wall0 = 0.0
+        self._old_handlers: dict[int, Any] = {}
+        self._end: tuple[str, str] | None = None
+        self.closed = False
+
+    # --- lifecycle ----------------------------------------------------------------------------
+
+    def __enter__(self) -> LogWriter:
+        self.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc is None:
+            status, message = self._end or ("completed", "")
+        elif isinstance(exc, KeyboardInterrupt):
+            status, message = "interrupted", str(exc) or "received SIGINT"
+        else:
+            status, message = "error", f"{type(exc).__name__}: {exc}"
+        self.close(status, message)
+
+    def open(self) -> None:
+        """Create the file, write header, metadata, attachments and a ``run_start`` event."""
+        fh = open(self.path, "wb")
+        self._stream = _FlushingStream(fh)
+        s = self.settings
+        self._mcap = McapWriter(
+            self._stream,  # type: ignore[arg-type]
+            chunk_size=s.chunk_size_bytes,
+            compression=_COMPRESSION[s.compression],
+        )
+        self._mcap.start(profile="", library="swarmcity bridge.log")
+        self._mcap.add_metadata("swarmcity", self.run.to_metadata())
+        self._mcap.add_metadata("city", self.city.to_metadata())
+        now = time.time_ns()
+        for a in self._attachments:
+            self._mcap.add_attachment(now, 0, a.name, a.media_type, a.data)
+        self._wall0 = time.perf_counter()
+        self._install_signals()
+        self.write_event(T.Event(0.0, "run_start", -1, {"wall_time_unix_s": time.time()}))
+
+    def end(self, status: str, message: str = "") -> None:
+        """Set how the run ended when the context exits without an exception (default
+        ``completed``); e.g. ``log.end("interrupted", "stopped by the user")``."""
+        if status not in T.RUN_STATUS:
+            raise ValueError(f"status must be one of {T.RUN_STATUS}, got {status!r}")
+        self._end = (status, message)
+
+    def close(self, status: str = "completed", message: str = "") -> None:
+        """Write ``/run/end`` and the ``run_end`` event, finish the MCAP summary and close the
+        file. Signals are held off while finishing, then the old handlers are restored.
+        Idempotent."""
+        if self.closed or self._mcap is None:
+            return
+        held = self._hold_signals()
+        try:
+            wall_s = time.perf_counter() - self._wall0
+            end = T.RunEnd(self._t_last_s, status, message, wall_s)
+            t = self._t_last_s
+            self.write_event(T.Event(t, "run_end", -1, {"status": status, "message": message}))
+            self._write_json(T.RUN_END, t, end.encode())
+            self._mcap.finish()
+            assert self._stream is not None
+            self._stream.close()
+            self.closed = True
+        finally:
+            self._restore_signals(held)
+
+    # --- signals ------------------------------------------------------------------------------
+
+    def _install_signals(self) -> None:
+        if not self._handle_signals or threading.current_thread() is not threading.main_thread():
+            return
+
+        def on_int(signum: int, frame: FrameType | None) -> None:
+            raise KeyboardInterrupt("received SIGINT")
+
+        def on_term(signum: int, frame: FrameType | None) -> None:
+            raise RunInterrupted("SIGTERM")
+
+        self._old_handlers = {
+            signal.SIGINT: signal.signal(signal.SIGINT, on_int),
+            signal.SIGTERM: signal.signal(signal.SIGTERM, on_term),
+        }
+
+    def _hold_signals(self) -> list[int]:
+        """While finishing, record signals instead of raising; returns the list they land in."""
+        got: list[int] = []
+        if self._old_handlers:
+            for sig in self._old_handlers:
+                signal.signal(sig, lambda signum, frame: got.append(signum))
+        return got
+
+    def _restore_signals(self, held: list[int]) -> None:
+        for sig, old in self._old_handlers.items():
+            signal.signal(sig, old if old is not None else signal.SIG_DFL)
+        self._old_handlers = {}
+        if held:  # re-deliver what arrived while finishing, to the restored handlers
+            for sig in dict.fromkeys(held):
+                signal.raise_signal(sig)
+
+    # --- rates --------------------------------------------------------------------------------
+
+    def due(self, key: str, t_s: float) -> bool:
+        """Whether topic key ``key`` (``scene``, ``state``, ``detections``, ``env_samples``,
+        ``truth_traffic``, ``truth_env``, ``maps``) is due at ``t_s`` (does not consume it)."""
+        return T.log_time_ns(t_s) >= self._next_due_ns.get(key, -(2**62)) - _TOL_NS
+
+    def _take(self, key: str, t_s: float, force: bool) -> bool:
+        if not (force or self.due(key, t_s)):
+            return False
+        p_ns = T.log_time_ns(self.settings.period_s(key))
+        t_ns = T.log_time_ns(t_s)
+        self._next_due_ns[key] = ((t_ns + _TOL_NS) // p_ns + 1) * p_ns if p_ns > 0 else t_ns + 1
+        return True
+
+    # --- low level ----------------------------------------------------------------------------
+
+    def _channel(self, topic: str, schema_name: str, encoding: str, make_schema: Any) -> int:
+        ch = self._channels.get(topic)
+        if ch is None:
+            assert self._mcap is not None
+            sid = self._schemas.get(schema_name)
+            if sid is None:
+                sid = make_schema()
+                self._schemas[schema_name] = sid
+            ch = self._mcap.register_channel(topic, encoding, sid)
+            self._channels[topic] = ch
+        return ch
+
+    def _add(self, ch: int, topic: str, t_s: float, data: bytes) -> None:
+        if self.closed or self._mcap is None:
+            raise RuntimeError(f"log {self.path} is not open")
+        t_ns = T.log_time_ns(t_s)
+        self._mcap.add_message(ch, t_ns, data, t_ns)
+        self._counts[topic] = self._counts.get(topic, 0) + 1
+        if t_s > self._t_last_s:
+            self._t_last_s = t_s
+        fp = self.settings.flush_period_s
+        if fp > 0 and t_ns - self._last_flush_ns >= T.log_time_ns(fp):
+            self._last_flush_ns = t_ns
+            self._mcap.flush()
+
+    def _write_json(self, topic: str, t_s: float, data: bytes) -> None:
+        name, schema = T.json_schema_for(topic)
+        ch = self._channel(
+            topic,
+            name,
+            MessageEncoding.JSON,
+            lambda: self._mcap.register_schema(  # type: ignore[union-attr]
+                name, SchemaEncoding.JSONSchema, T._dumps(schema)
+            ),
+        )
+        self._add(ch, topic, t_s, data)
+
+    def _write_proto(self, topic: str, t_s: float, msg: Any) -> None:
+        cls = type(msg)
+        ch = self._channel(
+            topic,
+            cls.DESCRIPTOR.full_name,
+            MessageEncoding.Protobuf,
+            lambda: register_schema(self._mcap, cls),
+        )
+        self._add(ch, topic, t_s, msg.SerializeToString())
+
+    @property
+    def message_counts(self) -> dict[str, int]:
+        """Messages written so far, by topic."""
+        return dict(self._counts)
+
+    # --- records ------------------------------------------------------------------------------
+
+    def write_state(self, state: T.SwarmState, *, force: bool = False) -> bool:
+        """``/swarm/state`` if due, and ``/swarm/scene`` if due. Returns whether state was."""
+        wrote = False
+        if self._take("state", state.t_s, force):
+            self._write_json(T.STATE, state.t_s, state.encode())
+            wrote = True
+        if self._take("scene", state.t_s, force):
+            scene = T.scene_update(
+                state,
+                self.city.bases_m,
+                footprint_radius_m=self._footprint_radius_m,
+                altitude_m=self._altitude_m,
+                mode_names=self.run.mode_names,
+            )
+            self._write_proto(T.SCENE, state.t_s, scene)
+        return wrote
+
+    def write_detections(self, det: T.Detections, *, force: bool = False) -> bool:
+        """``/detections`` if due (write empty ones too: an instant with no detection counts)."""
+        if not self._take("detections", det.t_s, force):
+            return False
+        self._write_json(T.DETECTIONS, det.t_s, det.encode())
+        return True
+
+    def write_env_samples(self, s: T.EnvironmentSamples, *, force: bool = False) -> bool:
+        """``/environment/samples`` if due."""
+        if not self._take("env_samples", s.t_s, force):
+            return False
+        self._write_json(T.ENV_SAMPLES, s.t_s, s.encode())
+        return True
+
+    def write_traffic(self, frame: TrafficFrame, *, force: bool = False) -> bool:
+        """``/truth/traffic`` if due (stored quantised, see :func:`topics.quantise_frame`)."""
+        if not self._take("truth_traffic", frame.t_s, force):
+            return False
+        self._write_json(T.TRUTH_TRAFFIC, frame.t_s, T.encode_traffic(frame))
+        return True
+
+    def _write_grid(
+        self, topic: str, t_s: float, values: Any, geometry: GridGeometry, dtype: str, k: int
+    ) -> None:
+        v = np.asarray(values)
+        if v.shape != tuple(geometry.shape):
+            raise ValueError(f"{topic}: values of shape {v.shape}, geometry {geometry.shape}")
+        if k > 1:
+            v = T.coarsen(v, k)
+            geometry = GridGeometry(geometry.origin_m, geometry.cell_m * k, v.shape)  # type: ignore[arg-type]
+        if dtype == "float32":
+            self._write_proto(topic, t_s, T.grid_message(t_s, geometry, v.astype("<f4"), dtype))
+            return
+        codes, scale, offset, nan_code = T.quantise(v, dtype)
+        meta = T.GridScale(float(t_s), topic, dtype, scale, offset, nan_code)
+        self._write_json(T.GRID_SCALE, t_s, meta.encode())
+        self._write_proto(topic, t_s, T.grid_message(t_s, geometry, codes, dtype))
+
+    def write_truth_env(
+        self, t_s: float, fields: Mapping[str, Any], geometry: GridGeometry, *, force: bool = False
+    ) -> bool:
+        """``/truth/environment/<field>`` for each (nx, ny) array in ``fields`` if due; coarsened
+        by ``truth_env_coarsen`` and quantised to ``truth_env_dtype``."""
+        if not self._take("truth_env", t_s, force):
+            return False
+        s = self.settings
+        for name, values in fields.items():
+            self._write_grid(
+                T.topic_truth_env(name),
+                t_s,
+                values,
+                geometry,
+                s.truth_env_dtype,
+                s.truth_env_coarsen,
+            )
+        return True
+
+    def write_maps(
+        self,
+        t_s: float,
+        layers: Mapping[tuple[str, str], Any],
+        geometry: GridGeometry,
+        *,
+        force: bool = False,
+    ) -> bool:
+        """``/maps/<task>/<layer>`` for each ``{(task, layer): (nx, ny) array}`` if due; quantised
+        to ``maps_dtype`` (scale in ``/maps/meta``). Check :meth:`due` ("maps") before building
+        the arrays if that is costly."""
+        if not self._take("maps", t_s, force):
+            return False
+        s = self.settings
+        for (task, layer), values in layers.items():
+            self._write_grid(
+                T.topic_map(task, layer), t_s, values, geometry, s.maps_dtype, s.maps_coarsen
+            )
+        return True
+
+    def write_final_map(
+        self, t_s: float, task: str, layer: str, values: Any, geometry: GridGeometry
+    ) -> None:
+        """``/maps/final/<task>/<layer>`` at float32 precision (e.g. the S2 traffic map)."""
+        if self.settings.final_maps:
+            self._write_grid(T.topic_final_map(task, layer), t_s, values, geometry, "float32", 1)
+
+    def write_metrics(self, m: T.MetricsWindow) -> None:
+        """``/metrics`` (one per window)."""
+        self._write_json(T.METRICS, m.t_s, m.encode())
+
+    def write_event(self, e: T.Event) -> None:
+        """``/events``."""
+        self._write_json(T.EVENTS, e.t_s, e.encode())
+
+    def write_decision(self, d: T.Decision) -> bool:
+        """``/decisions`` (if ``settings.decisions``)."""
+        if not self.settings.decisions:
+            return False
+        self._write_json(T.DECISIONS, d.t_s, d.encode())
+        return True
+
+
+def software_versions(extra: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Versions of python, numpy, mcap, protobuf, swarmcity (+ ``extra``, e.g. SUMO's)."""
+    from importlib import metadata
+
+    out = {"python": sys.version.split()[0]}
+    for dist in (
+        "swarmcity",
+        "numpy",
+        "mcap",
+        "mcap-protobuf-support",
+        "protobuf",
+        "foxglove-schemas-protobuf",
+        "eclipse-sumo",
+    ):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            pass
+    out.update(extra or {})
+    return out
