@@ -1,0 +1,207 @@
+"""Environment truth fields: temperature (°C), relative humidity (%) and NOx (µg/m³).
+
+Pure numpy. Static land-use fractions (centre, industrial, park, road cover) are smoothed on the
+fine grid once; the fields combine them with the scenario clock:
+
+* temperature = seasonal mean (coldest mid-January) + diurnal cycle (max 15:00) + land-use
+  offsets (centre warmer, park cooler, industry and road cover warmer);
+* humidity = mean + seasonal term - ``humidity_per_k`` x local warming + park moisture;
+* NOx = background x traffic profile + industrial estate x working-hours profile + centre +
+  cars: per-vehicle emissions (mg/s) deposited on an 8 m grid, mixed into ``mixing_height_m``,
+  decaying with ``car_decay_s`` and smoothed (call :meth:`Environment.add_emissions` each tick).
+
+Every field is evaluable at points ``(x_m, y_m)`` of any equal shape at time ``t_s`` and as a
+grid ``(nx, ny)`` on the fine geometry. The car part is the state after the latest
+``add_emissions``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from city.config import EnvironmentConfig
+from city.demand import Clock, _bump
+from swarmcity.grid import GridGeometry
+
+FloatArray = NDArray[np.float64]
+
+
+def box_blur(a: FloatArray, r: int, passes: int = 3) -> FloatArray:
+    """Approximate Gaussian blur (std ~ r * sqrt(passes/3)) of a 2-D array by box passes.
+
+    Edges are handled by renormalising with the blurred ones-mask (no darkening at borders).
+    """
+    if r <= 0:
+        return a.astype(np.float64, copy=True)
+
+    def box(x: FloatArray, axis: int) -> FloatArray:
+        x = np.moveaxis(x, axis, 0)
+        c = np.cumsum(np.pad(x, ((r + 1, r), (0, 0))), axis=0)
+        out = c[2 * r + 1 :] - c[: -2 * r - 1]
+        return np.moveaxis(out, 0, axis)
+
+    num = a.astype(np.float64)
+    den = np.ones_like(num)
+    for _ in range(passes):
+        for ax in (0, 1):
+            num = box(num, ax)
+            den = box(den, ax)
+    return num / den
+
+
+def bilinear(
+    field_: FloatArray, geom: GridGeometry, x_m: FloatArray, y_m: FloatArray
+) -> FloatArray:
+    """Bilinear interpolation of a cell-centred (nx, ny) field at points (any shape), clamped."""
+    fx = (np.asarray(x_m, dtype=np.float64) - geom.origin_m[0]) / geom.cell_m - 0.5
+    fy = (np.asarray(y_m, dtype=np.float64) - geom.origin_m[1]) / geom.cell_m - 0.5
+    nx, ny = field_.shape
+    fx = np.clip(fx, 0.0, nx - 1.0)
+    fy = np.clip(fy, 0.0, ny - 1.0)
+    i0 = np.minimum(np.floor(fx).astype(np.int64), nx - 2) if nx > 1 else np.zeros_like(fx, int)
+    j0 = np.minimum(np.floor(fy).astype(np.int64), ny - 2) if ny > 1 else np.zeros_like(fy, int)
+    tx, ty = fx - i0, fy - j0
+    i1, j1 = np.minimum(i0 + 1, nx - 1), np.minimum(j0 + 1, ny - 1)
+    return (
+        field_[i0, j0] * (1 - tx) * (1 - ty)
+        + field_[i1, j0] * tx * (1 - ty)
+        + field_[i0, j1] * (1 - tx) * ty
+        + field_[i1, j1] * tx * ty
+    )
+
+
+@dataclass(eq=False)
+class Environment:
+    """Temperature, humidity and NOx over the city.
+
+    Args:
+        geometry: fine grid.
+        centre, industrial, park, road: (nx, ny) land-use fractions in [0, 1] (unsmoothed).
+        config: the [environment] section.
+        clock: scenario clock.
+        car_cell_m: cell of the car-NOx grid, metres.
+    """
+
+    geometry: GridGeometry
+    centre: FloatArray
+    industrial: FloatArray
+    park: FloatArray
+    road: FloatArray
+    config: EnvironmentConfig
+    clock: Clock
+    car_cell_m: float = 8.0
+    _car: FloatArray = field(init=False, repr=False)
+    _car_geom: GridGeometry = field(init=False, repr=False)
+    _car_smooth: FloatArray | None = field(init=False, default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        r = round(self.config.smoothing_m / self.geometry.cell_m / 2.0)
+        self.centre = box_blur(self.centre, r)
+        self.industrial = box_blur(self.industrial, r)
+        self.park = box_blur(self.park, r)
+        self.road = box_blur(self.road, r)
+        nx, ny = self.geometry.shape
+        k = max(1, round(self.car_cell_m / self.geometry.cell_m))
+        cell = k * self.geometry.cell_m
+        self._car_geom = GridGeometry(self.geometry.origin_m, cell, (-(-nx // k), -(-ny // k)))
+        self._car = np.zeros(self._car_geom.shape)
+
+    # --- time parts ------------------------------------------------------------------------
+    def _season_c(self, t_s: float) -> float:
+        doy = self.clock.day_of_year(t_s)
+        c = self.config
+        return c.annual_mean_c - c.seasonal_amplitude_k * np.cos(2 * np.pi * (doy - 15.0) / 365.25)
+
+    def _diurnal_k(self, t_s: float) -> float:
+        h = self.clock.hour(t_s)
+        return self.config.diurnal_amplitude_k * np.cos(2 * np.pi * (h - 15.0) / 24.0)
+
+    def _warming_k(self, c: FloatArray, i: FloatArray, p: FloatArray, r: FloatArray) -> FloatArray:
+        cfg = self.config
+        return cfg.centre_dt_k * c + cfg.industrial_dt_k * i + cfg.park_dt_k * p + cfg.road_dt_k * r
+
+    # --- fields at points ------------------------------------------------------------------
+    def _landuse(self, x_m: FloatArray, y_m: FloatArray) -> tuple[FloatArray, ...]:
+        g = self.geometry
+        return tuple(
+            bilinear(f, g, x_m, y_m) for f in (self.centre, self.industrial, self.park, self.road)
+        )
+
+    def temperature(self, x_m: FloatArray, y_m: FloatArray, t_s: float) -> FloatArray:
+        """Air temperature, °C, at points (same shape as ``x_m``) and time ``t_s``."""
+        c, i, p, r = self._landuse(x_m, y_m)
+        return self._season_c(t_s) + self._diurnal_k(t_s) + self._warming_k(c, i, p, r)
+
+    def humidity(self, x_m: FloatArray, y_m: FloatArray, t_s: float) -> FloatArray:
+        """Relative humidity, %, in [2, 100], at points and time ``t_s``."""
+        c, i, p, r = self._landuse(x_m, y_m)
+        return self._humidity(t_s, c, i, p, r)
+
+    def _humidity(
+        self, t_s: float, c: FloatArray, i: FloatArray, p: FloatArray, r: FloatArray
+    ) -> FloatArray:
+        cfg = self.config
+        doy = self.clock.day_of_year(t_s)
+        seasonal = 10.0 * np.cos(2 * np.pi * (doy - 15.0) / 365.25)
+        warm = self._diurnal_k(t_s) + self._warming_k(c, i, p, r)
+        rh = (
+            cfg.humidity_mean_pct + seasonal - cfg.humidity_per_k * warm + cfg.park_humidity_pct * p
+        )
+        return np.clip(rh, 2.0, 100.0)
+
+    def _static_nox(self, t_s: float, c: FloatArray, i: FloatArray) -> FloatArray:
+        cfg = self.config
+        h = self.clock.hour(t_s)
+        weekend = self.clock.weekend(t_s)
+        traffic = 0.6 + 0.4 * max(_bump(h, 8.0, 2.0), _bump(h, 18.0, 2.0))
+        work = 0.3 if weekend else 0.4 + 0.6 * (1.0 if 7.0 <= h < 19.0 else 0.0)
+        return (
+            cfg.background_nox_ug_m3 * traffic
+            + cfg.industrial_nox_ug_m3 * work * i
+            + (cfg.centre_nox_ug_m3 * traffic * c)
+        )
+
+    def _car_field(self) -> FloatArray:
+        if self._car_smooth is None:
+            r = round(self.config.smoothing_m / self._car_geom.cell_m / 2.0)
+            self._car_smooth = box_blur(self._car, max(r, 1))
+        return self._car_smooth
+
+    def pollution(self, x_m: FloatArray, y_m: FloatArray, t_s: float) -> FloatArray:
+        """NOx concentration, µg/m³, at points and time ``t_s`` (car part: latest state)."""
+        c, i, _p, _r = self._landuse(x_m, y_m)
+        car = bilinear(self._car_field(), self._car_geom, x_m, y_m)
+        return self._static_nox(t_s, c, i) + car
+
+    def add_emissions(self, xy_m: FloatArray, nox_mg_s: FloatArray, dt_s: float) -> None:
+        """Decay the car NOx by ``dt_s`` and add ``nox_mg_s`` (n,) emitted at ``xy_m`` (n, 2)."""
+        self._car *= np.exp(-dt_s / self.config.car_decay_s)
+        xy = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
+        if len(xy):
+            g = self._car_geom
+            idx = g.index_of(xy)
+            ok = g.contains_index(idx)
+            volume_m3 = g.cell_m**2 * self.config.mixing_height_m
+            ug = np.asarray(nox_mg_s, dtype=np.float64)[ok] * dt_s * 1000.0
+            np.add.at(self._car, (idx[ok, 0], idx[ok, 1]), ug / volume_m3)
+        self._car_smooth = None
+
+    # --- grids -----------------------------------------------------------------------------
+    def grid(self, name: str, t_s: float) -> FloatArray:
+        """Field ``name`` ('temperature', 'humidity', 'pollution') on the fine grid (nx, ny)."""
+        c, i, p, r = self.centre, self.industrial, self.park, self.road
+        if name == "temperature":
+            return self._season_c(t_s) + self._diurnal_k(t_s) + self._warming_k(c, i, p, r)
+        if name == "humidity":
+            return self._humidity(t_s, c, i, p, r)
+        if name == "pollution":
+            xs, ys = self.geometry.centres()
+            gx, gy = np.meshgrid(xs, ys, indexing="ij")
+            car = bilinear(self._car_field(), self._car_geom, gx, gy)
+            return self._static_nox(t_s, c, i) + car
+        raise KeyError(
+            f"unknown environment field {name!r}; expected temperature, humidity, pollution"
+        )
