@@ -1,0 +1,128 @@
+"""Per-agent knowledge: map copies, neighbour table, detection suppression (spec §6.1-§6.5).
+
+Map copies are stacked over owners (M, nx, ny): M = N per-agent maps (default when faults can
+lose messages), or M = 1 shared map, allowed only when every message reaches every live agent,
+which makes all copies bit-identical (spec §6.5; tested). Neighbour tables stay per agent.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmcity.grid import SearchGrid
+from swarmcity.layers import LayerSet
+from swarmcity.modes import Mode
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+__all__ = ["Knowledge", "suppress"]
+
+
+def suppress(
+    t_s: float,
+    cand_xy_m: FloatArray,
+    hist_t_s: FloatArray,
+    hist_xy_m: FloatArray,
+    window_s: float,
+    radius_m: float,
+) -> BoolArray:
+    """(K,) accept mask of candidate sources (spec §4.2; excerpt §10.1.2).
+
+    A candidate at x is rejected if a source was added (history or an earlier accepted
+    candidate of this call) within ``radius_m`` of x in the last ``window_s`` seconds.
+    """
+    k = len(cand_xy_m)
+    acc = np.zeros(k, dtype=bool)
+    recent = hist_t_s > t_s - window_s
+    pts = [p for p in hist_xy_m[recent]]
+    r2 = radius_m * radius_m
+    for i in range(k):
+        x = cand_xy_m[i]
+        if pts and min(float(np.sum((x - p) ** 2)) for p in pts) < r2:
+            continue
+        acc[i] = True
+        pts.append(x)
+    return acc
+
+
+class Knowledge:
+    """Knowledge of N agents over M map owners.
+
+    Args:
+        n: number of agents N.
+        shared: one shared map (M = 1) or one per agent (M = N).
+        layers: the layer set built with ``n_owners = M``.
+        grid: the search grid.
+    """
+
+    def __init__(self, n: int, shared: bool, layers: LayerSet, grid: SearchGrid) -> None:
+        self.n = n
+        self.shared = shared
+        self.n_owners = 1 if shared else n
+        self.owner = np.zeros(n, np.int64) if shared else np.arange(n, dtype=np.int64)
+        self.layers = layers
+        self.grid = grid
+        self.nb_t = np.full((n, n), -np.inf)  # [receiver, sender] time of last message, s
+        self.nb_xy = np.zeros((n, n, 2))
+        self.nb_v = np.zeros((n, n, 2))
+        self.nb_next = np.full((n, n, 2), -1, dtype=np.int64)
+        self.nb_exch = np.full((n, n, 2), -1, dtype=np.int64)
+        self.nb_mode = np.full((n, n), int(Mode.LANDED), dtype=np.int8)
+        # suppression history per agent: times (H,), positions (H, 2), per kind
+        self.sup_t: list[list[FloatArray]] = [[np.zeros(0), np.zeros(0)] for _ in range(n)]
+        self.sup_xy: list[list[FloatArray]] = [
+            [np.zeros((0, 2)), np.zeros((0, 2))] for _ in range(n)
+        ]
+        self.coarse: dict[str, FloatArray] = {}
+        self.refresh_coarse()
+
+    def receiver_of(self, owner: int) -> int:
+        """An agent whose deliveries define owner ``owner``'s map (agent 0 for the shared map)."""
+        return 0 if self.shared else owner
+
+    def receive(
+        self,
+        t_s: float,
+        delivered: BoolArray,
+        xy_m: FloatArray,
+        v_m_s: FloatArray,
+        next_cell: IntArray,
+        exch_cell: IntArray,
+        mode: IntArray,
+    ) -> None:
+        """Store the epoch's delivered messages (delivered[sender, receiver]) in the tables."""
+        rec = delivered.T  # [receiver, sender]
+        self.nb_t[rec] = t_s
+        r, s = np.nonzero(rec)
+        self.nb_xy[r, s] = xy_m[s]
+        self.nb_v[r, s] = v_m_s[s]
+        self.nb_next[r, s] = next_cell[s]
+        self.nb_exch[r, s] = exch_cell[s]
+        self.nb_mode[r, s] = mode[s]
+
+    def neighbours(
+        self, t_s: float, agents: IntArray, t_stale_s: float, extrap_s: float
+    ) -> tuple[FloatArray, BoolArray, IntArray]:
+        """Extrapolated positions q (D, N, 2), usable mask (D, N), next cells (D, N, 2).
+
+        q_k = x_k + v_k min(t - t_k, extrap) (spec §6.2); entries older than T_stale dropped;
+        only airborne neighbours (SURVEY/RETURN/QUEUED/TAKEOFF), self excluded.
+        """
+        age = t_s - self.nb_t[agents]
+        q = self.nb_xy[agents] + self.nb_v[agents] * np.minimum(age, extrap_s)[..., None]
+        m = self.nb_mode[agents]
+        airborne = (m != Mode.LANDED) & (m != Mode.LOST)
+        ok = (age <= t_stale_s) & airborne
+        ok[np.arange(len(agents)), agents] = False
+        return np.where(np.isfinite(q), q, 0.0), ok, self.nb_next[agents]
+
+    def refresh_coarse(self) -> None:
+        """Recompute the search-cell means Phi (M, NI, NJ) of every layer (spec §4)."""
+        ni, nj = self.grid.shape
+        k = self.grid.k
+        for name, phi in self.layers.phi.items():
+            m = phi.shape[0]
+            self.coarse[name] = phi.reshape(m, ni, k, nj, k).mean(axis=(2, 4))
