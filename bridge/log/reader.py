@@ -291,8 +291,8 @@ class LogReader:
                 (ch, m)
                 for _s, ch, m in self._seeking.iter_messages(
                     topics=sorted(wanted),
-                    start_time=start_ns,
-                    end_time=None if end_ns is None else end_ns + 1,
+                    starting_at=start_ns,
+                    ending_at=end_ns,
                     log_time_order=True,
                 )
             )
