@@ -841,6 +841,59 @@ def scene_update(
     return up
 
 
+class SceneBuilder:
+    """Builds ``/swarm/scene`` updates fast: the SceneUpdate of the first state is kept and only
+    its timestamps, positions, colours and labels are updated afterwards (same drones and bases).
+    ``build(state)`` returns a message equal to ``scene_update(state, ...)``."""
+
+    def __init__(
+        self,
+        bases_xy_m: Any,
+        *,
+        footprint_radius_m: float = 10.0,
+        altitude_m: float = 20.0,
+        mode_names: Sequence[str] = DEFAULT_MODE_NAMES,
+    ) -> None:
+        self._bases = bases_xy_m
+        self._kw: dict[str, Any] = dict(
+            footprint_radius_m=footprint_radius_m, altitude_m=altitude_m, mode_names=mode_names
+        )
+        self._mode_names = tuple(mode_names)
+        self._ids: list[int] | None = None
+        self._modes: list[int] = []
+        self._up = SceneUpdate()
+
+    def build(self, state: SwarmState) -> SceneUpdate:
+        """The SceneUpdate of ``state`` (the same object, updated in place, on each call)."""
+        ids = np.asarray(state.drone_id).tolist()
+        modes = np.asarray(state.mode).tolist()
+        if ids != self._ids:
+            self._up = scene_update(state, self._bases, **self._kw)
+            self._ids, self._modes = ids, modes
+            return self._up
+        ns = log_time_ns(state.t_s)
+        sec, nanos = ns // 1_000_000_000, ns % 1_000_000_000
+        xy = _xy(state.xy_m).tolist()
+        ents = self._up.entities
+        for i, e in enumerate(ents):
+            e.timestamp.seconds, e.timestamp.nanos = sec, nanos
+            if i >= len(ids):
+                continue
+            x, y = xy[i]
+            sp, cy, tx = e.spheres[0], e.cylinders[0], e.texts[0]
+            sp.pose.position.x = cy.pose.position.x = tx.pose.position.x = x
+            sp.pose.position.y = cy.pose.position.y = tx.pose.position.y = y
+            mode = modes[i]
+            if mode != self._modes[i]:
+                r, g, b, a = MODE_COLOURS[mode % len(MODE_COLOURS)]
+                sp.color.r, sp.color.g, sp.color.b, sp.color.a = r, g, b, a
+                cy.color.r, cy.color.g, cy.color.b = r, g, b
+                mn = self._mode_names
+                tx.text = f"{ids[i]} {mn[mode] if 0 <= mode < len(mn) else mode}"
+        self._modes = modes
+        return self._up
+
+
 # --- /metrics, /events, /decisions, /run/end --------------------------------------------------
 
 

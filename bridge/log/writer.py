@@ -132,6 +132,12 @@ class LogWriter:
         self._wall0 = 0.0
         self._old_handlers: dict[int, Any] = {}
         self._end: tuple[str, str] | None = None
+        self._scene = T.SceneBuilder(
+            self.city.bases_m,
+            footprint_radius_m=footprint_radius_m,
+            altitude_m=altitude_m,
+            mode_names=self.run.mode_names,
+        )
         self.closed = False
 
     # --- lifecycle ----------------------------------------------------------------------------
@@ -312,13 +318,7 @@ class LogWriter:
             self._write_json(T.STATE, state.t_s, state.encode())
             wrote = True
         if self._take("scene", state.t_s, force):
-            scene = T.scene_update(
-                state,
-                self.city.bases_m,
-                footprint_radius_m=self._footprint_radius_m,
-                altitude_m=self._altitude_m,
-                mode_names=self.run.mode_names,
-            )
+            scene = self._scene.build(state)
             self._write_proto(T.SCENE, state.t_s, scene)
         return wrote
 

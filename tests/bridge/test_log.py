@@ -384,3 +384,12 @@ def test_signal_finishes_log(tmp_path: Path, signame: str) -> None:
         assert end is not None and end.status == "interrupted" and signame in end.message
         assert end.t_s == 25.0
         assert log.topics()[T.EVENTS] == 51 + 2
+
+
+def test_scene_builder_matches_scene_update() -> None:
+    rng = np.random.default_rng(2)
+    b = T.SceneBuilder(((1.0, 2.0),))
+    for k in range(4):
+        st = _state(rng, k * 0.5)
+        st = T.SwarmState(**{**st.__dict__, "mode": rng.integers(0, 6, N)})
+        assert b.build(st) == T.scene_update(st, ((1.0, 2.0),))
