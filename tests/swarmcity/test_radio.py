@@ -33,9 +33,7 @@ from swarmcity.radio import (
     unpack_message,
 )
 
-cells = st.one_of(
-    st.just((-1, -1)), st.tuples(st.integers(0, 254), st.integers(0, 254))
-)
+cells = st.one_of(st.just((-1, -1)), st.tuples(st.integers(0, 254), st.integers(0, 254)))
 offsets = st.tuples(st.integers(-128, 127), st.integers(-128, 127))
 
 
@@ -75,8 +73,20 @@ def test_round_trip(msg: MessageFields) -> None:
     assert len(data) == HEADER_SIZE + 2 * (len(msg.car_sources) + len(msg.ped_sources)) <= 79
     dec = unpack_message(data)
     # discrete fields survive exactly
-    for name in ("sender", "epoch", "next_cell", "exchanged_next_cell", "mode", "sensing",
-                 "task", "target_base", "car_sources", "ped_sources", "version", "msg_type"):
+    for name in (
+        "sender",
+        "epoch",
+        "next_cell",
+        "exchanged_next_cell",
+        "mode",
+        "sensing",
+        "task",
+        "target_base",
+        "car_sources",
+        "ped_sources",
+        "version",
+        "msg_type",
+    ):
         assert getattr(dec, name) == getattr(msg, name), name
     # continuous fields within half a step, and equal to the vectorised quantisers
     assert abs(dec.x_m - msg.x_m) <= 0.025 + 1e-9 and abs(dec.y_m - msg.y_m) <= 0.025 + 1e-9
@@ -100,10 +110,18 @@ def test_vectorised_quantise_equals_pack_unpack_on_arrays() -> None:
     soc = rng.uniform(0, 1, 200)
     qxy, qv, qs = quantise_position(xy), quantise_velocity(v), quantise_soc(soc)
     for i in range(200):
-        m = unpack_message(pack_message(MessageFields(0, 0, xy[i, 0], xy[i, 1], 20.0,
-                                                      v[i, 0], v[i, 1], soc=soc[i])))
+        m = unpack_message(
+            pack_message(
+                MessageFields(0, 0, xy[i, 0], xy[i, 1], 20.0, v[i, 0], v[i, 1], soc=soc[i])
+            )
+        )
         assert (m.x_m, m.y_m, m.vx_m_s, m.vy_m_s, m.soc) == (
-            qxy[i, 0], qxy[i, 1], qv[i, 0], qv[i, 1], qs[i])
+            qxy[i, 0],
+            qxy[i, 1],
+            qv[i, 0],
+            qv[i, 1],
+            qs[i],
+        )
 
 
 def test_saturation_and_errors() -> None:
@@ -113,8 +131,9 @@ def test_saturation_and_errors() -> None:
     with pytest.raises(ValueError):
         pack_message(MessageFields(1, 0, 0.0, 0.0, car_sources=((0, 0),) * 16))
     with pytest.raises(ValueError):
-        pack_message(MessageFields(1, 0, 0.0, 0.0, car_sources=((0, 0),) * 15,
-                                   ped_sources=((0, 0),) * 15))
+        pack_message(
+            MessageFields(1, 0, 0.0, 0.0, car_sources=((0, 0),) * 15, ped_sources=((0, 0),) * 15)
+        )
     with pytest.raises(ValueError):
         unpack_message(b"\x00" * 10)
     with pytest.raises(ValueError):

@@ -1,0 +1,365 @@
+"""Batteries, return to base, queues at the pads and battery exchange (spec algorithm.md §9).
+
+Agents that run low return to the nearest base, get a charged battery after 60 s and resume the
+mission (excerpt §10.1.1, §10.1.2); every rule below is a design choice of spec §9 unless it
+cites an excerpt equation. Modes are :class:`swarmcity.modes.Mode` codes in (N,) int8 arrays.
+
+Public API (N drones, B bases; arrays float64 unless stated):
+
+``BatteryParams``: frozen config (time / model_a endurance, reserve, margin, exchange, ring...).
+``BatteryState``: frozen record of arrays ``charge`` (N,) in [0, 1], ``target_base`` (N,) int64
+    (-1 none), ``queue_t_s`` (N,) time the agent joined its base's queue (inf none),
+    ``timer_s`` (N,) remaining LANDED / TAKEOFF time.
+``initial_battery(n: int, params) -> BatteryState``: e_i(0) = 1 − spread·i/N (spread 0.5).
+``initial_bases(n: int, n_bases: int) -> (N,) int``: agent i starts above base i mod B.
+``drain(charge, airborne, speed_m_s, dpsi_rad, dt_s, v_nominal_m_s, params) -> charge``: one
+    tick of energy use: time model de = −dt/T_end; model_a (excerpt Eqs. 12.16-12.18)
+    de = −(α_Ed·max(|v|, V_n)·dt + α_Δψ·|Δψ|/π)/E_max with E_max = α_Ed·V_n·T_end.
+``remaining_time_s(charge, params) -> (N,)``: e·T_end, flight time left at cruise power.
+``needs_return(charge, positions_m, bases_m, v_nominal_m_s, params) -> (N,) bool``:
+    e·T_end ≤ t_res + (1 + m)·d_b/V_n with d_b the distance to the nearest base.
+``choose_base(positions_m, bases_m, v_nominal_m_s, params, base_load=None) -> (N,) int``:
+    nearest base, or with ``least_eta`` d/V_n + exchange_s·load, load (B,) or (N, B) = agents
+    known (from broadcasts) to be heading to / queued at / landed on each base.
+``queue_targets(mode, state, positions_m, bases_m, params) -> (targets (N, 2), to_pad (N,) bool)``:
+    where each RETURN / QUEUED agent must fly: the pad (base centre) for RETURN agents and the
+    head of a free pad's queue, else its hover slot on the ring (slots 60° apart, heading
+    convention (sin θ, cos θ), 6 per ring, further rings at k·ring radius). NaN for others.
+``battery_step(mode, state, positions_m, speed_m_s, dpsi_rad, t_s, dt_s, bases_m,
+    v_nominal_m_s, params, base_load=None) -> BatteryUpdate``: one control tick of the whole mode
+    logic of §9 at once: drain; depletion (e ≤ 0 airborne) -> LOST; SURVEY -> RETURN on the
+    trigger (base chosen); RETURN -> QUEUED within the ring; queue head on a free pad within
+    ``land_radius_m`` -> LANDED (exchange_s timer); LANDED timer over -> charge 1 and TAKEOFF
+    (takeoff_s timer) or SURVEY at once if takeoff_s = 0; TAKEOFF timer over -> SURVEY.
+``BatteryUpdate``: ``mode`` (N,) int8, ``state``, and event masks (N,) bool ``started_return``,
+    ``queued``, ``landed``, ``resumed`` (entered SURVEY after an exchange: the swarm sets
+    g = the base's search cell, no g⁻), ``lost``; ``resumed_base`` (N,) int, the base an agent
+    resumed from this tick (-1 otherwise; ``state.target_base`` is then already -1).
+
+Airborne modes (energy drawn): SURVEY, RETURN, QUEUED, TAKEOFF. LANDED agents must be held still
+by the swarm (velocity 0 at the pad); LOST agents are removed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmcity.config import param
+from swarmcity.modes import Mode
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+_AIRBORNE = np.array([Mode.SURVEY, Mode.RETURN, Mode.QUEUED, Mode.TAKEOFF], dtype=np.int8)
+
+
+@dataclass(frozen=True)
+class BatteryParams:
+    """Battery and base rules (spec §9; all design choices unless an excerpt equation is named)."""
+
+    model: Literal["time", "model_a"] = param(
+        "time", choices=("time", "model_a"), doc="endurance model: time, or excerpt model A energy"
+    )
+    endurance_s: float = param(1200.0, lo=1.0, doc="T_end, flight time on a full battery, s")
+    alpha_ed_per_m: float = param(0.1, lo=0.0, doc="α_Ed, model_a energy per metre (Eq. 12.16)")
+    alpha_dpsi: float = param(0.3, lo=0.0, doc="α_Δψ, model_a energy per π of turn (Eq. 12.17)")
+    reserve_s: float = param(60.0, lo=0.0, doc="t_res, reserve flight time at the trigger, s")
+    margin: float = param(0.2, lo=0.0, doc="m, margin on the flight time to the base")
+    exchange_s: float = param(60.0, lo=0.0, doc="battery exchange time while LANDED, s")
+    queue_ring_m: float = param(15.0, lo=0.0, lo_open=True, doc="radius of the hover ring, m")
+    slot_spacing_deg: float = param(60.0, lo=1.0, hi=360.0, doc="angle between ring slots")
+    land_radius_m: float = param(1.0, lo=0.0, lo_open=True, doc="distance to the pad to land, m")
+    base_choice: Literal["nearest", "least_eta"] = param(
+        "nearest", choices=("nearest", "least_eta"), doc="base choice rule"
+    )
+    initial_spread: float = param(0.5, lo=0.0, hi=1.0, doc="e_i(0) = 1 − spread·i/N")
+    takeoff_s: float = param(0.0, lo=0.0, doc="climb time after an exchange (sensing off), s")
+
+
+@dataclass(frozen=True)
+class BatteryState:
+    """Per-drone battery and queue state, arrays of shape (N,)."""
+
+    charge: FloatArray
+    target_base: IntArray
+    queue_t_s: FloatArray
+    timer_s: FloatArray
+
+
+@dataclass(frozen=True)
+class BatteryUpdate:
+    """Result of :func:`battery_step`: new modes and state, plus this tick's event masks."""
+
+    mode: NDArray[np.int8]
+    state: BatteryState
+    started_return: BoolArray
+    queued: BoolArray
+    landed: BoolArray
+    resumed: BoolArray
+    resumed_base: IntArray
+    lost: BoolArray
+
+
+def initial_battery(n: int, params: BatteryParams) -> BatteryState:
+    """Charged-state record with staggered charges e_i(0) = 1 − spread·i/N (spec §9 'start')."""
+    i = np.arange(n, dtype=np.float64)
+    return BatteryState(
+        charge=1.0 - params.initial_spread * i / max(n, 1),
+        target_base=np.full(n, -1, dtype=np.int64),
+        queue_t_s=np.full(n, np.inf),
+        timer_s=np.zeros(n),
+    )
+
+
+def initial_bases(n: int, n_bases: int) -> IntArray:
+    """(N,) index of the base above which agent i starts: i mod B (spec §9 'start')."""
+    return np.arange(n, dtype=np.int64) % n_bases
+
+
+def is_airborne(mode: NDArray[np.int8]) -> BoolArray:
+    """(N,) bool: modes that draw energy (SURVEY, RETURN, QUEUED, TAKEOFF)."""
+    return np.isin(np.asarray(mode), _AIRBORNE)
+
+
+def drain(
+    charge: FloatArray,
+    airborne: BoolArray,
+    speed_m_s: FloatArray,
+    dpsi_rad: FloatArray,
+    dt_s: float,
+    v_nominal_m_s: float,
+    params: BatteryParams,
+) -> FloatArray:
+    """Charge (N,) after one tick of dt_s; not clipped (e ≤ 0 means depleted).
+
+    Args:
+        charge: (N,) state of charge e in [0, 1].
+        airborne: (N,) bool, only these draw energy.
+        speed_m_s: (N,) |v| over the tick (model_a only).
+        dpsi_rad: (N,) heading change |Δψ| made this tick, 0 if none (model_a only).
+    """
+    charge = np.asarray(charge, dtype=np.float64)
+    air = np.asarray(airborne, dtype=bool)
+    if params.model == "time":
+        use = np.full_like(charge, dt_s / params.endurance_s)
+    else:  # excerpt Eqs. 12.16-12.18, hovering costs cruise power (spec §9)
+        e_max = params.alpha_ed_per_m * v_nominal_m_s * params.endurance_s
+        dist = np.maximum(np.asarray(speed_m_s, dtype=np.float64), v_nominal_m_s) * dt_s
+        turn = params.alpha_dpsi * np.abs(np.asarray(dpsi_rad, dtype=np.float64)) / math.pi
+        use = (params.alpha_ed_per_m * dist + turn) / e_max
+    return np.where(air, charge - use, charge)
+
+
+def remaining_time_s(charge: FloatArray, params: BatteryParams) -> FloatArray:
+    """(N,) flight time left at cruise power, e·T_end, s."""
+    return np.asarray(charge, dtype=np.float64) * params.endurance_s
+
+
+def _base_distances(positions_m: FloatArray, bases_m: FloatArray) -> FloatArray:
+    p = np.asarray(positions_m, dtype=np.float64)
+    b = np.asarray(bases_m, dtype=np.float64)
+    return np.linalg.norm(p[:, None, :] - b[None, :, :], axis=-1)  # (N, B)
+
+
+def needs_return(
+    charge: FloatArray,
+    positions_m: FloatArray,
+    bases_m: FloatArray,
+    v_nominal_m_s: float,
+    params: BatteryParams,
+) -> BoolArray:
+    """(N,) bool return trigger: e·T_end ≤ t_res + (1 + m)·d_b/V_n, d_b to the nearest base."""
+    d_b = _base_distances(positions_m, bases_m).min(axis=1)
+    need_s = params.reserve_s + (1.0 + params.margin) * d_b / v_nominal_m_s
+    return remaining_time_s(charge, params) <= need_s
+
+
+def choose_base(
+    positions_m: FloatArray,
+    bases_m: FloatArray,
+    v_nominal_m_s: float,
+    params: BatteryParams,
+    base_load: IntArray | None = None,
+) -> IntArray:
+    """(N,) chosen base index: nearest, or least ETA = d/V_n + exchange_s·load (ties: lowest)."""
+    d = _base_distances(positions_m, bases_m)
+    if params.base_choice == "nearest" or base_load is None:
+        return np.argmin(d, axis=1).astype(np.int64)
+    eta = d / v_nominal_m_s + params.exchange_s * np.asarray(base_load, dtype=np.float64)
+    return np.argmin(eta, axis=1).astype(np.int64)
+
+
+def _pad_busy(mode: NDArray[np.int8], target: IntArray, n_bases: int) -> BoolArray:
+    on_pad = (mode == Mode.LANDED) | (mode == Mode.TAKEOFF)
+    busy = np.zeros(n_bases, dtype=bool)
+    busy[target[on_pad & (target >= 0)]] = True
+    return busy
+
+
+def _queue_rank(mode: NDArray[np.int8], state: BatteryState, n_bases: int) -> IntArray:
+    """(N,) 0-based FIFO rank of QUEUED agents in their base's queue (-1 for others)."""
+    n = len(mode)
+    q = mode == Mode.QUEUED
+    rank = np.full(n, -1, dtype=np.int64)
+    if not q.any():
+        return rank
+    ids = np.flatnonzero(q)
+    order = ids[np.lexsort((ids, state.queue_t_s[ids], state.target_base[ids]))]
+    tb = state.target_base[order]
+    first = np.searchsorted(tb, tb, side="left")  # start of each base's group
+    rank[order] = np.arange(len(order)) - first
+    return rank
+
+
+def queue_targets(
+    mode: NDArray[np.int8],
+    state: BatteryState,
+    positions_m: FloatArray,
+    bases_m: FloatArray,
+    params: BatteryParams,
+) -> tuple[FloatArray, BoolArray]:
+    """Where RETURN / QUEUED agents fly: (targets (N, 2) m, NaN for others; to_pad (N,) bool).
+
+    RETURN agents fly to their base's centre (they join the queue on reaching the ring). QUEUED
+    agents: the head (rank 0) of a free pad's queue flies to the pad; the others hover at ring
+    slot k = rank (rank − 1 when the head is heading for the pad), angle (k mod s)·spacing,
+    radius ring·(1 + k div s), s = 360°/spacing slots per ring.
+    """
+    mode = np.asarray(mode)
+    b = np.asarray(bases_m, dtype=np.float64)
+    n = len(mode)
+    targets = np.full((n, 2), np.nan)
+    to_pad = np.zeros(n, dtype=bool)
+    tb = state.target_base
+    ret = (mode == Mode.RETURN) & (tb >= 0)
+    targets[ret] = b[tb[ret]]
+    to_pad |= ret
+    rank = _queue_rank(mode, state, len(b))
+    q = rank >= 0
+    if q.any():
+        busy = _pad_busy(mode, tb, len(b))
+        free = ~busy[tb[q]]
+        head = free & (rank[q] == 0)
+        k = rank[q] - free.astype(np.int64)
+        per_ring = max(1, round(360.0 / params.slot_spacing_deg))
+        theta = np.deg2rad(params.slot_spacing_deg) * (k % per_ring)
+        radius = params.queue_ring_m * (1 + k // per_ring)
+        slot = b[tb[q]] + radius[:, None] * np.stack([np.sin(theta), np.cos(theta)], axis=1)
+        slot[head] = b[tb[q]][head]
+        targets[q] = slot
+        to_pad[np.flatnonzero(q)[head]] = True
+    return targets, to_pad
+
+
+def battery_step(
+    mode: NDArray[np.int8],
+    state: BatteryState,
+    positions_m: FloatArray,
+    speed_m_s: FloatArray,
+    dpsi_rad: FloatArray,
+    t_s: float,
+    dt_s: float,
+    bases_m: FloatArray,
+    v_nominal_m_s: float,
+    params: BatteryParams,
+    base_load: IntArray | None = None,
+) -> BatteryUpdate:
+    """One control tick of energy and of the mode logic of spec §9, for all agents at once.
+
+    Args:
+        mode: (N,) int8 Mode codes at the start of the tick.
+        state: battery state at the start of the tick.
+        positions_m: (N, 2) position estimates p̂ at the end of the tick (after the dynamics), m.
+        speed_m_s, dpsi_rad: (N,) for :func:`drain` (model_a only; zeros otherwise is fine).
+        t_s: time at the end of the tick, s (stamps queue arrival).
+        bases_m: (B, 2) base (pad) positions, m.
+        base_load: optional load for ``least_eta`` (see :func:`choose_base`).
+
+    Order: drain -> depletion -> trigger -> ring arrival -> landing -> exchange -> take-off.
+    A transition happens at most once per agent per tick (except LANDED -> SURVEY when
+    takeoff_s = 0, which is one transition).
+    """
+    mode = np.asarray(mode, dtype=np.int8).copy()
+    b = np.asarray(bases_m, dtype=np.float64)
+    p = np.asarray(positions_m, dtype=np.float64)
+    n = len(mode)
+    charge = drain(
+        state.charge, is_airborne(mode), speed_m_s, dpsi_rad, dt_s, v_nominal_m_s, params
+    )
+    target = state.target_base.copy()
+    queue_t = state.queue_t_s.copy()
+    timer = state.timer_s.copy()
+    done = np.zeros(n, dtype=bool)
+
+    lost = is_airborne(mode) & (charge <= 0.0)
+    mode[lost] = Mode.LOST
+    charge = np.maximum(charge, 0.0)
+    done |= lost
+
+    survey = (mode == Mode.SURVEY) & ~done
+    start = survey & needs_return(charge, p, b, v_nominal_m_s, params)
+    if start.any():
+        target[start] = choose_base(p[start], b, v_nominal_m_s, params, _rows(base_load, start))
+        mode[start] = Mode.RETURN
+    done |= start
+
+    dist = np.full(n, np.inf)
+    has = target >= 0
+    dist[has] = np.linalg.norm(p[has] - b[target[has]], axis=1)
+
+    arrive = (mode == Mode.RETURN) & ~done & (dist <= params.queue_ring_m)
+    mode[arrive] = Mode.QUEUED
+    queue_t[arrive] = t_s
+    done |= arrive
+
+    # landing: the head of a free pad's queue, within land_radius_m of the pad
+    inter = BatteryState(charge, target, queue_t, timer)
+    _, to_pad = queue_targets(mode, inter, p, b, params)
+    land = (mode == Mode.QUEUED) & to_pad & ~done & (dist <= params.land_radius_m)
+    if land.any():  # at most one per base (the head), by construction of to_pad
+        mode[land] = Mode.LANDED
+        timer[land] = params.exchange_s
+        queue_t[land] = np.inf
+    done |= land
+
+    landed = (mode == Mode.LANDED) & ~done
+    timer[landed] -= dt_s
+    exchanged = landed & (timer <= 1e-9)
+    charge[exchanged] = 1.0
+    resumed = np.zeros(n, dtype=bool)
+    if params.takeoff_s > 0.0:
+        mode[exchanged] = Mode.TAKEOFF
+        timer[exchanged] = params.takeoff_s
+        climbing = (mode == Mode.TAKEOFF) & ~done & ~exchanged
+        timer[climbing] -= dt_s
+        resumed = climbing & (timer <= 1e-9)
+    else:
+        resumed = exchanged
+    mode[resumed] = Mode.SURVEY
+    timer[resumed] = 0.0
+    resumed_base = np.where(resumed, target, -1)
+    target[resumed] = -1
+    queue_t[resumed] = np.inf
+    return BatteryUpdate(
+        mode=mode,
+        state=BatteryState(charge, target, queue_t, timer),
+        started_return=start,
+        queued=arrive,
+        landed=land,
+        resumed=resumed,
+        resumed_base=resumed_base,
+        lost=lost,
+    )
+
+
+def _rows(load: IntArray | None, rows: BoolArray) -> IntArray | None:
+    if load is None:
+        return None
+    arr = np.asarray(load)
+    return arr[rows] if arr.ndim == 2 else arr
