@@ -315,6 +315,18 @@ class LiveSumo:
             teleports=tele,
         )
 
+    def lane_occupancy(self) -> dict[str, float]:
+        """Occupancy (fraction of length covered by vehicles, 0..1) of every car lane, last step."""
+        ls = self._ls
+        if not hasattr(self, "_car_lanes"):
+            self._car_lanes = [
+                ln for ln in ls.lane.getIDList()
+                if (not ln.startswith(":") and "passenger" in ls.lane.getAllowed(ln))
+                or (not ln.startswith(":") and not ls.lane.getAllowed(ln)
+                    and "passenger" not in ls.lane.getDisallowed(ln))
+            ]  # fmt: skip
+        return {ln: float(ls.lane.getLastStepOccupancy(ln)) for ln in self._car_lanes}
+
     def close(self) -> None:
         """Stop SUMO (idempotent)."""
         if self._closed:
