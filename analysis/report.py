@@ -123,8 +123,9 @@ def _age_part(d: LogData, p: dict[str, float], mask_name: str | None) -> dict[st
     if area == 0 or d.n_drones == 0 or len(d.t_s) == 0:
         return {}
     amin = a_min_s(area, p["footprint_radius_m"], p["speed_m_s"], d.n_drones)
-    # Initial ages: the run's own draw is not in the log; the same distribution is drawn here
-    # from the run's seed (metrics.md §1), so E(0) = E0 exactly but cell by cell it may differ.
+    # Initial ages are not in the log. swarmcity.swarm.Swarm draws them from the first child of
+    # SeedSequence(seed); we do the same, which is the run's exact draw when the bridge seeds
+    # the swarm with the run's seed (otherwise same distribution, E(0) = E0 still exact).
     rng = np.random.default_rng(np.random.SeedSequence(int(d.run.seed)).spawn(1)[0])
     ages0 = initial_ages(grid, amin, p["e0"], rng)
     if mask_name is not None:
