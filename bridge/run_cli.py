@@ -1,9 +1,137 @@
-"""Sub-commands of the bridge: ``swarmcity run``."""
+"""``swarmcity run``: monitor the city with a swarm and record everything to an MCAP log."""
 
 from __future__ import annotations
 
 import argparse
+import math
+from typing import Any
+
+from swarmcity.errors import ConfigError
+
+RUN_HELP = """\
+Run a monitoring scenario: SUMO city + swarm, one MCAP log that opens in Foxglove.
+
+With no scenario file, the defaults run a 1-hour traffic mission with 10 drones over the
+built-in 800 x 800 m SwarmCity and 150 cars. Scenario files live in scenarios/:
+traffic.toml, pedestrians.toml, environment.toml and surveillance.toml (a plain area, no SUMO).
+Any field of the scenario can be changed with --set section.field=value (validated like the
+file), e.g. --set swarm.motion.speed_m_s=10 --set swarm.sensing.footprint_radius_m=12.
+"""
+
+RUN_EPILOG = """\
+examples:
+  swarmcity run                                         # 1 h of traffic, 10 drones, seed 1
+  swarmcity run scenarios/pedestrians.toml --seed 3
+  swarmcity run --duration 600 --strategy random --out out/random.mcap
+  swarmcity run --drones 0 --out out/traffic-only.mcap  # the traffic alone (speed baseline)
+  swarmcity run --net my.net.xml --routes my.rou.xml    # your own SUMO network
+  swarmcity run --set run.traffic_source=replay --set run.replay_log=out/run.mcap
+
+then:
+  swarmcity report OUT.mcap          swarmcity map OUT.mcap --out map.png
+"""
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    """Add this package's sub-commands to the ``swarmcity`` parser."""
+    """Add ``swarmcity run``."""
+    p = sub.add_parser(
+        "run",
+        help="run a monitoring scenario and write an MCAP log",
+        description=RUN_HELP,
+        epilog=RUN_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("scenario", nargs="?", help="scenario TOML file (default: built-in traffic)")
+    p.add_argument("--seed", type=int, help="seed of the run (swarm, demand and SUMO --seed)")
+    p.add_argument("--duration", type=float, metavar="S", help="mission length, simulated s")
+    p.add_argument("--drones", type=int, metavar="N", help="number of drones (0 = traffic only)")
+    p.add_argument("--strategy", help="bbsva (default), random, sweep, greedy, evap or kn-repel")
+    p.add_argument(
+        "--task",
+        choices=("traffic", "pedestrians", "environment", "surveillance"),
+        help="what the swarm monitors",
+    )
+    p.add_argument("--out", metavar="PATH", help="MCAP log to write (default out/run.mcap)")
+    p.add_argument("--net", metavar="NET", help="your own SUMO .net.xml instead of SwarmCity")
+    p.add_argument("--routes", metavar="ROUTES", help="route file for --net (optional)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.FIELD=VALUE",
+        help="override any scenario field (repeatable)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_command)
+
+
+def cli_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The CLI options as a nested mapping of scenario fields."""
+    run: dict[str, Any] = {}
+    for opt, key in (
+        ("seed", "seed"),
+        ("duration", "duration_s"),
+        ("drones", "drones"),
+        ("strategy", "strategy"),
+        ("task", "task"),
+        ("out", "out"),
+    ):
+        value = getattr(args, opt)
+        if value is not None:
+            run[key] = value
+    extra: dict[str, Any] = {"run": run} if run else {}
+    city: dict[str, Any] = {}
+    if args.net:
+        city["net"] = args.net
+    if args.routes:
+        if not args.net:
+            raise ConfigError("--routes", "routes", "goes with --net NET (your own network)")
+        city["routes"] = args.routes
+    if city:
+        extra["city"] = city
+    return extra
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """Load, validate, run, summarise."""
+    from bridge.runner import run_scenario
+    from bridge.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, args.overrides, cli_overrides(args))
+    r = scenario.run
+    where = args.scenario or "built-in defaults"
+    print(
+        f"swarmcity run: {r.task}, {r.drones} drones, strategy {r.strategy}, "
+        f"{r.duration_s:g} s, seed {r.seed} ({where})"
+    )
+    result = run_scenario(scenario, progress=not args.no_progress)
+    print(summary_text(result, scenario))
+    return 0
+
+
+def summary_text(result: Any, scenario: Any) -> str:
+    """The short summary printed at the end of a run."""
+    s = result.stats
+    eff = s.efficiency
+    rtf = s.t_s / s.wall_s if s.wall_s > 0 else math.inf
+    lines = [
+        f"done: {s.t_s:.0f} simulated s in {s.wall_s:.1f} s wall ({rtf:.0f}x real time)",
+    ]
+    task = scenario.run.task
+    if task in ("traffic", "pedestrians"):
+        key = "eta_cars_mean" if task == "traffic" else "eta_pedestrians_mean"
+        lines.append(f"window efficiency ({task}, 30 s windows, after 300 s): {eff.get(key):.3f}")
+    if task in ("environment", "surveillance") or scenario.run.drones:
+        e = eff.get("E_mean", float("nan"))
+        lines.append(f"information-age efficiency E = a_min / mean age (after 5 a_min): {e:.3f}")
+    lines.append(
+        f"detections: {s.detections['car']} cars, {s.detections['pedestrian']} pedestrians; "
+        f"battery exchanges: {s.battery_exchanges}; drones lost: {s.losses}; "
+        f"SUMO teleports: {s.teleports}"
+    )
+    lines.append(f"log: {result.out} ({result.size_bytes / 1e6:.1f} MB)")
+    lines.append(
+        f"next: swarmcity report {result.out}   |   swarmcity map {result.out} --out map.png"
+    )
+    return "\n".join(lines)

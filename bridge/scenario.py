@@ -1,0 +1,175 @@
+"""The scenario: one tree of frozen dataclasses, loaded from TOML and ``--set`` overrides.
+
+A scenario file has the sections ``[run]``, ``[area]`` (plain-area surveillance only), ``[grid]``,
+``[city]``, ``[traffic]``, ``[pedestrians]``, ``[environment]``, ``[swarm]`` (the swarm's
+parameters, see :class:`swarmcity.params.SwarmParams`) and ``[log]``. Every section and field is
+optional; a missing one takes its default. Unknown fields, wrong types and out-of-range values
+are errors that name the file, the dotted field and what was expected.
+
+``--set section.field=value`` overrides are applied to the file's tables before validation, so
+they are checked exactly like the file; the resolved scenario is written into every log.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from bridge.log.settings import LogSettings
+from city.config import CityConfig, EnvironmentConfig, PedestrianConfig, TrafficConfig
+from swarmcity.config import apply_overrides, from_mapping, param, read_toml, to_mapping
+from swarmcity.errors import ConfigError
+from swarmcity.params import SwarmParams
+from swarmcity.strategies import STRATEGIES
+
+TASKS = ("traffic", "pedestrians", "environment", "surveillance")
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """What to run: the task, the mission length, the swarm size, the strategy and the seed."""
+
+    task: Literal["traffic", "pedestrians", "environment", "surveillance"] = param(
+        "traffic",
+        doc="traffic | pedestrians | environment over the SUMO city; surveillance = plain area",
+    )
+    duration_s: float = param(3600.0, lo=0.0, lo_open=True, doc="mission length, simulated s")
+    seed: int = param(1, lo=0, hi=2**31 - 1, doc="seed of every random stream and of SUMO")
+    drones: int = param(10, lo=0, hi=250, doc="number of drones (0 = the traffic alone)")
+    strategy: str = param(
+        "bbsva", doc="goal selector: bbsva, random, sweep, greedy, evap, kn-repel"
+    )
+    traffic_source: Literal["live", "replay"] = param(
+        "live", doc="live = SUMO through libsumo; replay = the traffic recorded in replay_log"
+    )
+    replay_log: str = param("", doc="MCAP log whose /truth/traffic is replayed (replay only)")
+    out: str = param("out/run.mcap", doc="path of the MCAP log to write")
+
+    def validate(self) -> None:
+        if self.strategy not in STRATEGIES:
+            known = ", ".join(sorted(STRATEGIES))
+            raise ConfigError("", "strategy", f"expected one of {known}, got {self.strategy!r}")
+        if self.traffic_source == "replay" and not self.replay_log:
+            raise ConfigError("", "replay_log", "a replay needs the path of a recorded log")
+        if self.task == "surveillance" and self.traffic_source == "replay":
+            raise ConfigError("", "traffic_source", "the plain-area task has no traffic to replay")
+
+
+@dataclass(frozen=True)
+class AreaSettings:
+    """The plain rectangular area of the ``surveillance`` task (no SUMO, no roads)."""
+
+    width_m: float = param(140.0, lo=0.0, lo_open=True, doc="area width (x), m")
+    height_m: float = param(70.0, lo=0.0, lo_open=True, doc="area height (y), m")
+    n_bases: int = param(1, lo=1, hi=50, doc="bases spread along the lower edge")
+
+
+@dataclass(frozen=True)
+class GridSettings:
+    """The search grid laid over the fine 2 m grid (spec algorithm.md §2)."""
+
+    search_cell_m: float = param(
+        16.0, lo=0.0, lo_open=True, doc="search cell side l_s, m (a whole multiple of dl)"
+    )
+    fine_cell_m: float = param(
+        2.0, lo=0.5, hi=10.0, doc="fine cell dl of the plain area, m (the city uses city.cell_m)"
+    )
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """The whole resolved configuration of one run."""
+
+    run: RunSettings = param(factory=RunSettings)
+    area: AreaSettings = param(factory=AreaSettings)
+    grid: GridSettings = param(factory=GridSettings)
+    city: CityConfig = param(factory=CityConfig)
+    traffic: TrafficConfig = param(factory=TrafficConfig)
+    pedestrians: PedestrianConfig = param(factory=PedestrianConfig)
+    environment: EnvironmentConfig = param(factory=EnvironmentConfig)
+    swarm: SwarmParams = param(factory=SwarmParams)
+    log: LogSettings = param(factory=LogSettings)
+
+    @property
+    def uses_sumo(self) -> bool:
+        """Whether the run needs the SUMO city (every task but plain-area surveillance)."""
+        return self.run.task != "surveillance"
+
+    def to_mapping(self) -> dict[str, Any]:
+        """Plain nested data (for TOML/JSON in the log)."""
+        return to_mapping(self)
+
+
+def load_scenario(
+    path: str | Path | None = None,
+    overrides: Iterable[str] = (),
+    extra: Mapping[str, Any] | None = None,
+) -> Scenario:
+    """Load a scenario from a TOML file (or the defaults), then apply overrides.
+
+    Args:
+        path: scenario TOML file, or None for the defaults (a 1-hour traffic run).
+        overrides: ``section.field=value`` strings (``--set``).
+        extra: more overrides as a nested mapping (CLI options such as ``--seed``), applied last.
+
+    Raises:
+        ConfigError: naming the file (or ``--set``), the field and what was expected.
+    """
+    source = str(path) if path is not None else "(defaults)"
+    data: dict[str, Any] = read_toml(Path(path)) if path is not None else {}
+    overrides = list(overrides)
+    if overrides:
+        data = apply_overrides(data, overrides)
+        source = f"{source} with --set {' '.join(overrides)}"
+    if extra:
+        data = _merge(data, extra)
+    return from_mapping(Scenario, data, source=source)
+
+
+def _merge(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in extra.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def scenario_toml_text(scenario: Scenario) -> str:
+    """The resolved scenario as TOML text (written as an attachment of the log)."""
+    return _toml_dump(scenario.to_mapping())
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        if v != v:
+            return "nan"
+        if v in (float("inf"), float("-inf")):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")
+
+
+def _toml_dump(data: Mapping[str, Any], prefix: str = "") -> str:
+    scalars = [(k, v) for k, v in data.items() if not isinstance(v, Mapping)]
+    tables = [(k, v) for k, v in data.items() if isinstance(v, Mapping)]
+    lines: list[str] = []
+    if prefix and scalars:
+        lines.append(f"[{prefix}]")
+    lines += [f"{k} = {_toml_value(v)}" for k, v in scalars]
+    text = "\n".join(lines) + ("\n" if lines else "")
+    for k, v in tables:
+        sub = _toml_dump(v, f"{prefix}.{k}" if prefix else k)
+        text += ("\n" if text else "") + sub
+    return text
