@@ -54,7 +54,7 @@ NETCONVERT_OPTIONS: tuple[str, ...] = (
 
 
 def cache_root(cache_dir: str | os.PathLike[str] = "") -> Path:
-    """The build cache directory (created): ``cache_dir``, $SWARMCITY_CACHE or ~/.cache/swarmcity."""
+    """The build cache (created): ``cache_dir``, else $SWARMCITY_CACHE, else ~/.cache/swarmcity."""
     root = Path(cache_dir) if str(cache_dir) else None
     if root is None:
         env = os.environ.get("SWARMCITY_CACHE", "")

@@ -50,13 +50,15 @@ def summary_lines(city: Any) -> list[str]:
     """Human-readable summary of a built :class:`city.model.City`."""
     s = city.stats
     w, h = city.bbox_m
+    ox, oy = city.offset_m
+    built = "cached" if city.build.cached else f"netconvert {city.build.seconds:.2f} s"
     lines = [
         f"network      {city.net_file}",
-        f"box          {w:.0f} m x {h:.0f} m, world offset ({city.offset_m[0]:.2f}, {city.offset_m[1]:.2f}) m",
-        f"build        {'cached' if city.build.cached else f'netconvert {city.build.seconds:.2f} s'}",
+        f"box          {w:.0f} m x {h:.0f} m, world offset ({ox:.2f}, {oy:.2f}) m",
+        f"build        {built}",
         f"roads        {s['road_edge_length_m'] / 1000:.2f} km of car edges, "
         f"{s['car_lane_length_m'] / 1000:.2f} km of car lanes ({s['car_lanes']:.0f} lanes)",
-        f"road area    {s['road_area_m2'] / 1e4:.2f} ha = {100 * s['road_share']:.1f} % of the area "
+        f"road area    {s['road_area_m2'] / 1e4:.2f} ha = {100 * s['road_share']:.1f} % of area "
         f"(+ sidewalks etc. {100 * s['street_share']:.1f} %)",
         f"junctions    {s['junctions']:.0f}, traffic lights {s['traffic_lights']:.0f}",
         f"districts    {', '.join(city.rasters.district_names[1:])}",

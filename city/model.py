@@ -116,7 +116,8 @@ def _edge_tables(
 
     return {
         "car": tuple(car), "car_xy": np.asarray(car_xy), "car_d": district_of(car_xy),
-        "ped": tuple(ped), "ped_xy": np.asarray(ped_xy).reshape(-1, 2), "ped_d": district_of(ped_xy),
+        "ped": tuple(ped), "ped_xy": np.asarray(ped_xy).reshape(-1, 2),
+        "ped_d": district_of(ped_xy),
     }  # fmt: skip
 
 

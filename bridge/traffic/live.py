@@ -229,7 +229,7 @@ class LiveSumo:
                 self._spawn_cars(need - len(reuse), t, origins=None)
             if (
                 self.pedestrians
-                and int(round(t / self.step_s)) % max(1, round(1.0 / self.step_s)) == 0
+                and round(t / self.step_s) % max(1, round(1.0 / self.step_s)) == 0
             ):
                 need = self.demand.pedestrian_target(t) - ls.person.getIDCount()
                 self._spawn_walkers(need, t)

@@ -32,9 +32,10 @@ def test_build_is_cached_and_deterministic(cache: Path) -> None:
     assert b.cached and a.digest == b.digest
     fresh = build_layout_net(swarmcity_layout(), cache / "other", force=True)
     assert fresh.digest == a.digest and fresh.seconds < 10.0
+
     def body(p: Path) -> str:
         text = p.read_text()
-        return text[text.index("<net "):]
+        return text[text.index("<net ") :]
 
     assert body(fresh.net_file) == body(a.net_file)
 
@@ -56,16 +57,20 @@ def test_districts_and_facilities_where_the_layout_says(city: City) -> None:
         c = poly.mean(axis=0)
         i, j = geom.index_of(c)
         assert r.district_names[r.district.data[i, j]] == name
-    for building, district in [("station_hall", "station"), ("airport_terminal", "airport"),
-                               ("stadium_stands", "stadium")]:
+    for building, district in [
+        ("station_hall", "station"),
+        ("airport_terminal", "airport"),
+        ("stadium_stands", "stadium"),
+    ]:
         c = city.buildings[building].mean(axis=0)
         i, j = geom.index_of(c)
         assert r.district_names[r.district.data[i, j]] == district
     # no car road through the park (interior 20 m from its border), but footpaths inside
     park = r.district.data == r.code_of("park")
     xs, ys = geom.centres()
-    inner = park & (xs[:, None] > 320) & (xs[:, None] < 480) & (ys[None, :] > 520) & (
-        ys[None, :] < 765)
+    inner = (
+        park & (xs[:, None] > 320) & (xs[:, None] < 480) & (ys[None, :] > 520) & (ys[None, :] < 765)
+    )
     assert not (r.road.data & inner).any()
     assert (r.ped.data & inner).sum() > 100
 
@@ -95,7 +100,10 @@ def test_environment_orderings(city: City) -> None:
     env = city.environment
     noon = 4 * 3600.0  # start 08:00 -> 12:00
     park, centre = city.districts["park"].mean(axis=0), city.districts["centre"].mean(axis=0)
-    ind, res = city.districts["industrial"].mean(axis=0), city.districts["residential_south"].mean(axis=0)
+    ind, res = (
+        city.districts["industrial"].mean(axis=0),
+        city.districts["residential_south"].mean(axis=0),
+    )
     pts = np.array([park, centre, ind, res])
     t = env.temperature(pts[:, 0], pts[:, 1], noon)
     assert t[0] < t[1] - 1.0
@@ -105,8 +113,10 @@ def test_environment_orderings(city: City) -> None:
     assert p[2] > p[3] + 10
     assert env.grid("temperature", noon).shape == (400, 400)
     # afternoon warmer than night
-    assert env.temperature(centre[:1], centre[1:], 7 * 3600)[0] > env.temperature(
-        centre[:1], centre[1:], 20 * 3600)[0]
+    assert (
+        env.temperature(centre[:1], centre[1:], 7 * 3600)[0]
+        > env.temperature(centre[:1], centre[1:], 20 * 3600)[0]
+    )
     # cars' NOx raises the field locally and decays
     before = env.pollution(np.array([400.0]), np.array([300.0]), noon)[0]
     env.add_emissions(np.array([[400.0, 300.0]] * 20), np.full(20, 5.0), 1.0)
@@ -117,28 +127,30 @@ def test_environment_orderings(city: City) -> None:
 
 
 def test_config_errors_name_the_field() -> None:
-    with pytest.raises(ConfigError, match="pedestrians.date"):
+    with pytest.raises(ConfigError, match=r"pedestrians\.date"):
         load_city_settings({"pedestrians": {"date": "15/05/2024"}}, "s.toml")
-    with pytest.raises(ConfigError, match="traffic.cars"):
+    with pytest.raises(ConfigError, match=r"traffic\.cars"):
         load_city_settings({"traffic": {"cars": -1}}, "s.toml")
-    with pytest.raises(ConfigError, match="stadium_event.end_s"):
+    with pytest.raises(ConfigError, match=r"stadium_event\.end_s"):
         load_city_settings({"traffic": {"stadium_event": {"begin_s": 10, "end_s": 5}}})
     assert load_city_settings({"swarm": {"x": 1}}).traffic.cars == 150
 
 
 def test_pedestrian_counts_differ_by_day_and_time(city: City) -> None:
+    import datetime as dt
     from dataclasses import replace
 
     from city.demand import Clock
 
-    import datetime as dt
     wk = replace(city.demand, clock=Clock(dt.datetime(2024, 5, 15, 8, 30)))
     we = replace(city.demand, clock=Clock(dt.datetime(2024, 5, 18, 15, 0)))
     assert we.pedestrian_target(0) > 1.25 * wk.pedestrian_target(0) > 0
     names = city.rasters.district_names
     pw, pe = wk.pedestrian_destination_weights(0), we.pedestrian_destination_weights(0)
     park = wk.ped_edge_district == names.index("park")
-    work = np.isin(wk.ped_edge_district, [names.index(n) for n in ("centre", "station", "industrial")])
+    work = np.isin(
+        wk.ped_edge_district, [names.index(n) for n in ("centre", "station", "industrial")]
+    )
     assert pe[park].sum() > pw[park].sum() and pw[work].sum() > pe[work].sum()
 
 
