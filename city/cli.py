@@ -52,6 +52,8 @@ def summary_lines(city: Any) -> list[str]:
     w, h = city.bbox_m
     ox, oy = city.offset_m
     built = "cached" if city.build.cached else f"netconvert {city.build.seconds:.2f} s"
+    if city.settings.city.net:
+        built = f"your network, cached as {city.build.digest}"
     lines = [
         f"network      {city.net_file}",
         f"box          {w:.0f} m x {h:.0f} m, world offset ({ox:.2f}, {oy:.2f}) m",
