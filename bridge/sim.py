@@ -23,6 +23,7 @@ log's ``/swarm/state`` at ``t_k`` is the state *before* the control ticks of epo
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -122,6 +123,10 @@ class CoSimulation:
         self._win_age_n = 0
         self._window_k = 0
         self._mode_names = tuple(m.name for m in Mode)
+        # Mission time 0 is the source's time when the run starts (live SUMO has already made
+        # its first step to insert the cars); frames are re-stamped with mission time, so a
+        # replay of this log is indexed by mission time.
+        self._traffic_t0_s = float(getattr(self.traffic, "time_s", 0.0) or 0.0)
 
     # ------------------------------------------------------------------ the loop
     def run(self, on_epoch: Callable[[int, float], None] | None = None) -> RunStats:
@@ -184,7 +189,8 @@ class CoSimulation:
     def _traffic(self, t_s: float) -> TrafficFrame:
         if self.traffic is None:
             return TrafficFrame(t_s=t_s)
-        frame = T.quantise_frame(self.traffic.advance(t_s))
+        frame = self.traffic.advance(t_s + self._traffic_t0_s)
+        frame = T.quantise_frame(dataclasses.replace(frame, t_s=t_s))
         self.stats.teleports += frame.teleports
         if self.environment is not None and frame.n_vehicles:
             self.environment.add_emissions(
