@@ -123,11 +123,19 @@ def _age_part(d: LogData, p: dict[str, float], mask_name: str | None) -> dict[st
     if area == 0 or d.n_drones == 0 or len(d.t_s) == 0:
         return {}
     amin = a_min_s(area, p["footprint_radius_m"], p["speed_m_s"], d.n_drones)
-    # Initial ages are not in the log. swarmcity.swarm.Swarm draws them from the first child of
-    # SeedSequence(seed); we do the same, which is the run's exact draw when the bridge seeds
-    # the swarm with the run's seed (otherwise same distribution, E(0) = E0 still exact).
-    rng = np.random.default_rng(np.random.SeedSequence(int(d.run.seed)).spawn(1)[0])
-    ages0 = initial_ages(grid, amin, p["e0"], rng)
+    # The run stores its initial ages a(0) in the city_rasters attachment (``initial_age_s``),
+    # the same array the swarm's pheromones and the online metric started from. Logs without
+    # it get a fresh draw of the same distribution (E(0) = E0 holds either way).
+    stored = d.rasters.get("initial_age_s")
+    if stored is not None and mask_name is None:
+        ages0 = _pad_float(np.asarray(stored, dtype=np.float64), grid.fine.shape)
+    else:
+        rng = np.random.default_rng(np.random.SeedSequence(int(d.run.seed)).spawn(4)[3])
+        ages0 = (
+            _pad_float(np.asarray(stored, dtype=np.float64), grid.fine.shape)
+            if stored is not None
+            else initial_ages(grid, amin, p["e0"], rng)
+        )
     if mask_name is not None:
         ages0 = np.where(cells, ages0, 0.0)
         m = ages0[cells].mean() if cells.any() else 0.0
@@ -158,6 +166,12 @@ def _age_part(d: LogData, p: dict[str, float], mask_name: str | None) -> dict[st
 def _pad(mask: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     out = np.zeros(shape, dtype=bool)
     out[: mask.shape[0], : mask.shape[1]] = mask
+    return out
+
+
+def _pad_float(a: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    out = np.zeros(shape, dtype=np.float64)
+    out[: a.shape[0], : a.shape[1]] = a
     return out
 
 
