@@ -71,6 +71,7 @@ class Knowledge:
         self.nb_next = np.full((n, n, 2), -1, dtype=np.int64)
         self.nb_exch = np.full((n, n, 2), -1, dtype=np.int64)
         self.nb_mode = np.full((n, n), int(Mode.LANDED), dtype=np.int8)
+        self.nb_base = np.full((n, n), -1, dtype=np.int64)  # target base (-1 none)
         # suppression history per agent: times (H,), positions (H, 2), per kind
         self.sup_t: list[list[FloatArray]] = [[np.zeros(0), np.zeros(0)] for _ in range(n)]
         self.sup_xy: list[list[FloatArray]] = [
@@ -92,8 +93,17 @@ class Knowledge:
         next_cell: IntArray,
         exch_cell: IntArray,
         mode: IntArray,
+        base: IntArray | None = None,
     ) -> None:
-        """Store the epoch's delivered messages (delivered[sender, receiver]) in the tables."""
+        """Store the epoch's delivered messages (delivered[sender, receiver]) in the tables.
+
+        Args:
+            t_s: epoch time, s.
+            delivered: (N, N) bool [sender, receiver].
+            xy_m, v_m_s: (N, 2) quantised broadcast position (m) and velocity (m/s).
+            next_cell, exch_cell: (N, 2) int next_cell / exchanged_next_cell (-1 invalid).
+            mode: (N,) int8 modes; base: (N,) int target base (-1 none; spec §6.2).
+        """
         rec = delivered.T  # [receiver, sender]
         self.nb_t[rec] = t_s
         r, s = np.nonzero(rec)
@@ -102,6 +112,21 @@ class Knowledge:
         self.nb_next[r, s] = next_cell[s]
         self.nb_exch[r, s] = exch_cell[s]
         self.nb_mode[r, s] = mode[s]
+        if base is not None:
+            self.nb_base[r, s] = base[s]
+
+    def base_load(self, t_s: float, t_stale_s: float, n_bases: int) -> IntArray:
+        """(N, B) agents each agent knows (fresh entries, self excluded) to be returning to,
+        queued at or landed on each base (spec §9 ``least_eta``)."""
+        n = self.n
+        m = self.nb_mode
+        busy = (m == Mode.RETURN) | (m == Mode.QUEUED) | (m == Mode.LANDED) | (m == Mode.TAKEOFF)
+        ok = busy & (t_s - self.nb_t <= t_stale_s) & (self.nb_base >= 0)
+        ok[np.arange(n), np.arange(n)] = False
+        load = np.zeros((n, n_bases), dtype=np.int64)
+        r, s = np.nonzero(ok)
+        np.add.at(load, (r, self.nb_base[r, s]), 1)
+        return load
 
     def neighbours(
         self, t_s: float, agents: IntArray, t_stale_s: float, extrap_s: float

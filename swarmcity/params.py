@@ -4,8 +4,10 @@ Every section is a frozen dataclass declared with :func:`swarmcity.config.param`
 spec's start values (§12 table), ranges are the spec's validity/tuning ranges. Build from a TOML
 mapping with ``from_mapping(SwarmParams, data["swarm"])``.
 
-The body engineer's sections (radio/faults now; models, control, avoidance, battery when their
-modules provide params dataclasses) are composed here under their own keys.
+The body engineer's sections are composed here under their own keys: ``radio``, ``faults``
+(radio.py), ``vehicle`` (models.py, §7.3), ``control`` (control.py, §7.1-§7.2), ``battery``
+(battery.py, §9), ``avoidance`` (avoidance.py, §8). Motion keeps only the nominal speed and the
+control tick; the carrot gain and the speed cap live in ``control``, τ_pm in ``vehicle``.
 """
 
 from __future__ import annotations
@@ -14,8 +16,12 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+from swarmcity.avoidance import AvoidanceParams
+from swarmcity.battery import BatteryParams
 from swarmcity.config import param
+from swarmcity.control import ControlParams
 from swarmcity.errors import ConfigError
+from swarmcity.models import VehicleParams
 from swarmcity.radio import FaultParams, RadioParams
 
 __all__ = [
@@ -104,13 +110,10 @@ class SensingParams:
 
 @dataclass(frozen=True)
 class MotionParams:
-    """Clocks and nominal motion (spec §0, §7.1, §7.3 PM)."""
+    """Clocks and nominal motion (spec §0, §1 V_n); tracking gains are in ``control``."""
 
     speed_m_s: float = param(5.0, lo=0.0, lo_open=True, doc="nominal speed V_n, m/s")
     control_dt_s: float = param(0.1, lo=0.0, lo_open=True, doc="control tick dt_c, s")
-    alpha_t_1_m: float = param(2.0, lo=0.0, doc="carrot-chasing gain alpha_t, 1/m")
-    v_cap_ratio: float = param(1.5, lo=1.0, doc="|V_cmd| <= ratio * V_n")
-    tau_pm_s: float = param(1.0, lo=0.0, doc="PM model time constant, s (0: v = V_cmd)")
 
 
 @dataclass(frozen=True)
@@ -122,7 +125,6 @@ class KnowledgeParams:
     )
     t_stale_s: float = param(5.0, lo=0.0, doc="neighbour entries older than this are dropped, s")
     extrapolate_max_s: float = param(2.0, lo=0.0, doc="max extrapolation of neighbours, s")
-    coincidence_s: float = param(1.0, lo=0.0, doc="T_c, coincident goal timer, s")
 
 
 @dataclass(frozen=True)
@@ -137,6 +139,10 @@ class SwarmParams:
     knowledge: KnowledgeParams = param(factory=KnowledgeParams)
     radio: RadioParams = param(factory=RadioParams)
     faults: FaultParams = param(factory=FaultParams)
+    vehicle: VehicleParams = param(factory=VehicleParams)
+    control: ControlParams = param(factory=ControlParams)
+    battery: BatteryParams = param(factory=BatteryParams)
+    avoidance: AvoidanceParams = param(factory=AvoidanceParams)
 
     @property
     def epoch_s(self) -> float:

@@ -1,17 +1,30 @@
 """The Swarm orchestrator: drones as one set of arrays (spec algorithm.md §3, §5.3, §6, §7, §10).
 
 Per epoch ``epoch(t_k, detections)``: position errors, compose (quantised) messages with accepted
-detection sources, deliver (faults), update neighbour tables, update maps (§5.3), strategy epoch
-hook. Per control tick ``step()``: decisions due (§3.1), carrot-chasing path tracking (§7.1),
-point-mass dynamics integrated exactly over the tick (§7.3 PM), time-model energy (§9).
+detection sources, deliver (faults), update neighbour tables, update maps (§5.3), goal-cell
+exchange (§8.3: capture, coincident goals), strategy epoch hook.
 
-Integration notes: motion uses a built-in PM model and carrot chasing (models.py/control.py of the
-body engineer were not available when this was written); avoidance (§8), battery returns and goal
-exchange (§9, §8.3) are not wired yet: every drone stays in SURVEY until its charge is 0 (LOST).
+Per control tick ``step()`` (spec §10), vectorised over the drone arrays:
+decisions due (§3.1) -> reference velocity: carrot chasing towards c(g) in SURVEY, towards the
+base in RETURN, go-to-point to the ring slot / pad in QUEUED (control.py, §7.1, §9) -> forecast +
+virtual force F_A added, |V_cmd| capped (avoidance.py, §8.1-§8.2) -> PID (models B, Bn, C) and
+the vehicle model over dt_c (control.drive, models.py, §7.2-§7.3) -> energy, return trigger, base
+choice, queue, 60 s exchange, take-off, depletion (battery.battery_step, §9).
+
+Events (``drain_events()``), plain dicts with "t_s", "type", "agent" and:
+- "decision": "task", "prev", "goal", "candidates", "chosen", "tie", ["scores", "weights",
+  "values"], "reason" ("goal" | "redecide").
+- "mode_change": "from", "to" (Mode names), "base" (target base or -1).
+- "battery_exchange": "base" (at the end of the exchange, charge back to 1).
+- "lost": "reason" ("depleted").
+- "avoidance": onset of a conflict: "partners" (ids), "force_m_s" [fx, fy].
+- "goal_exchange": "kind" ("capture" | "take" | "redecide"), "partner" (id or -1), "old_goal",
+  "goal" ([I, J]).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -21,10 +34,35 @@ from numpy.typing import NDArray
 
 from swarmcity.ages import a_min_s
 from swarmcity.ages import initial_ages as _initial_ages
+from swarmcity.avoidance import (
+    ExchangeState,
+    avoidance_force,
+    capture_goals,
+    clear_lists,
+    exchange_init,
+    resolve_coincident,
+)
+from swarmcity.battery import (
+    BatteryState,
+    battery_step,
+    initial_bases,
+    initial_battery,
+    queue_targets,
+)
 from swarmcity.behaviours import DecisionContext, far_field_offsets
+from swarmcity.control import (
+    PidState,
+    approach_velocity,
+    cap_speed,
+    carrot_velocity,
+    drive,
+    pid_init,
+    pid_reset,
+)
 from swarmcity.grid import MOORE, SearchGrid, footprint_cells
 from swarmcity.knowledge import Knowledge, suppress
 from swarmcity.layers import TASKS, build_layers, epoch_update
+from swarmcity.models import VehicleModel, VehicleState, hold, make_vehicle
 from swarmcity.modes import Mode, is_sensing
 from swarmcity.params import SwarmParams
 from swarmcity.radio import (
@@ -41,9 +79,6 @@ BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
 __all__ = ["Detections", "Mode", "Swarm", "World"]
-
-_T_END_S = 1200.0  # time-model endurance (spec §9)
-
 
 @dataclass(frozen=True, eq=False)
 class World:
@@ -76,6 +111,10 @@ class Detections:
         return cls(np.zeros(0, np.int64), np.zeros(0, np.int8), np.zeros((0, 2)))
 
 
+_MODE_NAMES = {int(m): m.name for m in Mode}
+_AIR_ACTIVE = (Mode.SURVEY, Mode.RETURN, Mode.QUEUED)  # modes that fly, avoid and sense
+
+
 class Swarm:
     """N drones flying strategy ``strategy`` over ``world`` (see module docstring).
 
@@ -86,7 +125,7 @@ class Swarm:
         strategy: a registered strategy name ("bbsva", "random", "greedy", "evap", "kn-repel",
             "sweep").
         seed: SeedSequence or int; spawns streams (ages, positions, faults-loss, faults-position,
-            detections, one decision stream per drone).
+            detections, vehicle-model draws, one decision stream per drone; spec §10).
         tasks: one task for all, or one per drone ("environment", "traffic", "pedestrians").
         initial_age_s: (nx, ny) initial ages a(0), s; None = metrics.md §1 draw from the seed.
     """
@@ -118,6 +157,7 @@ class Swarm:
         self._rng_ages, self._rng_pos, self._rng_loss, self._rng_err, self._rng_det = (
             np.random.default_rng(k) for k in kids[:5]
         )
+        self._rng_model = np.random.default_rng(kids[5])
         self._rng_dec = [np.random.default_rng(k) for k in kids[6:]]
         names = [tasks] * n if isinstance(tasks, str) else list(tasks)
         if len(names) != n or any(t not in TASKS for t in names):
@@ -151,15 +191,23 @@ class Swarm:
         self.n_owners = self.knowledge.n_owners
         # --- drone state arrays (N, ...) ---
         bases = world.bases_xy_m
-        self.true_xy_m = bases[np.arange(n) % len(bases)].astype(np.float64).copy()
-        self.vel_m_s = np.zeros((n, 2))
+        # start airborne above the bases, agent i at base i mod B (spec §9 "start")
+        start = bases[initial_bases(n, len(bases))].astype(np.float64)
+        self._model: VehicleModel = make_vehicle(params.vehicle, n, self._rng_model)
+        self._vs: VehicleState = self._model.init_state(start, self.control_dt_s)
+        self._pid: PidState = pid_init(n)
+        # staggered initial charge e_i(0) = 1 - 0.5 i/N (spec §9 "start")
+        self._bat: BatteryState = initial_battery(n, params.battery)
         self._err_m = position_error_init(n, params.faults, self._rng_err)
         self.mode = np.full(n, int(Mode.SURVEY), dtype=np.int8)
-        self.charge = 1.0 - 0.5 * np.arange(n) / n
         self.goal_cell = grid.cell_of(self.est_xy_m).astype(np.int64)
         self.prev_cell = self.goal_cell.copy()
         self.has_prev = np.zeros(n, dtype=bool)
         self.leg_start_m = self.est_xy_m.copy()
+        self._new_leg = np.ones(n, dtype=bool)
+        self._exch: ExchangeState = exchange_init(n)
+        self._in_conflict = np.zeros(n, dtype=bool)
+        self._dpsi = np.zeros(n)  # heading change of this tick's new legs, rad (model_a energy)
         self.t_s = 0.0
         self._tick = 0
         self._events: list[dict[str, Any]] = []
@@ -177,9 +225,39 @@ class Swarm:
 
     # --- views ---
     @property
+    def true_xy_m(self) -> FloatArray:
+        """(N, 2) true positions p, m (the vehicle state's array; metrics use it)."""
+        return self._vs.pos_m
+
+    @property
+    def vel_m_s(self) -> FloatArray:
+        """(N, 2) true velocities, m/s (measured without error, spec §6.4)."""
+        return self._vs.vel_m_s
+
+    @property
+    def charge(self) -> FloatArray:
+        """(N,) state of charge e in [0, 1] (spec §9)."""
+        return self._bat.charge
+
+    @property
+    def target_base(self) -> IntArray:
+        """(N,) base each drone is returning to / queued at / landed on, -1 none."""
+        return self._bat.target_base
+
+    @property
+    def exchanged_next_cell(self) -> IntArray:
+        """(N, 2) exchanged_next_cell of the goal exchange (spec §8.3), -1 invalid."""
+        return self._exch.exchanged_next_cell
+
+    @property
+    def vehicle(self) -> VehicleModel:
+        """The vehicle model of the run (spec §7.3)."""
+        return self._model
+
+    @property
     def est_xy_m(self) -> FloatArray:
-        """(N, 2) position estimates p = p + e, m."""
-        return self.true_xy_m + self._err_m
+        """(N, 2) position estimates p̂ = p + e, m."""
+        return self._vs.pos_m + self._err_m
 
     @property
     def sensing(self) -> BoolArray:
@@ -203,13 +281,14 @@ class Swarm:
         return out
 
     def drain_events(self) -> list[dict[str, Any]]:
-        """Plain event records since the last call."""
+        """Plain event records since the last call (formats: module docstring)."""
         ev, self._events = self._events, []
         return ev
 
     # --- epoch (spec §10) ---
     def epoch(self, t_s: float, detections: Detections) -> None:
-        """Sense, compose, deliver and process the epoch-k messages; update maps (§5.3)."""
+        """Sense, compose, deliver and process the epoch-k messages; update maps (§5.3);
+        goal-cell exchange (§8.3)."""
         p = self.params
         n = self.n_drones
         self.t_s = float(t_s)
@@ -222,9 +301,12 @@ class Swarm:
         self.broadcast_xy_m, self.broadcast_sensing = xy_q, sensing & alive
         srcs = self._accept_sources(detections, est)
         delivered = delivery_mask(self.true_xy_m, alive, p.faults, self._rng_loss)
-        nxt = np.where((self.mode == Mode.SURVEY)[:, None], self.goal_cell, -1)
+        surv = self.mode == Mode.SURVEY
+        # next_cell / exchanged_next_cell are invalid outside SURVEY (spec §9 "returning")
+        nxt = np.where(surv[:, None], self.goal_cell, -1)
+        exch = np.where(surv[:, None], self._exch.exchanged_next_cell, -1)
         kn = self.knowledge
-        kn.receive(self.t_s, delivered, xy_q, v_q, nxt, np.full((n, 2), -1), self.mode)
+        kn.receive(self.t_s, delivered, xy_q, v_q, nxt, exch, self.mode, self._bat.target_base)
         grid = self.world.grid
         r_f = p.sensing.footprint_radius_m
         fp = [footprint_cells(grid.fine, xy_q[i : i + 1], r_f) for i in range(n)]
@@ -247,7 +329,96 @@ class Swarm:
                     )
         epoch_update(lay, f_k, sources, self.epoch_s)
         kn.refresh_coarse()
+        self._goal_exchange(delivered)
         self._strategy.on_epoch(self, delivered)
+
+    def _goal_exchange(self, delivered: BoolArray) -> None:
+        """Goal-cell exchange after message processing, SURVEY agents only (spec §8.3)."""
+        ap = self.params.avoidance
+        if not (ap.enabled and ap.exchange) or self.n_drones < 2:
+            return
+        p = self.params
+        kn = self.knowledge
+        grid = self.world.grid
+        n = self.n_drones
+        surv = self.mode == Mode.SURVEY
+        if surv.sum() < 1:
+            return
+        est = self.est_xy_m
+        all_ = np.arange(n)
+        q, ok, nxt = kn.neighbours(
+            self.t_s, all_, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
+        )
+        # coincident goals, from this epoch's messages (rules 1-2)
+        old = self.goal_cell.copy()
+        listed_before = self._exch.exchanged.copy()
+        co = resolve_coincident(
+            self.goal_cell, nxt, kn.nb_exch, delivered.T, self._exch, surv, self.t_s, ap
+        )
+        self._exch = co.state
+        for a in np.flatnonzero(co.took):
+            self._set_goal_from_p(int(a), co.goal[a], est[a])
+            new_partner = np.flatnonzero(co.state.exchanged[a] & ~listed_before[a])
+            b = int(new_partner[0]) if new_partner.size else -1
+            self._emit_exchange(int(a), "take", b, old[a], co.goal[a])
+        red = np.flatnonzero(co.redecide & surv)
+        if red.size:
+            self._decide(red, centre=grid.cell_of(est[red]), exclude=self.goal_cell[red].copy())
+            for a in red:
+                self._emit_exchange(int(a), "redecide", -1, old[a], self.goal_cell[a])
+        # capture (rules 1-4), with this epoch's forecast
+        _, fc = avoidance_force(
+            est,
+            self.vel_m_s,
+            q,
+            kn.nb_v,
+            ok,
+            p.motion.speed_m_s,
+            self.epoch_s,
+            grid.cell_m,
+            ap,
+            surv & ~co.took & ~co.redecide,
+        )
+        cap = capture_goals(
+            est,
+            self.goal_cell,
+            q,
+            nxt,
+            ok,
+            fc,
+            self._exch,
+            surv & ~co.took & ~co.redecide,
+            grid.coarse,
+            p.sensing.footprint_radius_m,
+            p.motion.speed_m_s,
+            ap,
+        )
+        self._exch = cap.state
+        for a in np.flatnonzero(cap.captured):
+            prev_goal = self.goal_cell[a].copy()
+            self._set_goal_from_p(int(a), cap.goal[a], est[a])
+            self._emit_exchange(int(a), "capture", int(cap.partner[a]), prev_goal, cap.goal[a])
+
+    def _set_goal_from_p(self, a: int, goal: IntArray, p_hat: FloatArray) -> None:
+        """New goal for agent a with the new leg starting at p̂ (spec §8.3)."""
+        self.goal_cell[a] = goal
+        self.leg_start_m[a] = p_hat
+        self._new_leg[a] = True
+
+    def _emit_exchange(
+        self, a: int, kind: str, partner: int, old: IntArray, new: IntArray
+    ) -> None:
+        self._events.append(
+            {
+                "t_s": self.t_s,
+                "type": "goal_exchange",
+                "agent": a,
+                "kind": kind,
+                "partner": partner,
+                "old_goal": [int(x) for x in old],
+                "goal": [int(x) for x in new],
+            }
+        )
 
     def _accept_sources(self, det: Detections, est: FloatArray) -> list[list[IntArray]]:
         """Per kind, per sender: accepted source fine cells (K, 2) (spec §4.2, §6.2)."""
@@ -279,71 +450,209 @@ class Swarm:
                 out[kind][s] = cells[grid.fine.contains_index(cells)]
         return out
 
-    # --- control tick ---
+    # --- control tick (spec §10) ---
     def step(self) -> None:
-        """Advance all drones one control tick (decisions, path tracking, PM dynamics, energy)."""
+        """Advance all drones one control tick: decisions, tracking, avoidance, vehicle, battery."""
         p = self.params
         dt = self.control_dt_s
         grid = self.world.grid
+        bases = self.world.bases_xy_m
+        v_n = p.motion.speed_m_s
+        cp = p.control
         est = self.est_xy_m
-        surv = self.mode == Mode.SURVEY
+        mode = self.mode
+        surv = mode == Mode.SURVEY
         c_g = grid.cell_centre(self.goal_cell)
-        c_p = grid.cell_centre(self.prev_cell)
         d = est - c_g
         near = np.hypot(d[:, 0], d[:, 1]) < p.behaviours.r_dec_m
-        passed = self.has_prev & (np.sum(d * (c_g - c_p), axis=1) > 0)
+        # passed c(g) along the leg (spec §3.1); the leg starts at c(g-) or where it started
+        passed = self.has_prev & (np.sum(d * (c_g - self.leg_start_m), axis=1) > 0)
         due = np.flatnonzero(surv & (near | passed))
         if due.size:
+            self._exch = clear_lists(self._exch, np.isin(np.arange(self.n_drones), due))
             self._decide(due)
             c_g = grid.cell_centre(self.goal_cell)
-        # carrot chasing (spec §7.1, excerpt Eqs. 12.25-12.28)
-        v_n = p.motion.speed_m_s
-        ra = _unit(c_g - est)
-        rw = _unit(c_g - self.leg_start_m)
-        rt = ra - rw * np.sum(rw * ra, axis=1, keepdims=True)
-        v_cmd = v_n * _unit(ra + p.motion.alpha_t_1_m * rt)
-        spd = np.hypot(v_cmd[:, 0], v_cmd[:, 1])[:, None]
-        cap = p.motion.v_cap_ratio * v_n
-        v_cmd = np.where(spd > cap, v_cmd * cap / np.maximum(spd, 1e-12), v_cmd)
-        active = (self.mode != Mode.LOST) & (self.mode != Mode.LANDED)
+        # reference velocity (spec §7.1, §9)
+        v_ref = np.zeros((self.n_drones, 2))
+        if surv.any():
+            v_ref[surv] = carrot_velocity(
+                est[surv], self.leg_start_m[surv], c_g[surv], v_n, cp.alpha_t_per_m
+            )
+        home = (mode == Mode.RETURN) | (mode == Mode.QUEUED)
+        if home.any():
+            targets, _ = queue_targets(mode, self._bat, est, bases, p.battery)
+            ret = mode == Mode.RETURN
+            if ret.any():  # straight leg with path tracking (spec §9 "returning")
+                v_ref[ret] = carrot_velocity(
+                    est[ret], self.leg_start_m[ret], targets[ret], v_n, cp.alpha_t_per_m
+                )
+            que = mode == Mode.QUEUED
+            if que.any():  # ring slot or pad (design choice: go-to-point with slow-down)
+                v_ref[que] = approach_velocity(est[que], targets[que], v_n, cp.slow_radius_m)
+        active = np.isin(mode, _AIR_ACTIVE)
+        # forecast + virtual force (spec §8.1-§8.2)
+        ap = p.avoidance
+        if ap.enabled and self.n_drones > 1 and active.sum() > 1:
+            self._avoid(est, active, v_ref)
+        v_cmd = cap_speed(v_ref, cp.speed_cap * v_n)
         v_cmd[~active] = 0.0
-        tau = p.motion.tau_pm_s
-        if tau <= 0:
-            self.true_xy_m += v_cmd * dt
-            self.vel_m_s = v_cmd
-        else:  # exact ZOH integration of dv/dt = (V_cmd - v)/tau
-            a = np.exp(-dt / tau)
-            self.true_xy_m += v_cmd * dt + (self.vel_m_s - v_cmd) * tau * (1 - a)
-            self.vel_m_s = v_cmd + (self.vel_m_s - v_cmd) * a
-        self.charge = np.where(active, self.charge - dt / _T_END_S, self.charge)
-        dead = active & (self.charge <= 0)
-        for i in np.flatnonzero(dead):
-            self._events.append({"t_s": self.t_s, "type": "lost", "agent": int(i)})
-        self.mode[dead] = Mode.LOST
+        new_leg = self._new_leg
+        self._new_leg = np.zeros(self.n_drones, dtype=bool)
+        still = ~active
+        pos0 = self._vs.pos_m
+        self._vs, self._pid = drive(self._model, self._vs, self._pid, v_cmd, dt, cp, new_leg)
+        if still.any():  # LANDED / TAKEOFF / LOST are held in place, velocity 0
+            pos = np.where(still[:, None], pos0, self._vs.pos_m)
+            self._vs = dataclasses.replace(hold(self._vs, still), pos_m=pos)
+            self._pid = pid_reset(self._pid, still)
         self._tick += 1
         self.t_s += dt
+        self._battery()
 
-    def _decide(self, agents: IntArray) -> None:
-        """One vectorised decision round for ``agents`` (spec §3)."""
+    def _battery(self) -> None:
+        """Energy, return trigger, base choice, queue, exchange, take-off, depletion (spec §9)."""
+        p = self.params
+        bp = p.battery
+        est = self.est_xy_m
+        speed = np.hypot(self.vel_m_s[:, 0], self.vel_m_s[:, 1])
+        load = None
+        if bp.base_choice == "least_eta":
+            load = self.knowledge.base_load(
+                self.t_s, p.knowledge.t_stale_s, len(self.world.bases_xy_m)
+            )
+        up = battery_step(
+            self.mode,
+            self._bat,
+            est,
+            speed,
+            self._dpsi,
+            self.t_s,
+            self.control_dt_s,
+            self.world.bases_xy_m,
+            p.motion.speed_m_s,
+            bp,
+            load,
+        )
+        self._dpsi = np.zeros(self.n_drones)
+        old = self.mode
+        changed = np.flatnonzero(up.mode != old)
+        if changed.size:
+            exchanged = (old == Mode.LANDED) & (up.mode != Mode.LANDED) & ~up.lost
+            base_of = np.where(up.resumed, up.resumed_base, up.state.target_base)
+            for a in changed:
+                a = int(a)
+                self._events.append(
+                    {
+                        "t_s": self.t_s,
+                        "type": "mode_change",
+                        "agent": a,
+                        "from": _MODE_NAMES[int(old[a])],
+                        "to": _MODE_NAMES[int(up.mode[a])],
+                        "base": int(base_of[a]),
+                    }
+                )
+                if exchanged[a]:
+                    self._events.append(
+                        {
+                            "t_s": self.t_s,
+                            "type": "battery_exchange",
+                            "agent": a,
+                            "base": int(base_of[a]),
+                        }
+                    )
+                if up.lost[a]:
+                    self._events.append(
+                        {"t_s": self.t_s, "type": "lost", "agent": a, "reason": "depleted"}
+                    )
+            ret = up.started_return
+            if ret.any():  # straight leg from here; no goal exchange while returning
+                self.leg_start_m[ret] = est[ret]
+                self._new_leg |= ret
+                self._exch = clear_lists(self._exch, ret)
+            res = up.resumed
+            if res.any():  # SURVEY with g = the base's search cell, no g- (spec §9 take-off)
+                cells = self.world.grid.cell_of(self.world.bases_xy_m[up.resumed_base[res]])
+                self.goal_cell[res] = cells
+                self.prev_cell[res] = cells
+                self.has_prev[res] = False
+                self.leg_start_m[res] = est[res]
+                self._new_leg |= res
+                self._exch = clear_lists(self._exch, res)
+        self.mode = up.mode
+        self._bat = up.state
+
+    def _avoid(self, est: FloatArray, active: BoolArray, v_ref: FloatArray) -> None:
+        """Add F_A to v_ref in place for active agents; emit conflict-onset events."""
+        p = self.params
+        kn = self.knowledge
+        q, ok, _ = kn.neighbours(
+            self.t_s,
+            np.arange(self.n_drones),
+            p.knowledge.t_stale_s,
+            p.knowledge.extrapolate_max_s,
+        )
+        f_a, fc = avoidance_force(
+            est,
+            self.vel_m_s,
+            q,
+            kn.nb_v,
+            ok,
+            p.motion.speed_m_s,
+            self.epoch_s,
+            self.world.grid.cell_m,
+            p.avoidance,
+            active,
+        )
+        v_ref += f_a
+        conf = fc.conflict.any(axis=1)
+        for a in np.flatnonzero(conf & ~self._in_conflict):
+            self._events.append(
+                {
+                    "t_s": self.t_s,
+                    "type": "avoidance",
+                    "agent": int(a),
+                    "partners": np.flatnonzero(fc.conflict[a]).tolist(),
+                    "force_m_s": [float(f_a[a, 0]), float(f_a[a, 1])],
+                }
+            )
+        self._in_conflict = conf
+
+    def _decide(
+        self,
+        agents: IntArray,
+        centre: IntArray | None = None,
+        exclude: IntArray | None = None,
+    ) -> None:
+        """One vectorised decision round for ``agents`` (spec §3).
+
+        Candidates are the valid cells of N8(centre) (default centre = the goal g, spec §3.1);
+        ``exclude`` (D, 2) removes a cell (the coincident goal, spec §8.3 rule 2, where the
+        centre is the cell of p̂ and the new leg starts at p̂).
+        """
         p = self.params
         grid = self.world.grid
         kn = self.knowledge
-        goal = self.goal_cell[agents]
+        redecide = centre is not None
+        goal = self.goal_cell[agents] if centre is None else np.asarray(centre, np.int64)
         cand = goal[:, None, :] + MOORE[None, :, :]
         ni, nj = grid.shape
         inb = (cand[..., 0] >= 0) & (cand[..., 0] < ni) & (cand[..., 1] >= 0) & (cand[..., 1] < nj)
         valid = inb & grid.valid[np.clip(cand[..., 0], 0, ni - 1), np.clip(cand[..., 1], 0, nj - 1)]
+        if exclude is not None:
+            valid &= np.any(cand != np.asarray(exclude)[:, None, :], axis=-1)
         u = np.stack([self._rng_dec[a].random(9) for a in agents])
         q, ok, nxt = kn.neighbours(
             self.t_s, agents, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
         )
+        prev = self.prev_cell[agents]
+        has_prev = self.has_prev[agents]
         ctx = DecisionContext(
             agent=agents,
             owner=kn.owner[agents],
             task=self.task[agents],
             goal=goal,
-            prev=self.prev_cell[agents],
-            has_prev=self.has_prev[agents],
+            prev=prev,
+            has_prev=np.zeros_like(has_prev) if redecide else has_prev,
             cand=cand,
             valid=valid,
             c_goal_m=grid.cell_centre(goal),
@@ -360,6 +669,7 @@ class Swarm:
             layers=p.layers,
         )
         ch = self._strategy.choose(self, ctx, u[:, 8])
+        est = self.est_xy_m
         for r, a in enumerate(agents):
             k = int(ch.idx[r])
             rec: dict[str, Any] = {
@@ -372,6 +682,7 @@ class Swarm:
                 "candidates": cand[r][valid[r]].tolist(),
                 "chosen": k,
                 "tie": bool(ch.tie[r]),
+                "reason": "redecide" if redecide else "goal",
             }
             if ch.scores is not None:
                 rec["scores"] = ch.scores[r][:, valid[r]].tolist()
@@ -381,12 +692,13 @@ class Swarm:
             self._events.append(rec)
             if k < 0:
                 continue
+            old_dir = grid.cell_centre(self.goal_cell[a]) - self.leg_start_m[a]
             self.prev_cell[a] = goal[r]
             self.goal_cell[a] = cand[r, k]
             self.has_prev[a] = True
-            self.leg_start_m[a] = grid.cell_centre(goal[r])
-
-
-def _unit(v: FloatArray) -> FloatArray:
-    n = np.hypot(v[:, 0], v[:, 1])[:, None]
-    return np.where(n > 1e-12, v / np.maximum(n, 1e-12), 0.0)
+            self.leg_start_m[a] = est[a] if redecide else grid.cell_centre(goal[r])
+            new_dir = grid.cell_centre(cand[r, k]) - self.leg_start_m[a]
+            self._new_leg[a] = True
+            if np.any(old_dir != 0) and np.any(new_dir != 0):
+                dpsi = np.arctan2(new_dir[0], new_dir[1]) - np.arctan2(old_dir[0], old_dir[1])
+                self._dpsi[a] = abs((dpsi + np.pi) % (2 * np.pi) - np.pi)
