@@ -120,18 +120,35 @@ def summary_text(result: Any, scenario: Any) -> str:
     ]
     task = scenario.run.task
     if task in ("traffic", "pedestrians"):
-        key = "eta_cars_mean" if task == "traffic" else "eta_pedestrians_mean"
-        lines.append(f"window efficiency ({task}, 30 s windows, after 300 s): {eff.get(key):.3f}")
-    if task in ("environment", "surveillance") or scenario.run.drones:
-        e = eff.get("E_mean", float("nan"))
-        lines.append(f"information-age efficiency E = a_min / mean age (after 5 a_min): {e:.3f}")
+        kind = "cars" if task == "traffic" else "pedestrians"
+        eta = eff.get(f"eta_{kind}_mean", math.nan)
+        if math.isnan(eta):
+            lines.append(
+                f"window efficiency ({kind}, 30 s windows, all windows; the run is shorter than "
+                f"the 300 s burn-in): {eff.get(f'eta_{kind}_all', math.nan):.3f}"
+            )
+        else:
+            lines.append(f"window efficiency ({kind}, 30 s windows, after 300 s): {eta:.3f}")
+    if scenario.run.drones:
+        e = eff.get("E_mean", math.nan)
+        a_min = eff.get("a_min_s", math.nan)
+        if math.isnan(e):
+            lines.append(
+                f"information-age efficiency E = a_min / mean age at the end: "
+                f"{eff.get('E_end', math.nan):.3f} (a_min = {a_min:.0f} s; the mean over "
+                f"[5 a_min, T] needs a run longer than {5 * a_min:.0f} s)"
+            )
+        else:
+            lines.append(
+                f"information-age efficiency E = a_min / mean age over [5 a_min, T]: {e:.3f} "
+                f"(a_min = {a_min:.0f} s)"
+            )
     lines.append(
         f"detections: {s.detections['car']} cars, {s.detections['pedestrian']} pedestrians; "
         f"battery exchanges: {s.battery_exchanges}; drones lost: {s.losses}; "
         f"SUMO teleports: {s.teleports}"
     )
     lines.append(f"log: {result.out} ({result.size_bytes / 1e6:.1f} MB)")
-    lines.append(
-        f"next: swarmcity report {result.out}   |   swarmcity map {result.out} --out map.png"
-    )
+    lines.append(f"next: swarmcity report {result.out}")
+    lines.append(f"      swarmcity map {result.out} --out map.png")
     return "\n".join(lines)

@@ -383,11 +383,15 @@ class CoSimulation:
                 if layer == "S2":
                     self.log.write_final_map(t_end_s, task, layer, values, self.world.grid.fine)
         eff = self.stats.efficiency
-        eff["eta_cars_mean"] = cars.eta_mean(300.0) if len(cars.eta) else float("nan")
-        eff["eta_pedestrians_mean"] = peds.eta_mean(300.0) if len(peds.eta) else float("nan")
-        eff["E_mean"] = (
-            self.a_min_s / (self._age_sum / self._age_n) if self._age_n else float("nan")
-        )
+        nan = float("nan")
+        for key, series in (("cars", cars), ("pedestrians", peds)):
+            has = len(series.eta) > 0
+            eff[f"eta_{key}_mean"] = series.eta_mean(300.0) if has else nan
+            eff[f"eta_{key}_all"] = series.mean_between(0.0) if has else nan
+        eff["E_mean"] = self.a_min_s / (self._age_sum / self._age_n) if self._age_n else nan
+        end_age = self._ages.mean_age(t_end_s)
+        eff["E_end"] = self.a_min_s / end_age if end_age > 0 else nan
+        eff["a_min_s"] = self.a_min_s
 
 
 def _f(x: Any) -> float | None:
