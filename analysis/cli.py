@@ -113,7 +113,7 @@ def _map(args: argparse.Namespace) -> int:
         grid = d.grid()
         mask = d.mask("road" if args.kind == "traffic" else "ped")
         area, comp = H.comparison_cells(grid, mask)
-        g = H.truth_density(grid, area, d.t_s, kind.present_xy_m, 300.0)
+        g = H.truth_density(grid, area, d.t_s, kind.present_xy_m, H.truth_burn_in_s(d.t_s))
         snap = d.final_maps.get(f"{args.kind}/S2")
         s2 = (
             np.asarray(snap.values, float)
@@ -137,7 +137,7 @@ def _map(args: argparse.Namespace) -> int:
             unit=f"{obj} / m² of mask (time mean)",
             measured_unit="S2 sources / m² of mask",
             same_scale=False,
-            cmap="inferno",
+            cmap="YlOrRd",
         )
     else:
         snaps = d.truth_env.get(args.kind)

@@ -254,3 +254,14 @@ def heat_score(r: FloatArray, g: FloatArray, cells: BoolArray) -> HeatScore:
         return HeatScore(math.nan, math.nan, n, coverage)
     res = stats.spearmanr(a, b)
     return HeatScore(float(res.statistic), float(res.pvalue), n, coverage)
+
+
+#: Burn-in of the ground-truth density, seconds (metrics.md §3: t_burn = 300 s for objects).
+T_BURN_S = 300.0
+
+
+def truth_burn_in_s(t_s: FloatArray, t_burn_s: float = T_BURN_S) -> float:
+    """The burn-in to use for a run sampled at ``t_s``: ``t_burn_s``, or 0 for a run too short
+    to have any instants after it (so that a short run still gets a ground-truth map)."""
+    t = np.asarray(t_s, dtype=np.float64)
+    return t_burn_s if len(t) and t[-1] > 2 * t_burn_s else 0.0

@@ -81,7 +81,7 @@ def _heat_part(d: LogData, kind: KindData, task: str, mask_name: str, p: dict[st
     grid = d.grid()
     mask = d.mask(mask_name)
     area, comp = H.comparison_cells(grid, mask)
-    t_burn = 300.0
+    t_burn = H.truth_burn_in_s(d.t_s)
     g = H.truth_density(grid, area, d.t_s, kind.present_xy_m, t_burn)
     snap = d.final_maps.get(f"{task}/S2")
     if snap is not None and tuple(snap.geometry.shape) <= grid.fine.shape:
