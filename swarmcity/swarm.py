@@ -400,7 +400,14 @@ class Swarm:
             self._emit_exchange(int(a), "capture", int(cap.partner[a]), prev_goal, cap.goal[a])
 
     def _set_goal_from_p(self, a: int, goal: IntArray, p_hat: FloatArray) -> None:
-        """New goal for agent a with the new leg starting at p̂ (spec §8.3)."""
+        """New goal for agent a with the new leg starting at p̂ (spec §8.3).
+
+        g⁻ ← the old goal (design choice): B3's heading u = c(g) − c(g⁻) then follows the
+        partner's former direction, so the two agents swap roles instead of crossing again.
+        """
+        if np.any(self.goal_cell[a] != goal):
+            self.prev_cell[a] = self.goal_cell[a]
+            self.has_prev[a] = True
         self.goal_cell[a] = goal
         self.leg_start_m[a] = p_hat
         self._new_leg[a] = True
@@ -564,6 +571,10 @@ class Swarm:
                     self._events.append(
                         {"t_s": self.t_s, "type": "lost", "agent": a, "reason": "depleted"}
                     )
+            stop = up.landed | up.lost
+            if stop.any():  # on the pad / lost: velocity and pending inputs to 0 at once
+                self._vs = hold(self._vs, stop)
+                self._pid = pid_reset(self._pid, stop)
             ret = up.started_return
             if ret.any():  # straight leg from here; no goal exchange while returning
                 self.leg_start_m[ret] = est[ret]
