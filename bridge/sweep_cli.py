@@ -1,9 +1,174 @@
-"""``swarmcity sweep`` and ``swarmcity tune`` (filled in by the experiments work)."""
+"""``swarmcity sweep`` and ``swarmcity tune``: experiments over many runs."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
+import time
+
+from swarmcity.errors import ConfigError
+
+SWEEP_HELP = """\
+Run the product scenarios x variants x strategies x drone counts x seeds, one process per run.
+
+Locally it uses this machine's cores (--workers); with --scheduler it submits the same runs to an
+existing Dask distributed cluster. The first strategy of each (scenario, seed) simulates SUMO and
+every other run replays its traffic, so all strategies see the same cars. Re-running the command
+resumes: complete logs are kept, broken ones are redone. At the end results.csv/json (one row per
+run) and summary.csv/json (mean, sd, 95 % interval per group) are written beside the logs.
+"""
+
+SWEEP_EPILOG = """\
+sweep file (TOML):
+  [sweep]
+  scenarios  = ["scenarios/traffic.toml"]
+  strategies = ["bbsva", "random"]
+  drones     = [10]
+  seeds      = [1, 2, 3]
+  duration_s = 600.0                       # optional
+  set        = ["traffic.cars=150"]        # optional, every run
+  out_dir    = "out/sweep-demo"
+  [[sweep.variants]]                       # optional fault / parameter settings
+  name = "loss50"
+  set  = ["swarm.faults.p_loss=0.5"]
+
+examples:
+  swarmcity sweep scenarios/sweep-demo.toml
+  swarmcity sweep scenarios/sweep-demo.toml --workers 4 --out-dir out/demo2
+  swarmcity sweep scenarios/sweep-demo.toml --scheduler tcp://10.0.0.5:8786
+  swarmcity sweep scenarios/sweep-demo.toml --dry-run     # list the runs only
+"""
+
+TUNE_HELP = """\
+Tune the swarm's parameters (spec algorithm.md §12 genes) for a scenario with differential
+evolution, on traffic recorded once per tuning seed and replayed, with the same seeds for every
+candidate (model PM). The best parameters are written as a scenario TOML fragment ([swarm...]
+tables), scored on fresh seeds that tuning never saw, beside the defaults on the same seeds.
+"""
+
+TUNE_EPILOG = """\
+examples:
+  swarmcity tune scenarios/traffic.toml --maxiter 2 --popsize 2 --duration 300 --seeds 2
+  swarmcity tune scenarios/environment.toml --out out/tuned-env.toml --scheduler tcp://host:8786
+then:
+  swarmcity run scenarios/traffic.toml --set ...   or merge the fragment's tables into a scenario
+"""
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    """Add the experiment sub-commands to the ``swarmcity`` parser."""
+    """Add ``swarmcity sweep`` and ``swarmcity tune``."""
+    p = sub.add_parser(
+        "sweep",
+        help="run a sweep of scenarios x strategies x drones x faults x seeds",
+        description=SWEEP_HELP,
+        epilog=SWEEP_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("sweep_file", metavar="SWEEP.toml", help="sweep file")
+    _executor_args(p)
+    p.add_argument(
+        "--out-dir",
+        metavar="DIR",
+        help="directory of logs and tables (default: the file's out_dir)",
+    )
+    p.add_argument("--dry-run", action="store_true", help="print the planned runs and stop")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=sweep_command)
+
+    t = sub.add_parser(
+        "tune",
+        help="tune the swarm's parameters with differential evolution",
+        description=TUNE_HELP,
+        epilog=TUNE_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    t.add_argument("scenario", metavar="SCENARIO.toml", help="scenario to tune for")
+    _executor_args(t)
+    t.add_argument("--maxiter", type=int, default=30, help="DE generations (spec: 30)")
+    t.add_argument("--popsize", type=int, default=6, help="DE population per gene (spec: 6)")
+    t.add_argument("--duration", type=float, metavar="S", help="length of each evaluation, s")
+    t.add_argument("--seeds", type=int, default=4, metavar="M", help="tuning seeds M (spec: 4)")
+    t.add_argument("--test-seeds", type=int, default=5, metavar="K", help="fresh held-out seeds")
+    t.add_argument("--drones", type=int, metavar="N", help="number of drones")
+    t.add_argument(
+        "--warmup", type=float, metavar="S", help="fitness ignores [0, S) (default auto)"
+    )
+    t.add_argument("--de-seed", type=int, default=1, help="seed of the optimiser itself")
+    t.add_argument(
+        "--out", metavar="PATH", help="TOML fragment to write (default out/tuned-*.toml)"
+    )
+    t.add_argument("--work-dir", metavar="DIR", help="logs of the evaluations (default out/tune-*)")
+    t.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.FIELD=VALUE",
+        help="override any scenario field of every evaluation (repeatable)",
+    )
+    t.add_argument("--no-progress", action="store_true", help="no progress output")
+    t.set_defaults(func=tune_command)
+
+
+def _executor_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", type=int, metavar="N", help="local runs at once (default: cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler, e.g. tcp://host:8786")
+
+
+def sweep_command(args: argparse.Namespace) -> int:
+    """Plan, execute, tabulate."""
+    from bridge.executors import make_executor
+    from bridge.sweep import load_sweep, plan_sweep, rows_as_dicts, run_sweep, write_results
+
+    spec = load_sweep(args.sweep_file)
+    out_dir = args.out_dir or spec.out_dir
+    runs = plan_sweep(spec, out_dir)
+    if args.dry_run:
+        for r in rows_as_dicts(runs):
+            src = f"  (replays {r['source_id']})" if r["source_id"] else "  (live traffic)"
+            print(r["run_id"] + src)
+        print(f"{len(runs)} runs -> {out_dir}")
+        return 0
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers", "workers", f"expected at least 1, got {args.workers}")
+    t0 = time.perf_counter()
+    with make_executor(args.workers, args.scheduler) as ex:
+        where = f"Dask at {args.scheduler}" if args.scheduler else "this machine"
+        print(f"swarmcity sweep: {len(runs)} runs on {where} ({ex.workers} at once) -> {out_dir}")
+        rows = run_sweep(runs, ex, progress=not args.no_progress)
+    paths = write_results(rows, out_dir)
+    failed = [r for r in rows if r["status"] != "ok"]
+    reused = sum(1 for r in rows if r["reused"])
+    wall = time.perf_counter() - t0
+    print(
+        f"done: {len(rows) - len(failed)} ok ({reused} kept from before), {len(failed)} failed, "
+        f"{wall:.1f} s wall"
+    )
+    for r in failed:
+        print(f"  failed: {r['run_id']}: {r['error']}", file=sys.stderr)
+    print(f"results: {paths['results.csv']}  summary: {paths['summary.csv']}")
+    _print_summary(json.loads(paths["summary.json"].read_text()))
+    return 1 if failed else 0
+
+
+def _print_summary(summary: list[dict]) -> None:
+    keys = ("eta_cars_mean", "eta_ped_mean", "E_mean", "eta_cars_all", "E_all")
+    for g in summary:
+        parts = []
+        for k in keys:
+            m = g[k]
+            if m["mean"] is None:
+                continue
+            lo, hi = m["ci95"]
+            ci = f" [{lo:.3f}, {hi:.3f}]" if lo is not None and m["n"] > 1 else ""
+            parts.append(f"{k} {m['mean']:.3f}{ci}")
+        label = f"{g['scenario']}/{g['variant']}/{g['strategy']}/n{g['drones']}"
+        print(f"  {label} (n={g['n_runs']}): " + ("; ".join(parts) or "no metric defined"))
+
+
+def tune_command(args: argparse.Namespace) -> int:
+    """Differential evolution over the spec §12 genes; see :mod:`bridge.tune`."""
+    from bridge.tune import tune_main
+
+    return tune_main(args)
