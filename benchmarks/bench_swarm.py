@@ -1,14 +1,19 @@
 """Cost of one simulated second of the swarm on the 800 x 800 m city grid (400 x 400 cells).
 
-Prints wall time per simulated second split into pheromone update (epoch: messages + maps),
-decisions, and dynamics (path tracking + PM; avoidance is not wired yet and reads 0), for
-10 drones with shared and per-agent maps, and 100 drones (shared). Synthetic road mask: a
-Manhattan grid of 12 m roads every 100 m. Run: ``.venv/bin/python benchmarks/bench_swarm.py``.
+Prints wall time per simulated second split into epoch work (messages + maps + goal exchange),
+decisions, avoidance (forecast + virtual force, per tick) and the rest of the dynamics (tracking,
+vehicle model, battery), for 10 drones with shared and per-agent maps and 100 drones (shared),
+and the cost of one simulated hour. Synthetic road mask: a Manhattan grid of 12 m roads every
+100 m; the full swarm (model PM, avoidance, batteries). Run:
+``.venv/bin/python benchmarks/bench_swarm.py [--quick]``.
 """
 
 from __future__ import annotations
 
+import sys
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -29,54 +34,76 @@ def city_world() -> World:
     return World(grid, road, road.copy(), bases)
 
 
-def bench(n: int, mode: str, tasks: str, seconds: float) -> dict[str, float]:
-    """Wall seconds per simulated second, by part."""
-    p = from_mapping(SwarmParams, {"knowledge": {"map_mode": mode}})
-    sw = Swarm(city_world(), p, n, "bbsva", 1, tasks)
-    t_epoch = t_dec = t_dyn = 0.0
-    orig = sw._decide
+def _timed(obj: Any, name: str, acc: dict[str, float], key: str) -> None:
+    orig: Callable[..., Any] = getattr(obj, name)
 
-    def timed(agents: np.ndarray) -> None:
-        nonlocal t_dec
+    def wrapper(*a: Any, **k: Any) -> Any:
         t0 = time.perf_counter()
-        orig(agents)
-        t_dec += time.perf_counter() - t0
+        try:
+            return orig(*a, **k)
+        finally:
+            acc[key] += time.perf_counter() - t0
 
-    sw._decide = timed  # type: ignore[method-assign]
+    setattr(obj, name, wrapper)
+
+
+def bench(
+    n: int, mode: str, tasks: str, seconds: float, avoidance: bool = True
+) -> dict[str, float]:
+    """Wall seconds per simulated second, by part."""
+    p = from_mapping(
+        SwarmParams, {"knowledge": {"map_mode": mode}, "avoidance": {"enabled": avoidance}}
+    )
+    sw = Swarm(city_world(), p, n, "bbsva", 1, tasks)
+    acc = {"decisions": 0.0, "avoidance": 0.0}
+    _timed(sw, "_decide", acc, "decisions")
+    _timed(sw, "_avoid", acc, "avoidance")
     sw.epoch(0.0, Detections.empty())  # warm-up (JIT)
+    for _ in range(5):
+        sw.step()
+    acc.update(dict.fromkeys(acc, 0.0))
+    t_epoch = t_dyn = 0.0
     k = 1
     while k * sw.epoch_s <= seconds:
+        d0 = acc["decisions"]
         t0 = time.perf_counter()
         sw.epoch(k * sw.epoch_s, Detections.empty())
-        t_epoch += time.perf_counter() - t0
+        t_epoch += time.perf_counter() - t0 - (acc["decisions"] - d0)
+        d0, a0 = acc["decisions"], acc["avoidance"]
         t0 = time.perf_counter()
         for _ in range(5):
             sw.step()
-        t_dyn += time.perf_counter() - t0
+        t_dyn += time.perf_counter() - t0 - (acc["decisions"] - d0) - (acc["avoidance"] - a0)
         k += 1
     sim = (k - 1) * sw.epoch_s
+    total = t_epoch + t_dyn + acc["avoidance"] + acc["decisions"]
     return {
-        "pheromone+messages": t_epoch / sim,
-        "decisions": t_dec / sim,
-        "dynamics": (t_dyn - t_dec) / sim,
-        "avoidance": 0.0,
-        "total": (t_epoch + t_dyn) / sim,
+        "epoch(maps+msgs)": t_epoch / sim,
+        "decisions": acc["decisions"] / sim,
+        "avoidance": acc["avoidance"] / sim,
+        "dynamics": t_dyn / sim,
+        "total": total / sim,
     }
 
 
 def main() -> None:
+    quick = "--quick" in sys.argv
+    f = 0.25 if quick else 1.0
     cases = [
-        (10, "shared", "environment", 60.0),
-        (10, "shared", "traffic", 60.0),
-        (10, "per_agent", "environment", 20.0),
-        (100, "shared", "environment", 20.0),
+        (10, "shared", "environment", 120.0 * f, True),
+        (10, "shared", "environment", 120.0 * f, False),
+        (10, "shared", "traffic", 120.0 * f, True),
+        (10, "per_agent", "environment", 40.0 * f, True),
+        (100, "shared", "environment", 40.0 * f, True),
+        (100, "per_agent", "environment", 10.0 * f, True),
     ]
-    for n, mode, tasks, sec in cases:
-        r = bench(n, mode, tasks, sec)
-        parts = "  ".join(f"{k} {v * 1e3:7.2f} ms" for k, v in r.items())
+    for n, mode, tasks, sec, avoid in cases:
+        r = bench(n, mode, tasks, sec, avoid)
+        parts = "  ".join(f"{k} {v * 1e3:6.2f}" for k, v in r.items())
         print(
-            f"N={n:3d} {mode:9s} {tasks:11s} per simulated s: {parts}"
-            f"  -> 1 h = {r['total'] * 3600:6.1f} s"
+            f"N={n:3d} {mode:9s} {tasks:11s} avoid={'on ' if avoid else 'off'} "
+            f"ms per simulated s: {parts}  -> 1 h = {r['total'] * 3600:6.1f} s",
+            flush=True,
         )
 
 

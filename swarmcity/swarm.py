@@ -40,6 +40,7 @@ from swarmcity.avoidance import (
     capture_goals,
     clear_lists,
     exchange_init,
+    resolution_radius_m,
     resolve_coincident,
 )
 from swarmcity.battery import (
@@ -59,7 +60,7 @@ from swarmcity.control import (
     pid_init,
     pid_reset,
 )
-from swarmcity.grid import MOORE, SearchGrid, footprint_cells
+from swarmcity.grid import MOORE, SearchGrid
 from swarmcity.knowledge import Knowledge, suppress
 from swarmcity.layers import TASKS, build_layers, epoch_update
 from swarmcity.models import VehicleModel, VehicleState, hold, make_vehicle
@@ -207,6 +208,7 @@ class Swarm:
         self._new_leg = np.ones(n, dtype=bool)
         self._exch: ExchangeState = exchange_init(n)
         self._in_conflict = np.zeros(n, dtype=bool)
+        self._avoid_rows = np.arange(n)  # agents the tick's avoidance runs on (see _avoid_gate)
         self._dpsi = np.zeros(n)  # heading change of this tick's new legs, rad (model_a energy)
         self.t_s = 0.0
         self._tick = 0
@@ -290,7 +292,6 @@ class Swarm:
         """Sense, compose, deliver and process the epoch-k messages; update maps (§5.3);
         goal-cell exchange (§8.3)."""
         p = self.params
-        n = self.n_drones
         self.t_s = float(t_s)
         self._err_m = position_error_step(self._err_m, p.faults, self.epoch_s, self._rng_err)
         est = self.est_xy_m
@@ -309,16 +310,14 @@ class Swarm:
         kn.receive(self.t_s, delivered, xy_q, v_q, nxt, exch, self.mode, self._bat.target_base)
         grid = self.world.grid
         r_f = p.sensing.footprint_radius_m
-        fp = [footprint_cells(grid.fine, xy_q[i : i + 1], r_f) for i in range(n)]
+        fp_flat, fp_keep = _footprints(grid.fine, xy_q, r_f)
         f_k = np.zeros((kn.n_owners, *grid.fine.shape), dtype=bool)
         lay = kn.layers
         sources: dict[str, list[IntArray]] = {name: [] for name in lay.s2}
         for m in range(kn.n_owners):
             rcv = kn.receiver_of(m)
-            who = np.flatnonzero(delivered[:, rcv] & self.broadcast_sensing)
-            flat = f_k[m].reshape(-1)
-            for s in who:
-                flat[fp[s]] = True
+            who = delivered[:, rcv] & self.broadcast_sensing
+            f_k[m].reshape(-1)[fp_flat[who][fp_keep[who]]] = True
             for kind, task in ((0, "traffic"), (1, "pedestrians")):
                 name = f"{task}/S2"
                 if name in sources:
@@ -329,8 +328,37 @@ class Swarm:
                     )
         epoch_update(lay, f_k, sources, self.epoch_s)
         kn.refresh_coarse()
+        self._avoid_gate(est)
         self._goal_exchange(delivered)
         self._strategy.on_epoch(self, delivered)
+
+    def _avoid_gate(self, est: FloatArray) -> None:
+        """Agents that can be in range R_r of a usable neighbour before the next epoch.
+
+        Conservative (exactness): q_b moves at most 2 s·|v_b| from the table position x_b
+        (extrapolation cap), p̂_a at most 2·1.5 V_n·T_b within the epoch (the error is held),
+        and entries only go stale between epochs. Pairs outside this bound are out of range,
+        so they contribute nothing to the forecast or the force (spec §8.1-§8.2); the tick
+        then runs the avoidance on this closed subset only (or skips it).
+        """
+        p = self.params
+        kn = self.knowledge
+        n = self.n_drones
+        if not p.avoidance.enabled or n < 2:
+            self._avoid_rows = np.zeros(0, dtype=np.int64)
+            return
+        v_n = p.motion.speed_m_s
+        r_r = resolution_radius_m(p.avoidance, v_n, self.epoch_s)
+        ext = p.knowledge.extrapolate_max_s
+        usable = (self.t_s - kn.nb_t <= p.knowledge.t_stale_s) & (kn.nb_mode != Mode.LANDED)
+        usable &= kn.nb_mode != Mode.LOST
+        np.fill_diagonal(usable, False)
+        d = np.linalg.norm(kn.nb_xy - est[:, None, :], axis=-1)
+        vb = np.linalg.norm(kn.nb_v, axis=-1)
+        reach = r_r + ext * vb + 2.0 * p.control.speed_cap * v_n * self.epoch_s + 1.0
+        pair = usable & (d <= reach)
+        rows = pair.any(axis=1) | pair.any(axis=0)
+        self._avoid_rows = np.flatnonzero(rows)
 
     def _goal_exchange(self, delivered: BoolArray) -> None:
         """Goal-cell exchange after message processing, SURVEY agents only (spec §8.3)."""
@@ -593,39 +621,43 @@ class Swarm:
         self._bat = up.state
 
     def _avoid(self, est: FloatArray, active: BoolArray, v_ref: FloatArray) -> None:
-        """Add F_A to v_ref in place for active agents; emit conflict-onset events."""
+        """Add F_A to v_ref in place for active agents; emit conflict-onset events.
+
+        Runs on the closed subset of agents that can be within R_r this epoch (_avoid_gate).
+        """
         p = self.params
         kn = self.knowledge
-        q, ok, _ = kn.neighbours(
-            self.t_s,
-            np.arange(self.n_drones),
-            p.knowledge.t_stale_s,
-            p.knowledge.extrapolate_max_s,
-        )
-        f_a, fc = avoidance_force(
-            est,
-            self.vel_m_s,
-            q,
-            kn.nb_v,
-            ok,
-            p.motion.speed_m_s,
-            self.epoch_s,
-            self.world.grid.cell_m,
-            p.avoidance,
-            active,
-        )
-        v_ref += f_a
-        conf = fc.conflict.any(axis=1)
-        for a in np.flatnonzero(conf & ~self._in_conflict):
-            self._events.append(
-                {
-                    "t_s": self.t_s,
-                    "type": "avoidance",
-                    "agent": int(a),
-                    "partners": np.flatnonzero(fc.conflict[a]).tolist(),
-                    "force_m_s": [float(f_a[a, 0]), float(f_a[a, 1])],
-                }
+        rows = self._avoid_rows
+        conf = np.zeros(self.n_drones, dtype=bool)
+        if rows.size >= 2:
+            q, ok, _ = kn.neighbours(
+                self.t_s, rows, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
             )
+            sub = np.ix_(np.arange(rows.size), rows)
+            f_a, fc = avoidance_force(
+                est[rows],
+                self.vel_m_s[rows],
+                q[sub],
+                kn.nb_v[np.ix_(rows, rows)],
+                ok[sub],
+                p.motion.speed_m_s,
+                self.epoch_s,
+                self.world.grid.cell_m,
+                p.avoidance,
+                active[rows],
+            )
+            v_ref[rows] += f_a
+            conf[rows] = fc.conflict.any(axis=1)
+            for r in np.flatnonzero(conf[rows] & ~self._in_conflict[rows]):
+                self._events.append(
+                    {
+                        "t_s": self.t_s,
+                        "type": "avoidance",
+                        "agent": int(rows[r]),
+                        "partners": rows[np.flatnonzero(fc.conflict[r])].tolist(),
+                        "force_m_s": [float(f_a[r, 0]), float(f_a[r, 1])],
+                    }
+                )
         self._in_conflict = conf
 
     def _decide(
@@ -713,3 +745,20 @@ class Swarm:
             if np.any(old_dir != 0) and np.any(new_dir != 0):
                 dpsi = np.arctan2(new_dir[0], new_dir[1]) - np.arctan2(old_dir[0], old_dir[1])
                 self._dpsi[a] = abs((dpsi + np.pi) % (2 * np.pi) - np.pi)
+
+
+def _footprints(fine: Any, points_m: FloatArray, radius_m: float) -> tuple[IntArray, BoolArray]:
+    """Footprints of every drone at once: flat fine-cell indices (N, C) and keep mask (N, C).
+
+    Same cells as :func:`swarmcity.grid.footprint_cells` per point (centres within R_f, inside
+    the grid), vectorised over drones (spec §2 footprint stencil, §5.3 F_k).
+    """
+    pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
+    r = int(np.ceil(radius_m / fine.cell_m)) + 1
+    off = np.arange(-r, r + 1)
+    di, dj = np.meshgrid(off, off, indexing="ij")
+    cand = fine.index_of(pts)[:, None, :] + np.stack([di.ravel(), dj.ravel()], axis=1)[None]
+    d2 = np.sum((fine.centre_of(cand) - pts[:, None, :]) ** 2, axis=-1)
+    keep = (d2 <= radius_m**2) & fine.contains_index(cand)
+    flat = np.where(keep, cand[..., 0] * fine.shape[1] + cand[..., 1], 0)
+    return flat, keep
