@@ -1,0 +1,623 @@
+"""``swarmcity tune``: differential evolution over the swarm's parameters (spec algorithm.md §12).
+
+* **Genes**: the §12 table for the scenario's task; each gene lives in [0, 1] and maps to its range
+  (``lin``, ``log``, ``int`` choices, or ``zero_or_log`` for ρ_P: 0 below 0.2, else log); the six
+  weights are normalised to sum 1. ``--genes`` restricts the search to a subset (the others stay at
+  the scenario's values), for small budgets.
+* **Evaluation**: each tuning seed's traffic is recorded once (a run with no drones) and replayed
+  to every candidate; every candidate flies the same M seeds (common random numbers: same
+  traffic, initial ages, start positions, decision and fault streams); vehicle model PM. One
+  evaluation = one fresh process (``python -m bridge.tune evaluate JSON``) that runs the scenario
+  and scores it.
+* **Fitness** (maximised): traffic / pedestrians: mean 30 s window efficiency of the windows in
+  [warm-up, 1800 s]; environment / surveillance: mean information-age efficiency E over
+  [warm-up, end]. The default warm-up is the spec's (300 s; 5 a_min) capped at a quarter of the
+  evaluation so short demo evaluations are scored too.
+* **Optimiser**: ``scipy.optimize.differential_evolution`` (best1bin, mutation (0.5, 1),
+  recombination 0.7, Latin hypercube init with the defaults as one member, polish off, deferred
+  updating, fixed seed), its ``workers=`` being the sweep's executor (local cores or Dask).
+* **Result**: the best genes as a scenario TOML fragment (``[swarm.behaviours]``,
+  ``[swarm.layers.*]`` tables) whose comment header gives the fitness of the defaults and of
+  the tuned parameters on K fresh seeds (never used in tuning; their traffic is also recorded
+  and replayed): mean and 95 % interval, and the paired difference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+import uuid
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bridge.executors import Executor, make_executor
+from bridge.sweep import _call, _error_tail, log_status
+from swarmcity.config import param
+from swarmcity.errors import ConfigError, SimulationError
+
+__all__ = [
+    "GENES",
+    "Evaluation",
+    "Gene",
+    "TuneResult",
+    "decode",
+    "default_vector",
+    "evaluate_log",
+    "genes_for_task",
+    "tune",
+]
+
+
+# --- genes ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Gene:
+    """One tuned parameter: gene value u in [0, 1] -> value in [lo, hi] on ``scale``."""
+
+    name: str = param(doc="short name (``--genes``)")
+    key: str = param(doc="dotted field under [swarm], ``{layer}`` is the task's layer table")
+    lo: float = param(0.0, doc="lower end of the range (unit of the field)")
+    hi: float = param(1.0, doc="upper end of the range")
+    scale: Literal["lin", "log", "int", "zero_or_log", "weight"] = param("lin", doc="mapping")
+    tasks: tuple[str, ...] = param(("all",), doc="swarm tasks this gene applies to")
+    choices: tuple[float, ...] = param((), doc="values of an ``int`` gene")
+
+    def value(self, u: float) -> float:
+        """The parameter value of gene value ``u`` (clipped to [0, 1])."""
+        u = min(1.0, max(0.0, float(u)))
+        if self.scale == "int":
+            return self.choices[min(len(self.choices) - 1, int(u * len(self.choices)))]
+        if self.scale == "log":
+            return float(math.exp(math.log(self.lo) + u * (math.log(self.hi) - math.log(self.lo))))
+        if self.scale == "zero_or_log":
+            if u < 0.2:
+                return 0.0
+            v = (u - 0.2) / 0.8
+            return float(math.exp(math.log(self.lo) + v * (math.log(self.hi) - math.log(self.lo))))
+        return self.lo + u * (self.hi - self.lo)
+
+    def gene(self, value: float) -> float:
+        """The gene value in [0, 1] of a parameter value (inverse of :meth:`value`, clipped)."""
+        if self.scale == "int":
+            i = min(range(len(self.choices)), key=lambda k: abs(self.choices[k] - value))
+            return (i + 0.5) / len(self.choices)
+        if self.scale == "zero_or_log":
+            if value <= 0:
+                return 0.1
+            v = (math.log(value) - math.log(self.lo)) / (math.log(self.hi) - math.log(self.lo))
+            return min(1.0, max(0.2, 0.2 + 0.8 * v))
+        if self.scale == "log":
+            v = (math.log(max(value, self.lo)) - math.log(self.lo)) / (
+                math.log(self.hi) - math.log(self.lo)
+            )
+            return min(1.0, max(0.0, v))
+        return min(1.0, max(0.0, (value - self.lo) / (self.hi - self.lo)))
+
+
+_ROAD = ("traffic", "pedestrians")
+#: The spec §12 genes (weights w1..w6 are the six elements of behaviours.weights).
+GENES: tuple[Gene, ...] = (
+    *(Gene(f"w{i + 1}", f"behaviours.weights[{i}]", 0.0, 1.0, "weight") for i in range(6)),
+    Gene("d_r", "behaviours.d_r_m", 16.0, 96.0),
+    Gene("n_s", "behaviours.n_s", 1, 4, "int", choices=(1, 2, 4)),
+    Gene("d_b", "behaviours.d_b_m", 8.0, 48.0),
+    Gene("r_ff", "behaviours.r_ff_m", 48.0, 320.0),
+    Gene("r_dec", "behaviours.r_dec_m", 1.6, 9.6),
+    Gene("d_p", "layers.environment.d_p_m2_s", 0.01, 5.0, "log", ("environment",)),
+    Gene("rho_p", "layers.environment.rho_p_1_s", 1e-4, 1e-2, "zero_or_log", ("environment",)),
+    Gene("delta_p", "layers.environment.delta_p", 0.3, 1.0, "lin", ("environment",)),
+    Gene("delta_l1", "layers.{layer}.delta_l1", 0.3, 1.0, "lin", _ROAD),
+    Gene("delta_l2", "layers.{layer}.delta_l2", 0.3, 1.0, "lin", _ROAD),
+    Gene("s_off", "layers.{layer}.s_off_ratio", 0.0, 0.5, "lin", _ROAD),
+    Gene("d_road", "layers.{layer}.d_road_m2_s", 0.05, 5.0, "log", _ROAD),
+    Gene("d2", "layers.{layer}.d2_m2_s", 0.05, 5.0, "log", _ROAD),
+    Gene("d_off", "layers.{layer}.d_off_m2_s", 0.0, 0.5, "lin", _ROAD),
+    Gene("kappa", "layers.{layer}.kappa", 0.0, 1.0, "lin", _ROAD),
+    Gene("rho_l2", "layers.{layer}.rho_l2_1_s", 1 / 600, 1 / 20, "log", _ROAD),
+    Gene("dt_cars", "layers.{layer}.dt_cars_s", 1.0, 60.0, "log", _ROAD),
+    Gene("r_cars", "layers.{layer}.r_cars_m", 2.0, 20.0, "lin", _ROAD),
+)
+
+#: Which swarm task a run task tunes (the plain area flies plain BB-SvA surveillance).
+SWARM_TASK = {
+    "traffic": "traffic",
+    "pedestrians": "pedestrians",
+    "environment": "environment",
+    "surveillance": "environment",
+}
+
+
+def genes_for_task(task: str, names: Sequence[str] | None = None) -> tuple[Gene, ...]:
+    """The genes of a run task, optionally restricted to ``names`` (``--genes``).
+
+    Raises:
+        ConfigError: an unknown gene name, or one that does not apply to the task.
+    """
+    swarm_task = SWARM_TASK[task]
+    genes = tuple(g for g in GENES if "all" in g.tasks or swarm_task in g.tasks)
+    if not names:
+        return genes
+    known = {g.name: g for g in genes}
+    for n in names:
+        if n not in known:
+            raise ConfigError(
+                "--genes", n, f"not a gene of the {task} task; known: {', '.join(known)}"
+            )
+    return tuple(g for g in genes if g.name in names)
+
+
+def _swarm_value(swarm: Any, key: str) -> float:
+    node = swarm
+    for part in key.split("."):
+        if part.endswith("]"):
+            name, idx = part[:-1].split("[")
+            node = getattr(node, name)[int(idx)]
+        else:
+            node = getattr(node, part)
+    return float(node)
+
+
+def default_vector(genes: Sequence[Gene], swarm: Any, task: str) -> NDArray[np.float64]:
+    """Gene values (n,) of the scenario's current swarm parameters."""
+    layer = SWARM_TASK[task]
+    return np.array(
+        [g.gene(_swarm_value(swarm, g.key.format(layer=layer))) for g in genes], dtype=float
+    )
+
+
+def decode(x: Sequence[float], genes: Sequence[Gene], swarm: Any, task: str) -> dict[str, Any]:
+    """Gene vector (n,) -> {dotted swarm field: value}; weights normalised to sum 1.
+
+    Genes not in ``genes`` keep the values of ``swarm`` (the scenario's swarm parameters).
+    """
+    layer = SWARM_TASK[task]
+    weights = list(swarm.behaviours.weights)
+    out: dict[str, Any] = {}
+    touched_w = False
+    for g, u in zip(genes, x, strict=True):
+        v = g.value(u)
+        if g.scale == "weight":
+            weights[int(g.key.split("[")[1][:-1])] = v
+            touched_w = True
+        elif g.scale == "int":
+            out[g.key.format(layer=layer)] = int(v)
+        else:
+            out[g.key.format(layer=layer)] = float(v)
+    if touched_w:
+        s = sum(weights)
+        w = [1.0 / 6] * 6 if s <= 0 else [v / s for v in weights]
+        out["behaviours.weights"] = [round(v, 6) for v in w]
+    return out
+
+
+def as_overrides(values: Mapping[str, Any]) -> list[str]:
+    """{swarm field: value} -> ``--set swarm.field=value`` strings."""
+    out = []
+    for k, v in values.items():
+        text = "[" + ", ".join(repr(float(e)) for e in v) + "]" if isinstance(v, list) else repr(v)
+        out.append(f"swarm.{k}={text}")
+    return out
+
+
+# --- one evaluation (a fresh process) --------------------------------------------------------
+
+
+def evaluate_log(path: str | Path, task: str, warmup_s: float | None) -> dict[str, Any]:
+    """Fitness of one log: window efficiency (road tasks) or age efficiency E (environment).
+
+    Returns {"fitness": float (NaN if undefined), "warmup_s": s, "n": windows or instants}.
+    """
+    from analysis.loader import load_log
+    from analysis.report import compute_report
+
+    swarm_task = SWARM_TASK[task]
+    road = swarm_task in _ROAD
+    rep = compute_report(load_log(path), age=not road)
+    t_end = float(rep["run"]["covered_to_s"] or 0.0)
+    if road:
+        part = rep["cars" if swarm_task == "traffic" else "pedestrians"]["series"]
+        w = 300.0 if warmup_s is None else warmup_s
+        w = min(w, t_end / 4) if warmup_s is None else w
+        t = np.asarray(part["start_s"], float)
+        v = np.asarray([np.nan if e is None else e for e in part["eta"]], float)
+        sel = (t >= w) & (t + 30.0 <= 1800.0 + 1e-9) & np.isfinite(v)
+    else:
+        age = rep.get("age") or {}
+        ser = age.get("series") or {"t_s": [], "E": []}
+        w = float(age.get("t_burn_s", 0.0)) if warmup_s is None else warmup_s
+        w = min(w, t_end / 4) if warmup_s is None else w
+        t = np.asarray(ser["t_s"], float)
+        v = np.asarray([np.nan if e is None else e for e in ser["E"]], float)
+        sel = (t >= w) & np.isfinite(v)
+    fit = float(v[sel].mean()) if sel.any() else math.nan
+    return {"fitness": fit, "warmup_s": w, "n": int(sel.sum())}
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One run to score: the scenario, its overrides, where to log, how to score (picklable)."""
+
+    scenario: str
+    overrides: tuple[str, ...]
+    out: str
+    task: str
+    warmup_s: float | None
+    cwd: str
+    keep_log: bool = False
+
+    def __call__(self, _: Any = None) -> float:
+        """Run in a fresh process and return the fitness (NaN on failure)."""
+        return float(self.run()["fitness"])
+
+    def run(self) -> dict[str, Any]:
+        """Run in a fresh process: {"fitness", "warmup_s", "n"} or {"fitness": nan, "error"}."""
+        spec = json.dumps(self.__dict__)
+        rc, out, err = _call([sys.executable, "-m", "bridge.tune", "evaluate", spec], self.cwd, 0)
+        if rc != 0:
+            return {"fitness": math.nan, "error": _error_tail(err, rc)}
+        return dict(json.loads(out.strip().splitlines()[-1]))
+
+
+def _evaluate_main(spec_json: str) -> int:
+    """``python -m bridge.tune evaluate JSON``: run one evaluation, print its score as JSON."""
+    from bridge.runner import run_scenario
+    from bridge.scenario import load_scenario
+
+    ev = Evaluation(**json.loads(spec_json))
+    sc = load_scenario(ev.scenario, list(ev.overrides), {"run": {"out": ev.out}})
+    run_scenario(sc, progress=False, handle_signals=True)
+    try:
+        res = evaluate_log(ev.out, ev.task, ev.warmup_s)
+    finally:
+        if not ev.keep_log:
+            Path(ev.out).unlink(missing_ok=True)
+    print(json.dumps(res))
+    return 0
+
+
+@dataclass(frozen=True)
+class Objective:
+    """DE's cost of a gene vector: minus the mean fitness over the tuning seeds (picklable).
+
+    A failed evaluation counts as fitness 0 (the worst possible efficiency).
+    """
+
+    scenario: str
+    base: tuple[str, ...]  # overrides of every evaluation (duration, drones, model, user --set)
+    replays: tuple[tuple[int, str], ...]  # (seed, recorded traffic log)
+    genes: tuple[Gene, ...]
+    swarm: Any  # the scenario's SwarmParams (frozen)
+    task: str
+    warmup_s: float | None
+    work_dir: str
+    cwd: str
+
+    def fitnesses(self, x: Sequence[float], replays: Sequence[tuple[int, str]] = ()) -> list[float]:
+        """Fitness of ``x`` on each seed (``replays`` default: the tuning seeds), in order."""
+        sets = as_overrides(decode(x, self.genes, self.swarm, self.task))
+        return [self.one(x, seed, log, sets) for seed, log in replays or self.replays]
+
+    def one(self, x: Sequence[float], seed: int, log: str, sets: Sequence[str] = ()) -> float:
+        """Fitness of ``x`` on one seed whose traffic is recorded in ``log`` (0 on failure)."""
+        sets = list(sets) or as_overrides(decode(x, self.genes, self.swarm, self.task))
+        path = str(Path(self.work_dir) / f"{uuid.uuid4().hex}.mcap")
+        ev = Evaluation(
+            self.scenario,
+            (
+                *self.base,
+                *sets,
+                f"run.seed={seed}",
+                "run.traffic_source=replay",
+                f"run.replay_log={log}",
+            ),
+            path,
+            self.task,
+            self.warmup_s,
+            self.cwd,
+        )
+        f = ev()
+        return 0.0 if not math.isfinite(f) else f
+
+    def __call__(self, x: Sequence[float]) -> float:
+        return -float(np.mean(self.fitnesses(x)))
+
+
+# --- tuning -----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """Outcome of :func:`tune` (fitness: higher is better, in [0, 1])."""
+
+    genes: tuple[str, ...]
+    best_x: tuple[float, ...]
+    best_values: dict[str, Any]  # swarm field -> value
+    tuning_fitness_best: float  # mean over the tuning seeds
+    tuning_fitness_default: float
+    test_seeds: tuple[int, ...]
+    test_default: tuple[float, ...]  # per held-out seed
+    test_tuned: tuple[float, ...]
+    evaluations: int
+    wall_s: float
+    fragment: str  # path of the TOML fragment
+    settings: dict[str, Any] = field(default_factory=dict)
+
+
+def _record(
+    ex: Executor, scenario: str, base: Sequence[str], seeds: Sequence[int], rec_dir: Path, cwd: str
+) -> list[tuple[int, str]]:
+    """Record each seed's traffic once (no drones); complete recordings are kept."""
+    from bridge.sweep import RunSpec, execute_run
+
+    runs = []
+    for s in seeds:
+        out = rec_dir / f"traffic-s{s}.mcap"
+        runs.append(
+            RunSpec(
+                f"record/s{s}",
+                scenario,
+                "record",
+                "record",
+                "bbsva",
+                0,
+                s,
+                tuple(base),
+                str(out),
+                cwd,
+            )
+        )
+    todo = [r for r in runs if log_status(r.out) != "completed"]
+    for row in ex.map(execute_run, todo):
+        if row["status"] != "ok":
+            raise SimulationError(
+                f"recording the traffic of {row['run_id']} failed: {row['error']}"
+            )
+    return [(r.seed, r.out) for r in runs]
+
+
+def tune(
+    scenario_path: str,
+    *,
+    executor: Executor,
+    overrides: Sequence[str] = (),
+    duration_s: float | None = None,
+    drones: int | None = None,
+    seeds: int = 4,
+    test_seeds: int = 5,
+    maxiter: int = 30,
+    popsize: int = 6,
+    gene_names: Sequence[str] | None = None,
+    warmup_s: float | None = None,
+    de_seed: int = 1,
+    out: str | Path | None = None,
+    work_dir: str | Path | None = None,
+    progress: bool = True,
+) -> TuneResult:
+    """Tune the swarm's parameters for a scenario; write the fragment; return the result.
+
+    Tuning seeds are 1..M, held-out seeds 1001..1000+K (never seen in tuning).
+    """
+    from scipy.optimize import differential_evolution
+
+    from bridge.scenario import load_scenario
+
+    t0 = time.perf_counter()
+    cwd = os.getcwd()
+    scen = str(Path(scenario_path).resolve())
+    base = list(overrides)
+    if duration_s is not None:
+        base.append(f"run.duration_s={float(duration_s)!r}")
+    sc0 = load_scenario(scen, base)
+    task = sc0.run.task
+    if drones is not None:
+        base.append(f"run.drones={int(drones)}")
+    base.append("swarm.vehicle.model=PM")
+    sc = load_scenario(scen, base)
+    if sc.run.drones < 1:
+        raise ConfigError("--drones", "run.drones", "tuning needs at least one drone")
+    if sc.run.strategy != "bbsva":
+        base.append("run.strategy=bbsva")
+    if task == "surveillance":
+        raise ConfigError(scen, "run.task", "tune runs on replayed traffic: use a city task")
+    if seeds < 1 or test_seeds < 1 or maxiter < 1 or popsize < 1:
+        raise ConfigError("tune", "budget", "--seeds, --test-seeds, --maxiter, --popsize >= 1")
+    genes = genes_for_task(task, gene_names)
+    stem = Path(scen).stem
+    wd = Path(work_dir or f"out/tune-{stem}").resolve()
+    (wd / "eval").mkdir(parents=True, exist_ok=True)
+    frag = Path(out or f"out/tuned-{stem}.toml")
+    tune_seeds = list(range(1, seeds + 1))
+    held_out = list(range(1001, 1001 + test_seeds))
+    rec_base = [*base, "run.drones=0"]
+
+    def say(msg: str) -> None:
+        if progress:
+            print(f"tune: {msg}", file=sys.stderr, flush=True)
+
+    say(
+        f"{task}, {len(genes)} genes, {sc.run.drones} drones, {sc.run.duration_s:g} s per run, "
+        f"M = {seeds} tuning seeds, {test_seeds} held-out, {executor.workers} workers"
+    )
+    replays = _record(executor, scen, rec_base, tune_seeds + held_out, wd / "traffic", cwd)
+    obj = Objective(
+        scen,
+        tuple(base),
+        tuple(replays[:seeds]),
+        genes,
+        sc.swarm,
+        task,
+        warmup_s,
+        str(wd / "eval"),
+        cwd,
+    )
+    x0 = default_vector(genes, sc.swarm, task)
+    n_eval = [0]
+    gen = [0]
+
+    def callback(intermediate_result: Any) -> None:
+        gen[0] += 1
+        say(f"generation {gen[0]}/{maxiter}: best fitness {-intermediate_result.fun:.4f}")
+
+    def counted_map(fn: Any, xs: Any) -> list[Any]:
+        xs = list(xs)
+        n_eval[0] += len(xs) * seeds
+        return executor.map(fn, xs)
+
+    res = differential_evolution(
+        obj,
+        [(0.0, 1.0)] * len(genes),
+        strategy="best1bin",
+        maxiter=maxiter,
+        popsize=popsize,
+        mutation=(0.5, 1.0),
+        recombination=0.7,
+        init="latinhypercube",
+        polish=False,
+        updating="deferred",
+        workers=counted_map,
+        seed=de_seed,
+        x0=x0,
+        callback=callback,
+        tol=0.0,
+    )
+    best = np.asarray(res.x, float)
+    # the defaults on the tuning seeds, and defaults vs best on the held-out seeds, in parallel
+    held = replays[seeds:]
+    jobs = [(obj, x0, s, log) for s, log in replays[:seeds]]
+    jobs += [(obj, x, s, log) for x in (x0, best) for s, log in held]
+    fits = executor.map(_one, jobs)
+    fit_default = float(np.mean(fits[:seeds]))
+    test_def, test_tuned = fits[seeds : seeds + len(held)], fits[seeds + len(held) :]
+    say(f"tuning seeds: defaults {fit_default:.4f}, best {-res.fun:.4f}")
+    values = decode(best, genes, sc.swarm, task)
+    result = TuneResult(
+        genes=tuple(g.name for g in genes),
+        best_x=tuple(best.tolist()),
+        best_values=values,
+        tuning_fitness_best=float(-res.fun),
+        tuning_fitness_default=float(fit_default),
+        test_seeds=tuple(held_out),
+        test_default=tuple(test_def),
+        test_tuned=tuple(test_tuned),
+        evaluations=n_eval[0] + seeds + 2 * test_seeds,
+        wall_s=time.perf_counter() - t0,
+        fragment=str(frag),
+        settings={
+            "scenario": scenario_path,
+            "task": task,
+            "drones": sc.run.drones,
+            "duration_s": sc.run.duration_s,
+            "tuning_seeds": tune_seeds,
+            "maxiter": maxiter,
+            "popsize": popsize,
+            "de_seed": de_seed,
+            "warmup_s": warmup_s,
+            "overrides": list(overrides),
+            "model": "PM",
+        },
+    )
+    frag.parent.mkdir(parents=True, exist_ok=True)
+    frag.write_text(fragment_text(result))
+    return result
+
+
+def _one(args: tuple[Objective, NDArray[np.float64], int, str]) -> float:
+    """Fitness of one (objective, gene vector, seed, recorded traffic) job."""
+    obj, x, seed, log = args
+    return obj.one(x, seed, log)
+
+
+def _ci(values: Sequence[float]) -> str:
+    from analysis.compare import t_interval
+
+    m, _, lo, hi = t_interval(list(values))
+    return f"{m:.4f} (95 % CI [{lo:.4f}, {hi:.4f}], n = {len(values)})"
+
+
+def fragment_text(r: TuneResult) -> str:
+    """The TOML fragment: a comment header with the scores, then the [swarm...] tables."""
+    diff = [t - d for t, d in zip(r.test_tuned, r.test_default, strict=True)]
+    s = r.settings
+    head = [
+        f"# Tuned by: swarmcity tune {s['scenario']} (differential evolution, spec §12)",
+        f"# task {s['task']}, {s['drones']} drones, {s['duration_s']:g} s per evaluation, "
+        f"model {s['model']}, tuning seeds {s['tuning_seeds']}",
+        f"# budget: maxiter {s['maxiter']}, popsize {s['popsize']}, DE seed {s['de_seed']}; "
+        f"{r.evaluations} runs, {r.wall_s:.0f} s wall",
+        f"# genes: {', '.join(r.genes)}",
+        f"# fitness on the tuning seeds: defaults {r.tuning_fitness_default:.4f}, "
+        f"tuned {r.tuning_fitness_best:.4f}",
+        f"# fitness on held-out seeds {list(r.test_seeds)} (never used in tuning):",
+        f"#   defaults: {_ci(r.test_default)}",
+        f"#   tuned:    {_ci(r.test_tuned)}",
+        f"#   tuned - defaults (paired): {_ci(diff)}",
+        "# Use: merge these tables into a scenario file, or pass each line as --set swarm.<...>.",
+        "",
+    ]
+    tables: dict[str, dict[str, Any]] = {}
+    for k, v in r.best_values.items():
+        sect, name = k.rsplit(".", 1)
+        tables.setdefault(f"swarm.{sect}", {})[name] = v
+    body = []
+    for sect, kv in tables.items():
+        body.append(f"[{sect}]")
+        for name, v in kv.items():
+            if isinstance(v, list):
+                body.append(f"{name} = [" + ", ".join(repr(float(e)) for e in v) + "]")
+            else:
+                body.append(f"{name} = {v!r}")
+        body.append("")
+    return "\n".join(head + body)
+
+
+def tune_main(args: argparse.Namespace) -> int:
+    """``swarmcity tune`` (arguments from :func:`bridge.sweep_cli.register`)."""
+    genes = [g for g in (args.genes or "").split(",") if g] or None
+    with make_executor(args.workers, args.scheduler) as ex:
+        r = tune(
+            args.scenario,
+            executor=ex,
+            overrides=args.overrides,
+            duration_s=args.duration,
+            drones=args.drones,
+            seeds=args.seeds,
+            test_seeds=args.test_seeds,
+            maxiter=args.maxiter,
+            popsize=args.popsize,
+            gene_names=genes,
+            warmup_s=args.warmup,
+            de_seed=args.de_seed,
+            out=args.out,
+            work_dir=args.work_dir,
+            progress=not args.no_progress,
+        )
+    diff = [t - d for t, d in zip(r.test_tuned, r.test_default, strict=True)]
+    print(f"tuned {len(r.genes)} genes in {r.wall_s:.0f} s ({r.evaluations} runs)")
+    print(f"held-out seeds {list(r.test_seeds)}: defaults {_ci(r.test_default)}")
+    print(f"                      tuned    {_ci(r.test_tuned)}")
+    print(f"                      tuned - defaults {_ci(diff)}")
+    print(f"fragment: {r.fragment}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    if len(sys.argv) == 3 and sys.argv[1] == "evaluate":
+        from swarmcity.errors import SwarmCityError
+
+        try:
+            sys.exit(_evaluate_main(sys.argv[2]))
+        except SwarmCityError as exc:
+            print(f"swarmcity: error: {exc}", file=sys.stderr)
+            sys.exit(exc.exit_code)
+    print("usage: python -m bridge.tune evaluate JSON", file=sys.stderr)
+    sys.exit(2)
