@@ -375,8 +375,10 @@ class CoSimulation:
 
     def _finish(self, t_end_s: float) -> None:
         """Close the last windows, write the final maps and the summary figures."""
-        cars = self._windows["cars"].finish(t_end_s)
-        peds = self._windows["pedestrians"].finish(t_end_s)
+        for acc in self._windows.values():
+            acc.finish(t_end_s)
+        cars = self._windows["cars"].series
+        peds = self._windows["pedestrians"].series
         if self.swarm is not None:
             for name, values in self.swarm.maps().items():
                 task, layer = name.split("/", 1)
