@@ -92,6 +92,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     t.add_argument("--test-seeds", type=int, default=5, metavar="K", help="fresh held-out seeds")
     t.add_argument("--drones", type=int, metavar="N", help="number of drones")
     t.add_argument(
+        "--genes", metavar="G1,G2", help="tune only these genes (w1..w6, d_r, n_s, kappa, ...)"
+    )
+    t.add_argument(
         "--warmup", type=float, metavar="S", help="fitness ignores [0, S) (default auto)"
     )
     t.add_argument("--de-seed", type=int, default=1, help="seed of the optimiser itself")

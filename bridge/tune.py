@@ -77,14 +77,15 @@ class Gene:
         u = min(1.0, max(0.0, float(u)))
         if self.scale == "int":
             return self.choices[min(len(self.choices) - 1, int(u * len(self.choices)))]
-        if self.scale == "log":
-            return float(math.exp(math.log(self.lo) + u * (math.log(self.hi) - math.log(self.lo))))
-        if self.scale == "zero_or_log":
-            if u < 0.2:
-                return 0.0
-            v = (u - 0.2) / 0.8
-            return float(math.exp(math.log(self.lo) + v * (math.log(self.hi) - math.log(self.lo))))
-        return self.lo + u * (self.hi - self.lo)
+        if self.scale in ("log", "zero_or_log"):
+            if self.scale == "zero_or_log":
+                if u < 0.2:
+                    return 0.0
+                u = (u - 0.2) / 0.8
+            v = math.exp(math.log(self.lo) + u * (math.log(self.hi) - math.log(self.lo)))
+        else:
+            v = self.lo + u * (self.hi - self.lo)
+        return float(min(self.hi, max(self.lo, v)))  # no rounding past the field's range
 
     def gene(self, value: float) -> float:
         """The gene value in [0, 1] of a parameter value (inverse of :meth:`value`, clipped)."""

@@ -1,0 +1,95 @@
+"""``swarmcity tune``: gene mapping, and a tiny end-to-end tuning with real SUMO."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bridge.executors import LocalExecutor
+from bridge.scenario import load_scenario
+from bridge.tune import GENES, decode, default_vector, genes_for_task, tune
+from swarmcity.errors import ConfigError
+from swarmcity.params import SwarmParams
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_genes_per_task_match_spec_table() -> None:
+    assert len(genes_for_task("traffic")) == 21  # spec §12: n = 21 for traffic
+    assert len(genes_for_task("pedestrians")) == 21
+    assert len(genes_for_task("environment")) == 14
+    with pytest.raises(ConfigError, match="kappa"):
+        genes_for_task("environment", ["kappa"])
+
+
+@pytest.mark.parametrize("task", ["traffic", "environment"])
+def test_defaults_round_trip_through_genes(task: str) -> None:
+    sw = SwarmParams()
+    genes = genes_for_task(task)
+    x0 = default_vector(genes, sw, task)
+    assert np.all((x0 >= 0) & (x0 <= 1))
+    values = decode(x0, genes, sw, task)
+    assert values["behaviours.weights"] == pytest.approx(sw.behaviours.weights, abs=1e-6)
+    assert values["behaviours.n_s"] == sw.behaviours.n_s
+    for k, v in values.items():
+        if k == "behaviours.weights":
+            continue
+        node = sw
+        for part in k.split("."):
+            node = getattr(node, part)
+        assert v == pytest.approx(node, rel=1e-9, abs=1e-12), k
+
+
+def test_gene_ranges_and_weight_normalisation() -> None:
+    sw = SwarmParams()
+    genes = genes_for_task("traffic")
+    for u in (0.0, 1.0):
+        vals = decode(np.full(len(genes), u), genes, sw, "traffic")
+        assert sum(vals["behaviours.weights"]) == pytest.approx(1.0, abs=1e-5)
+        # every decoded vector is a valid scenario
+        sets = [f"swarm.{k}={v!r}" for k, v in vals.items()]
+        load_scenario(None, sets)
+    by = {g.name: g for g in GENES}
+    assert by["rho_p"].value(0.1) == 0.0 and by["rho_p"].value(1.0) == pytest.approx(1e-2)
+    assert by["n_s"].value(0.99) == 4 and by["d_r"].value(0.0) == 16.0
+
+
+@pytest.mark.sumo
+def test_tiny_tune_end_to_end(tmp_path: Path) -> None:
+    out = tmp_path / "tuned.toml"
+    with LocalExecutor(2) as ex:
+        r = tune(
+            str(REPO / "scenarios" / "traffic.toml"),
+            executor=ex,
+            overrides=["traffic.cars=60"],
+            duration_s=60.0,
+            drones=2,
+            seeds=1,
+            test_seeds=1,
+            maxiter=1,
+            popsize=1,
+            gene_names=["w1", "kappa"],
+            warmup_s=0.0,
+            out=out,
+            work_dir=tmp_path / "work",
+            progress=False,
+        )
+    assert math.isfinite(r.tuning_fitness_best) and math.isfinite(r.tuning_fitness_default)
+    # the defaults are a member of the initial population: tuning never does worse on its seeds
+    assert r.tuning_fitness_best >= r.tuning_fitness_default - 1e-12
+    assert len(r.test_default) == len(r.test_tuned) == 1 and r.test_seeds == (1001,)
+    text = out.read_text()
+    assert "held-out seeds [1001]" in text and "[swarm.behaviours]" in text
+    sc = load_scenario(out)  # the fragment is a loadable scenario
+    assert sc.swarm.behaviours.weights == pytest.approx(r.best_values["behaviours.weights"])
+    assert sc.swarm.layers.traffic.kappa == pytest.approx(r.best_values["layers.traffic.kappa"])
+    # and merges into the scenario it was tuned for
+    merged = load_scenario(
+        REPO / "scenarios" / "traffic.toml",
+        [f"swarm.layers.traffic.kappa={sc.swarm.layers.traffic.kappa!r}"],
+    )
+    assert merged.run.task == "traffic"
+    assert not list((tmp_path / "work" / "eval").glob("*.mcap")), "evaluation logs not removed"
