@@ -121,7 +121,6 @@ class CoSimulation:
         self._age_n = 0
         self._win_age_sum = 0.0
         self._win_age_n = 0
-        self._window_k = 0
         self._mode_names = tuple(m.name for m in Mode)
         # Mission time 0 is the source's time when the run starts (live SUMO has already made
         # its first step to insert the cars); frames are re-stamped with mission time, so a
@@ -224,28 +223,28 @@ class CoSimulation:
             self._write_windows(t_s, done_cars)
 
     def _write_windows(self, t_s: float, done_cars: Any) -> None:
-        """One ``/metrics`` record per window that has just closed."""
+        """One ``/metrics`` record per window that has just closed (cars and pedestrians share
+        the window edges, since both are updated at every sensing instant)."""
         peds = self._windows["pedestrians"].series
+        ped_eta = dict(zip(np.round(peds.start_s, 6).tolist(), peds.eta.tolist(), strict=True))
+        w = self.window_s
         for i in range(len(done_cars.eta)):
-            k = int(done_cars.k[i]) if hasattr(done_cars, "k") else self._window_k
+            start = float(done_cars.start_s[i])
+            k = round(start / w)
             values: dict[str, float | None] = {
                 "eta_cars": _f(done_cars.eta[i]),
                 "present_cars": float(done_cars.n_present[i]),
                 "observed_cars": float(done_cars.n_observed[i]),
+                "eta_pedestrians": _f(ped_eta.get(round(start, 6), float("nan"))),
+                "max_age_s": self._ages.max_age(t_s),
             }
-            j = np.flatnonzero(np.asarray(peds.k) == k) if hasattr(peds, "k") else []
-            if len(j):
-                values["eta_pedestrians"] = _f(peds.eta[j[-1]])
             if self._win_age_n:
                 mean_age = self._win_age_sum / self._win_age_n
                 values["mean_age_s"] = mean_age
                 values["E"] = self.a_min_s / mean_age if mean_age > 0 else None
-            values["max_age_s"] = self._ages.max_age(t_s)
             self._win_age_sum = 0.0
             self._win_age_n = 0
-            w = self.window_s
-            self.log.write_metrics(T.MetricsWindow(t_s, k, k * w, (k + 1) * w, values))
-            self._window_k = k + 1
+            self.log.write_metrics(T.MetricsWindow(t_s, k, start, start + w, values))
 
     # ------------------------------------------------------------------ logging
     def _log(
@@ -375,8 +374,10 @@ class CoSimulation:
 
     def _finish(self, t_end_s: float) -> None:
         """Close the last windows, write the final maps and the summary figures."""
-        for acc in self._windows.values():
-            acc.finish(t_end_s)
+        self._windows["pedestrians"].finish(t_end_s)
+        tail = self._windows["cars"].finish(t_end_s)
+        if len(tail.eta):
+            self._write_windows(t_end_s, tail)
         cars = self._windows["cars"].series
         peds = self._windows["pedestrians"].series
         if self.swarm is not None:
