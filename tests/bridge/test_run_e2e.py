@@ -99,7 +99,7 @@ def test_log_has_the_expected_topics_and_a_completed_end(logs: dict[str, Path]) 
         for topic in (T.SCENE, T.STATE, T.DETECTIONS, T.ENV_SAMPLES, T.TRUTH_TRAFFIC, T.METRICS):
             assert topics.get(topic, 0) > 0, topic
         assert any(t.startswith("/maps/traffic/") for t in topics)
-        assert log.run_end() is not None and log.run_end().status == "completed"
+        assert log.run_end is not None and log.run_end.status == "completed"
         assert log.run.seed == 7 and log.run.task == "traffic"
         assert topics[T.STATE] == DURATION_S * 2
 
@@ -145,7 +145,8 @@ def test_same_seed_gives_identical_logs(logs: dict[str, Path]) -> None:
             return [
                 (ch.topic, m.log_time, m.data)
                 for _s, ch, m in make_reader(fh).iter_messages(log_time_order=True)
-                if ch.topic != T.RUN_END
+                # wall-clock records: /run/end and the run_start event carry wall times
+                if ch.topic != T.RUN_END and not (ch.topic == T.EVENTS and b"run_start" in m.data)
             ]
 
     a, b = content(logs["a"]), content(logs["b"])
@@ -191,7 +192,7 @@ def test_sigint_leaves_a_finished_readable_log(tmp_path: Path) -> None:
     assert proc.returncode == 130, err
     assert "Traceback" not in err
     with LogReader(out) as log:
-        assert log.run_end() is not None and log.run_end().status == "interrupted"
+        assert log.run_end is not None and log.run_end.status == "interrupted"
         assert log.topics()[T.STATE] > 10
         assert not log.truncated
 
