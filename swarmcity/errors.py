@@ -26,7 +26,8 @@ class ConfigError(SwarmCityError):
         self.field = field
         self.problem = problem
         where = f"{source}: " if source else ""
-        super().__init__(f"{where}field '{field}': {problem}")
+        what = f"field '{field}': " if field else ""
+        super().__init__(f"{where}{what}{problem}")
 
 
 class InputError(SwarmCityError):
