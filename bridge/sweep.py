@@ -223,6 +223,7 @@ class RunSpec:
     source_id: str | None = None  # run_id whose log this run replays (None: live traffic)
     replay_log: str | None = None
     timeout_s: float = 0.0
+    metrics: bool = True  # compute the key metrics (False: just make the log, e.g. a recording)
 
     def command(self) -> list[str]:
         """The ``swarmcity run`` command line of this run (``sys.executable -m bridge.cli``)."""
@@ -486,6 +487,9 @@ def execute_run(run: RunSpec) -> dict[str, Any]:
             status = log_status(run.out)
             if status != "completed":
                 return _failed(row, f"the run exited but its log is {status}", t0)
+        if not run.metrics:
+            row["wall_s"] = round(time.perf_counter() - t0, 3)
+            return row
         cmd = [sys.executable, "-m", "bridge.sweep", "metrics", run.out]
         rc, out, err = _call(cmd, run.cwd, 0.0)
         if rc != 0:

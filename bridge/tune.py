@@ -375,6 +375,7 @@ def _record(
                 tuple(base),
                 str(out),
                 cwd,
+                metrics=False,
             )
         )
     todo = [r for r in runs if log_status(r.out) != "completed"]
