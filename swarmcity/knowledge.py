@@ -77,8 +77,7 @@ class Knowledge:
         self.sup_xy: list[list[FloatArray]] = [
             [np.zeros((0, 2)), np.zeros((0, 2))] for _ in range(n)
         ]
-        self.coarse: dict[str, FloatArray] = {}
-        self.refresh_coarse()
+        self.coarse: dict[str, FloatArray] = layers.coarse  # kept by layers.epoch_update
 
     def receiver_of(self, owner: int) -> int:
         """An agent whose deliveries define owner ``owner``'s map (agent 0 for the shared map)."""
@@ -145,9 +144,9 @@ class Knowledge:
         return np.where(np.isfinite(q), q, 0.0), ok, self.nb_next[agents]
 
     def refresh_coarse(self) -> None:
-        """Recompute the search-cell means Phi (M, NI, NJ) of every layer (spec §4)."""
-        ni, nj = self.grid.shape
-        k = self.grid.k
-        for name, phi in self.layers.phi.items():
-            m = phi.shape[0]
-            self.coarse[name] = phi.reshape(m, ni, k, nj, k).mean(axis=(2, 4))
+        """Recompute the search-cell means Phi (M, NI, NJ) of every layer (spec §4).
+
+        The swarm does not need it per epoch: :func:`swarmcity.layers.epoch_update` keeps the
+        means up to date (fused into the FTCS kernel, same summation order).
+        """
+        self.layers.refresh_coarse()

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from swarmcity.grid import SearchGrid
 from swarmcity.params import LayerParams, RoadTaskParams
-from swarmcity.pheromone import FtcsOperator, consume, face_diffusion
+from swarmcity.pheromone import FtcsOperator, block_means, face_diffusion
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -66,17 +66,45 @@ class LayerSet:
         defs: the diffusing layers.
         phi: name -> (M, nx, ny) concentrations.
         s2: S2 name -> (M, nx, ny) detection source fields, 1/s.
-        f_prev: (M, nx, ny) bool, F_{k-1} of each owner.
+        f_idx: per owner, sorted unique flat fine-cell indices of F_{k-1} (sparse union mask).
         lambda_s: S2 name -> forgetting rate, 1/s.
+        coarse: name -> (M, NI, NJ) search-cell means Phi of phi (spec §4), kept up to date by
+            :func:`epoch_update` (block size ``k`` fine cells).
     """
 
     defs: list[LayerDef]
     phi: dict[str, FloatArray]
     s2: dict[str, FloatArray]
-    f_prev: BoolArray
+    f_idx: list[IntArray]
     lambda_s: dict[str, float] = field(default_factory=dict)
     consumption: str = "entry"
     k_delta_1_s: float = 1.0
+    k: int = 1
+    coarse: dict[str, FloatArray] = field(default_factory=dict)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(nx, ny) fine grid shape."""
+        first = next(iter(self.phi.values()))
+        return (int(first.shape[1]), int(first.shape[2]))
+
+    @property
+    def f_prev(self) -> BoolArray:
+        """(M, nx, ny) bool dense view of F_{k-1} (built on demand; the state is ``f_idx``)."""
+        out = np.zeros((len(self.f_idx), *self.shape), dtype=bool)
+        for m, idx in enumerate(self.f_idx):
+            out[m].reshape(-1)[idx] = True
+        return out
+
+    def refresh_coarse(self) -> None:
+        """Recompute every search-cell mean from scratch (same order as the incremental path)."""
+        for name, phi in self.phi.items():
+            m, nx, ny = phi.shape
+            out = self.coarse.get(name)
+            if out is None or out.shape != (m, nx // self.k, ny // self.k):
+                out = self.coarse[name] = np.zeros((m, nx // self.k, ny // self.k))
+            for o in range(m):
+                block_means(phi[o], self.k, out[o])
 
 
 def _road_defs(
@@ -150,9 +178,10 @@ def build_layers(
             phi[d.name] = np.zeros(shape)
         if d.s2_name is not None:
             s2[d.s2_name] = np.zeros(shape)
-    return LayerSet(
-        defs, phi, s2, np.zeros(shape, dtype=bool), lam, params.consumption, params.k_delta_1_s
-    )
+    empty = [np.zeros(0, dtype=np.int64) for _ in range(n_owners)]
+    ls = LayerSet(defs, phi, s2, empty, lam, params.consumption, params.k_delta_1_s, grid.k)
+    ls.refresh_coarse()
+    return ls
 
 
 def add_sources(s2: FloatArray, cells: IntArray, s_obj_per_s: float = 1.0) -> None:
@@ -171,35 +200,78 @@ def add_sources(s2: FloatArray, cells: IntArray, s_obj_per_s: float = 1.0) -> No
     np.add.at(s2, (allc[:, 0], allc[:, 1]), s_obj_per_s / 9.0)
 
 
+def _index_lists(f_k: BoolArray | Sequence[IntArray], n_owners: int) -> list[IntArray]:
+    """Per owner sorted unique flat indices of a union mask given dense (M, nx, ny) or sparse."""
+    if isinstance(f_k, np.ndarray):
+        return [np.flatnonzero(f_k[m]) for m in range(n_owners)]
+    return [np.asarray(x, dtype=np.int64) for x in f_k]
+
+
+def _blocks_of(cells: IntArray, ny: int, k: int) -> tuple[IntArray, IntArray]:
+    """Unique search-cell blocks (bi, bj) holding flat fine cells ``cells``."""
+    nbj = ny // k
+    b = np.unique((cells // ny) // k * nbj + (cells % ny) // k)
+    return b // nbj, b % nbj
+
+
 def epoch_update(
     layers: LayerSet,
-    f_k: BoolArray,
+    f_k: BoolArray | Sequence[IntArray],
     sources: dict[str, list[IntArray]] | None = None,
     epoch_s: float = 0.5,
 ) -> None:
     """Per-epoch update of every owner's maps (spec §5.3), in place.
 
     Args:
-        layers: the layer set; ``layers.f_prev`` holds F_{k-1} and is replaced by ``f_k``.
-        f_k: (M, nx, ny) bool union footprint F_k of each owner.
+        layers: the layer set; ``layers.f_idx`` holds F_{k-1} and is replaced by F_k.
+        f_k: union footprint F_k of each owner: (M, nx, ny) bool, or per owner a sorted unique
+            array of flat fine-cell indices (the swarm's sparse form).
         sources: S2 name -> per owner list of (K, 2) fine cells of accepted detection sources.
         epoch_s: T_b, s (for forgetting and continuous consumption).
 
     Steps: 1. integrate with S_eff = S (1 - H), H = F_{k-1} & F_k; 2. consume on entry
     E = F_k & ~F_{k-1} (or continuously under F_k); 3. add sources to S2; 4. store F_k.
+
+    Sparse implementation (bit-identical to the dense masks): S^eff is S with the H cells
+    temporarily set to 0 (S * 0 = 0 exactly), the FTCS kernel runs in place with sources and
+    evaporation fused and writes the search-cell means; consumption touches only the E (or
+    F_k) cells and the means of their blocks are recomputed in the same summation order.
     """
-    f_prev = layers.f_prev
-    not_h = ~(f_prev & f_k)
-    entry = f_k & ~f_prev
-    for d in layers.defs:
-        phi = layers.phi[d.name]
-        src = layers.s2[d.s2_name] if d.s2_name is not None else d.source
-        assert src is not None
-        d.op(phi, src * not_h)  # S^eff = S (1 - H), broadcast over owners
-        if layers.consumption == "entry":
-            consume(phi, entry, d.delta)
-        else:
-            phi[f_k] *= np.exp(-layers.k_delta_1_s * epoch_s)
+    m_own = len(layers.f_idx)
+    cur = _index_lists(f_k, m_own)
+    ny = layers.shape[1]
+    k = layers.k
+    fac = float(np.exp(-layers.k_delta_1_s * epoch_s))
+    for m in range(m_own):
+        prev, fk = layers.f_idx[m], cur[m]
+        h = np.intersect1d(prev, fk, assume_unique=True)
+        touched = (
+            np.setdiff1d(fk, prev, assume_unique=True) if layers.consumption == "entry" else fk
+        )
+        blocks = _blocks_of(touched, ny, k) if touched.size else None
+        for d in layers.defs:
+            phi = layers.phi[d.name][m]
+            src = layers.s2[d.s2_name][m] if d.s2_name is not None else d.source
+            assert src is not None
+            flat = src.reshape(-1)
+            saved = flat[h]
+            flat[h] = 0.0  # S^eff = S (1 - H)
+            means = layers.coarse[d.name][m]
+            d.op.advance(phi, src, k, means)
+            flat[h] = saved
+            if blocks is None:
+                continue
+            pf = phi.reshape(-1)
+            if layers.consumption == "entry":
+                if d.delta >= 1.0:
+                    pf[touched] = 0.0
+                elif d.delta > 0.0:
+                    pf[touched] *= 1.0 - d.delta
+                else:
+                    continue
+            else:
+                pf[touched] *= fac
+            block_means(phi, k, means, blocks[0], blocks[1])
     for name, s2 in layers.s2.items():
         lam = layers.lambda_s.get(name, 0.0)
         if lam > 0:
@@ -207,4 +279,4 @@ def epoch_update(
         if sources and name in sources:
             for m, cells in enumerate(sources[name]):
                 add_sources(s2[m], cells)
-    layers.f_prev = f_k.copy()
+    layers.f_idx = cur

@@ -31,6 +31,7 @@ __all__ = [
     "BACKEND",
     "FtcsOperator",
     "StabilityError",
+    "block_means",
     "consume",
     "face_diffusion",
     "integrate",
@@ -86,9 +87,87 @@ try:  # pragma: no cover - exercised when numba is present
                     b[i, j] = p + acc + (src[i, j] * dt - lose * p)
             a, b = b, a
 
+    @numba.njit(cache=True, nogil=True, boundscheck=False)
+    def _ftcs_inplace_nb(
+        a: FloatArray,
+        cx: FloatArray,
+        cy: FloatArray,
+        src: FloatArray,
+        dt: float,
+        lose: float,
+        n_steps: int,
+        k: int,
+        means: FloatArray,
+    ) -> None:
+        """n_steps FTCS steps of (nx, ny) ``a`` in place, sources and evaporation fused.
+
+        Same arithmetic, term for term, as :func:`_ftcs_nb` (bit-identical results): the
+        original values of rows i-1 and i are kept in two ghost-padded row buffers, so no
+        second grid and no copy back are needed. If ``means`` is (nx/k, ny/k), the last step
+        also writes the k x k block means of the result into it (row-major summation order,
+        the same as :func:`_block_means_nb`); pass a (0, 0) array to skip.
+        """
+        nx, ny = a.shape
+        prev = np.empty(ny + 2)
+        cur = np.empty(ny + 2)
+        row = np.empty(ny)
+        do_means = means.shape[0] > 0
+        kk = float(k * k)
+        for step in range(n_steps):
+            last = do_means and step == n_steps - 1
+            if last:
+                means[:, :] = 0.0
+            for i in range(nx):
+                for j in range(ny):
+                    cur[j + 1] = a[i, j]
+                cur[0] = cur[1]
+                cur[ny + 1] = cur[ny]
+                up = prev if i > 0 else cur
+                ip = min(i + 1, nx - 1)
+                down = a[ip]
+                cxi, cxn, cyi, si = cx[i], cx[i + 1], cy[i], src[i]
+                for j in range(ny):
+                    p = cur[j + 1]
+                    acc = (
+                        cxn[j] * (down[j] - p)
+                        - cxi[j] * (p - up[j + 1])
+                        + cyi[j + 1] * (cur[j + 2] - p)
+                        - cyi[j] * (p - cur[j])
+                    )
+                    row[j] = p + acc + (si[j] * dt - lose * p)
+                for j in range(ny):
+                    a[i, j] = row[j]
+                if last:
+                    bi = i // k
+                    for bj in range(ny // k):
+                        s = means[bi, bj]
+                        for jj in range(bj * k, bj * k + k):
+                            s += a[i, jj]
+                        means[bi, bj] = s
+                prev, cur = cur, prev
+        if do_means:
+            for bi in range(nx // k):
+                for bj in range(ny // k):
+                    means[bi, bj] = means[bi, bj] / kk
+
+    @numba.njit(cache=True, nogil=True, boundscheck=False)
+    def _block_means_nb(
+        a: FloatArray, k: int, means: FloatArray, bi: NDArray[np.int64], bj: NDArray[np.int64]
+    ) -> None:
+        """k x k block means of (nx, ny) ``a`` at blocks (bi, bj) into ``means``, row-major."""
+        kk = float(k * k)
+        for n in range(bi.shape[0]):
+            s = 0.0
+            for i in range(bi[n] * k, bi[n] * k + k):
+                for j in range(bj[n] * k, bj[n] * k + k):
+                    s += a[i, j]
+            means[bi[n], bj[n]] = s / kk
+
     BACKEND = "numba"
 except ImportError:  # pragma: no cover - exercised when numba is absent
     _ftcs_nb = None
+    _ftcs_inplace_nb = None
+    _block_means_nb = None
     BACKEND = "numpy"
 
 
@@ -212,6 +291,62 @@ class FtcsOperator:
             else:
                 _ftcs_numpy(stack[m], self.cx, self.cy, s_m, self.dt_s, self.lose, self.n_sub)
         return phi
+
+    def advance(
+        self, phi: FloatArray, source_per_s: FloatArray, k: int = 0, means: FloatArray | None = None
+    ) -> None:
+        """Advance one C-contiguous (nx, ny) map in place by ``duration_s`` (the hot path).
+
+        ``source_per_s``: (nx, ny) S^eff, 1/s. With ``k`` > 0 and ``means`` (nx/k, ny/k), the
+        k x k block means (search-cell means Phi, spec §4) of the result are written into
+        ``means`` (numba: fused into the last sub-step, summation order of
+        :func:`block_means`). Bit-identical to ``self(phi, source_per_s)``.
+        """
+        if self.duration_s <= 0:
+            if means is not None and k > 0:
+                block_means(phi, k, means)
+            return
+        if self.backend == "numba":
+            m = means if (means is not None and k > 0) else _NO_MEANS
+            _ftcs_inplace_nb(
+                phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub, k, m
+            )
+        else:
+            _ftcs_numpy(phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub)
+            if means is not None and k > 0:
+                block_means(phi, k, means)
+
+
+_NO_MEANS = np.zeros((0, 0))
+
+
+def block_means(
+    phi: FloatArray,
+    k: int,
+    out: FloatArray,
+    bi: NDArray[np.int64] | None = None,
+    bj: NDArray[np.int64] | None = None,
+) -> FloatArray:
+    """k x k block means of an (nx, ny) map into ``out`` (nx/k, ny/k), in place; returns out.
+
+    Only blocks (bi, bj) (each (B,) int) when given, else all. Row-major summation order, the
+    same in both backends' hot paths, so incremental and full recomputation agree bit for bit.
+    """
+    if bi is None or bj is None:
+        ni, nj = out.shape
+        g = np.meshgrid(np.arange(ni), np.arange(nj), indexing="ij")
+        bi, bj = g[0].ravel(), g[1].ravel()
+    if _block_means_nb is not None:
+        _block_means_nb(
+            phi, k, out, np.ascontiguousarray(bi, np.int64), np.ascontiguousarray(bj, np.int64)
+        )
+    else:
+        for a, b in zip(bi.tolist(), bj.tolist(), strict=True):
+            s = 0.0
+            for v in phi[a * k : a * k + k, b * k : b * k + k].ravel().tolist():
+                s += v
+            out[a, b] = s / float(k * k)
+    return out
 
 
 def integrate(

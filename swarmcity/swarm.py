@@ -311,13 +311,13 @@ class Swarm:
         grid = self.world.grid
         r_f = p.sensing.footprint_radius_m
         fp_flat, fp_keep = _footprints(grid.fine, xy_q, r_f)
-        f_k = np.zeros((kn.n_owners, *grid.fine.shape), dtype=bool)
+        f_k: list[IntArray] = []  # per owner: sorted unique flat fine cells of F_k (sparse)
         lay = kn.layers
         sources: dict[str, list[IntArray]] = {name: [] for name in lay.s2}
         for m in range(kn.n_owners):
             rcv = kn.receiver_of(m)
             who = delivered[:, rcv] & self.broadcast_sensing
-            f_k[m].reshape(-1)[fp_flat[who][fp_keep[who]]] = True
+            f_k.append(np.unique(fp_flat[who][fp_keep[who]]))
             for kind, task in ((0, "traffic"), (1, "pedestrians")):
                 name = f"{task}/S2"
                 if name in sources:
@@ -326,8 +326,7 @@ class Swarm:
                     sources[name].append(
                         np.concatenate(cells) if cells else np.zeros((0, 2), np.int64)
                     )
-        epoch_update(lay, f_k, sources, self.epoch_s)
-        kn.refresh_coarse()
+        epoch_update(lay, f_k, sources, self.epoch_s)  # also keeps kn.coarse (search-cell means)
         self._avoid_gate(est)
         self._goal_exchange(delivered)
         self._strategy.on_epoch(self, delivered)
