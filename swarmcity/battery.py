@@ -56,8 +56,6 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
-_AIRBORNE = np.array([Mode.SURVEY, Mode.RETURN, Mode.QUEUED, Mode.TAKEOFF], dtype=np.int8)
-
 
 @dataclass(frozen=True)
 class BatteryParams:
@@ -123,8 +121,12 @@ def initial_bases(n: int, n_bases: int) -> IntArray:
 
 
 def is_airborne(mode: NDArray[np.int8]) -> BoolArray:
-    """(N,) bool: modes that draw energy (SURVEY, RETURN, QUEUED, TAKEOFF)."""
-    return np.isin(np.asarray(mode), _AIRBORNE)
+    """(N,) bool: modes that draw energy (SURVEY, RETURN, QUEUED, TAKEOFF).
+
+    Mode codes 0..4 are exactly these (LANDED = 3 excluded): direct comparisons, no np.isin.
+    """
+    m = np.asarray(mode)
+    return (m <= Mode.TAKEOFF) & (m != Mode.LANDED)
 
 
 def drain(
@@ -269,6 +271,8 @@ def battery_step(
     v_nominal_m_s: float,
     params: BatteryParams,
     base_load: IntArray | None = None,
+    *,
+    fast: bool = True,
 ) -> BatteryUpdate:
     """One control tick of energy and of the mode logic of spec §9, for all agents at once.
 
@@ -284,23 +288,41 @@ def battery_step(
     Order: drain -> depletion -> trigger -> ring arrival -> landing -> exchange -> take-off.
     A transition happens at most once per agent per tick (except LANDED -> SURVEY when
     takeoff_s = 0, which is one transition).
+
+    ``fast``: exact fast path for the common tick where every agent is in SURVEY or LOST and
+    none starts a return: only the drain (the later stages cannot change anything). ``False``
+    always runs the full logic (tests compare both).
     """
     mode = np.asarray(mode, dtype=np.int8).copy()
     b = np.asarray(bases_m, dtype=np.float64)
     p = np.asarray(positions_m, dtype=np.float64)
     n = len(mode)
-    charge = drain(
-        state.charge, is_airborne(mode), speed_m_s, dpsi_rad, dt_s, v_nominal_m_s, params
-    )
+    air = is_airborne(mode)
+    charge = drain(state.charge, air, speed_m_s, dpsi_rad, dt_s, v_nominal_m_s, params)
     target = state.target_base.copy()
     queue_t = state.queue_t_s.copy()
     timer = state.timer_s.copy()
     done = np.zeros(n, dtype=bool)
 
-    lost = is_airborne(mode) & (charge <= 0.0)
+    lost = air & (charge <= 0.0)
     mode[lost] = Mode.LOST
     charge = np.maximum(charge, 0.0)
     done |= lost
+    if fast and np.all((mode == Mode.SURVEY) | (mode == Mode.LOST)):
+        survey = (mode == Mode.SURVEY) & ~done
+        start = survey & needs_return(charge, p, b, v_nominal_m_s, params)
+        if not start.any():
+            z = np.zeros(n, dtype=bool)
+            return BatteryUpdate(
+                mode=mode,
+                state=BatteryState(charge, target, queue_t, timer),
+                started_return=z,
+                queued=z.copy(),
+                landed=z.copy(),
+                resumed=z.copy(),
+                resumed_base=np.full(n, -1, dtype=np.int64),
+                lost=lost,
+            )
 
     survey = (mode == Mode.SURVEY) & ~done
     start = survey & needs_return(charge, p, b, v_nominal_m_s, params)

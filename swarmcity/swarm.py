@@ -81,6 +81,7 @@ IntArray = NDArray[np.int64]
 
 __all__ = ["Detections", "Mode", "Swarm", "World"]
 
+
 @dataclass(frozen=True, eq=False)
 class World:
     """Static world of a run: grid, task masks (nx, ny) bool, bases (B, 2) metres."""
@@ -111,6 +112,10 @@ class Detections:
         """No detections."""
         return cls(np.zeros(0, np.int64), np.zeros(0, np.int8), np.zeros((0, 2)))
 
+
+#: Exact fast paths (skips of work that provably changes nothing); False runs the full path
+#: everywhere (tests compare the two bit for bit).
+FAST_PATHS = True
 
 _MODE_NAMES = {int(m): m.name for m in Mode}
 _AIR_ACTIVE = (Mode.SURVEY, Mode.RETURN, Mode.QUEUED)  # modes that fly, avoid and sense
@@ -317,7 +322,7 @@ class Swarm:
         for m in range(kn.n_owners):
             rcv = kn.receiver_of(m)
             who = delivered[:, rcv] & self.broadcast_sensing
-            f_k.append(np.unique(fp_flat[who][fp_keep[who]]))
+            f_k.append(_union_cells(fp_flat, fp_keep, who))
             for kind, task in ((0, "traffic"), (1, "pedestrians")):
                 name = f"{task}/S2"
                 if name in sources:
@@ -378,6 +383,18 @@ class Swarm:
         )
         # coincident goals, from this epoch's messages (rules 1-2)
         old = self.goal_cell.copy()
+        r_r = resolution_radius_m(ap, p.motion.speed_m_s, self.epoch_s)
+        if FAST_PATHS:
+            # Exact skip: with no delivered coincident goal and no running T_c timer the
+            # coincident-goal rules change nothing; with no SURVEY agent having a usable
+            # neighbour within R_r there is no conflict, hence no capture (spec §8.3).
+            rec = delivered.T & surv[:, None]
+            np.fill_diagonal(rec, False)  # own message (the rules ignore the diagonal)
+            same = rec & np.all(nxt == self.goal_cell[:, None, :], axis=-1)
+            idle = not same.any() and bool(np.isnan(self._exch.coincide_since_s).all())
+            near = ok & surv[:, None] & (np.linalg.norm(q - est[:, None, :], axis=-1) <= r_r)
+            if idle and not near.any():
+                return
         listed_before = self._exch.exchanged.copy()
         co = resolve_coincident(
             self.goal_cell, nxt, kn.nb_exch, delivered.T, self._exch, surv, self.t_s, ap
@@ -439,9 +456,7 @@ class Swarm:
         self.leg_start_m[a] = p_hat
         self._new_leg[a] = True
 
-    def _emit_exchange(
-        self, a: int, kind: str, partner: int, old: IntArray, new: IntArray
-    ) -> None:
+    def _emit_exchange(self, a: int, kind: str, partner: int, old: IntArray, new: IntArray) -> None:
         self._events.append(
             {
                 "t_s": self.t_s,
@@ -503,7 +518,9 @@ class Swarm:
         passed = self.has_prev & (np.sum(d * (c_g - self.leg_start_m), axis=1) > 0)
         due = np.flatnonzero(surv & (near | passed))
         if due.size:
-            self._exch = clear_lists(self._exch, np.isin(np.arange(self.n_drones), due))
+            due_mask = np.zeros(self.n_drones, dtype=bool)
+            due_mask[due] = True
+            self._exch = clear_lists(self._exch, due_mask)
             self._decide(due)
             c_g = grid.cell_centre(self.goal_cell)
         # reference velocity (spec §7.1, §9)
@@ -523,7 +540,7 @@ class Swarm:
             que = mode == Mode.QUEUED
             if que.any():  # ring slot or pad (design choice: go-to-point with slow-down)
                 v_ref[que] = approach_velocity(est[que], targets[que], v_n, cp.slow_radius_m)
-        active = np.isin(mode, _AIR_ACTIVE)
+        active = is_sensing(mode)  # the modes that fly, avoid and sense (_AIR_ACTIVE)
         # forecast + virtual force (spec §8.1-§8.2)
         ap = p.avoidance
         if ap.enabled and self.n_drones > 1 and active.sum() > 1:
@@ -566,6 +583,7 @@ class Swarm:
             p.motion.speed_m_s,
             bp,
             load,
+            fast=FAST_PATHS,
         )
         self._dpsi = np.zeros(self.n_drones)
         old = self.mode
@@ -746,6 +764,9 @@ class Swarm:
                 self._dpsi[a] = abs((dpsi + np.pi) % (2 * np.pi) - np.pi)
 
 
+_STENCIL_CACHE: dict[int, tuple[IntArray, IntArray]] = {}
+
+
 def _footprints(fine: Any, points_m: FloatArray, radius_m: float) -> tuple[IntArray, BoolArray]:
     """Footprints of every drone at once: flat fine-cell indices (N, C) and keep mask (N, C).
 
@@ -754,10 +775,34 @@ def _footprints(fine: Any, points_m: FloatArray, radius_m: float) -> tuple[IntAr
     """
     pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
     r = int(np.ceil(radius_m / fine.cell_m)) + 1
-    off = np.arange(-r, r + 1)
-    di, dj = np.meshgrid(off, off, indexing="ij")
-    cand = fine.index_of(pts)[:, None, :] + np.stack([di.ravel(), dj.ravel()], axis=1)[None]
-    d2 = np.sum((fine.centre_of(cand) - pts[:, None, :]) ** 2, axis=-1)
-    keep = (d2 <= radius_m**2) & fine.contains_index(cand)
-    flat = np.where(keep, cand[..., 0] * fine.shape[1] + cand[..., 1], 0)
+    if r not in _STENCIL_CACHE:
+        off = np.arange(-r, r + 1)
+        di, dj = np.meshgrid(off, off, indexing="ij")
+        _STENCIL_CACHE[r] = (di.ravel(), dj.ravel())
+    di, dj = _STENCIL_CACHE[r]
+    x0, y0 = fine.origin_m
+    dl = fine.cell_m
+    nx, ny = fine.shape
+    base = np.floor((pts - np.array([x0, y0])) / dl).astype(np.int64)
+    ci = base[:, :1] + di[None, :]
+    cj = base[:, 1:] + dj[None, :]
+    # centre_of: origin + (idx + 0.5) * dl, the same float operations as GridGeometry.centre_of
+    ddx = (x0 + (ci.astype(np.float64) + 0.5) * dl) - pts[:, :1]
+    ddy = (y0 + (cj.astype(np.float64) + 0.5) * dl) - pts[:, 1:]
+    d2 = ddx**2 + ddy**2
+    keep = (d2 <= radius_m**2) & (ci >= 0) & (ci < nx) & (cj >= 0) & (cj < ny)
+    flat = np.where(keep, ci * ny + cj, 0)
     return flat, keep
+
+
+def _union_cells(flat: IntArray, keep: BoolArray, who: BoolArray) -> IntArray:
+    """Sorted unique flat fine cells of the footprints of drones ``who`` (N,) bool (F_k, §5.3).
+
+    ``flat`` / ``keep`` (N, C) from :func:`_footprints`. One sort of the kept cells, no
+    whole-grid mask.
+    """
+    cells = flat[who][keep[who]]
+    if cells.size == 0:
+        return cells
+    cells = np.sort(cells)
+    return cells[np.concatenate(([True], cells[1:] != cells[:-1]))]

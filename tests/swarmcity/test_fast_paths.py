@@ -1,0 +1,81 @@
+"""Exact fast paths (sparse masks, gates, battery skip) equal the full path bit for bit."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from _plain import plain_world, small_params
+
+import swarmcity.swarm as swarm_mod
+from swarmcity.layers import add_sources, build_layers, epoch_update
+from swarmcity.pheromone import consume
+from swarmcity.params import LayerParams
+from swarmcity.swarm import Detections, Swarm
+
+
+def _run(fast: bool, monkeypatch: pytest.MonkeyPatch) -> tuple[list[Any], list[Any]]:
+    monkeypatch.setattr(swarm_mod, "FAST_PATHS", fast)
+    w = plain_world(60, 40)
+    road = np.zeros(w.grid.fine.shape, bool)
+    road[:, 12:16] = True
+    w = type(w)(w.grid, road, road.copy(), w.bases_xy_m)
+    p = small_params(battery={"endurance_s": 200.0}, faults={"sigma_pos_m": 0.5})
+    sw = Swarm(w, p, 8, "bbsva", 4, ["traffic", "environment"] * 4)
+    rng = np.random.default_rng(2)
+    snaps: list[Any] = []
+    for k in range(420):
+        det = Detections(
+            rng.integers(0, 8, 3), rng.integers(0, 2, 3).astype(np.int8), rng.normal(0, 3, (3, 2))
+        )
+        sw.epoch(k * sw.epoch_s, det)
+        snaps.append([sw.true_xy_m.copy(), sw.mode.copy(), *(v.copy() for v in sw.maps().values())])
+        for _ in range(5):
+            sw.step()
+    return snaps, sw.drain_events()
+
+
+def test_fast_paths_equal_full_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    fast, ev_fast = _run(True, monkeypatch)
+    full, ev_full = _run(False, monkeypatch)
+    assert ev_fast == ev_full
+    assert any(e["type"] == "battery_exchange" for e in ev_fast)  # the skip was left and resumed
+    for a, b in zip(fast, full, strict=True):
+        for x, y in zip(a, b, strict=True):
+            np.testing.assert_array_equal(x, y)
+
+
+def test_sparse_epoch_update_equals_dense_masks() -> None:
+    """Sparse epoch_update == the dense mask algebra of spec §5.3; incremental means exact."""
+    from swarmcity.grid import GridGeometry, SearchGrid
+
+    g = SearchGrid.build(np.ones((32, 24), bool), GridGeometry((0.0, 0.0), 2.0, (32, 24)), 8.0)
+    road = np.zeros(g.fine.shape, bool)
+    road[:, 8:12] = True
+    rng = np.random.default_rng(0)
+    a0 = rng.uniform(0, 50, g.fine.shape)
+    lp = LayerParams()
+    dense = build_layers(g, road, road, ["traffic", "environment"], lp, 0.5, 2, a0)
+    sparse = build_layers(g, road, road, ["traffic", "environment"], lp, 0.5, 2, a0)
+    f_prev = np.zeros((2, *g.fine.shape), bool)
+    for _ in range(30):
+        f = rng.random((2, *g.fine.shape)) < 0.05
+        src = {"traffic/S2": [rng.integers(0, 24, (2, 2)), np.zeros((0, 2), np.int64)]}
+        # reference: the whole-grid boolean algebra of spec §5.3 (double-buffer kernel)
+        not_h, entry = ~(f_prev & f), f & ~f_prev
+        for d in dense.defs:
+            s = dense.s2[d.s2_name] if d.s2_name is not None else d.source
+            d.op(dense.phi[d.name], s * not_h)
+            consume(dense.phi[d.name], entry, d.delta)
+        for name, cells in src.items():
+            for m, c in enumerate(cells):
+                add_sources(dense.s2[name][m], c)
+        f_prev = f
+        epoch_update(sparse, [np.flatnonzero(f[m]) for m in range(2)], src)
+    for name in dense.phi:
+        np.testing.assert_array_equal(dense.phi[name], sparse.phi[name])
+        kept = sparse.coarse[name].copy()
+        sparse.refresh_coarse()  # incremental means == recomputed means, bit for bit
+        np.testing.assert_array_equal(kept, sparse.coarse[name])
+        np.testing.assert_allclose(kept[0], g.block_mean(sparse.phi[name][0]), rtol=1e-12)
