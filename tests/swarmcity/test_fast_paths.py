@@ -10,8 +10,8 @@ from _plain import plain_world, small_params
 
 import swarmcity.swarm as swarm_mod
 from swarmcity.layers import add_sources, build_layers, epoch_update
-from swarmcity.pheromone import consume
 from swarmcity.params import LayerParams
+from swarmcity.pheromone import consume
 from swarmcity.swarm import Detections, Swarm
 
 
