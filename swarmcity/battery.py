@@ -11,7 +11,9 @@ Public API (N drones, B bases; arrays float64 unless stated):
     (-1 none), ``queue_t_s`` (N,) time the agent joined its base's queue (inf none),
     ``timer_s`` (N,) remaining LANDED / TAKEOFF time.
 ``initial_battery(n: int, params) -> BatteryState``: e_i(0) = 1 − spread·i/N (spread 0.5).
-``initial_bases(n: int, n_bases: int) -> (N,) int``: agent i starts above base i mod B.
+``initial_bases(n: int, n_bases: int) -> (N,) int``: agent i starts at base i mod B.
+``initial_positions(n, bases_m, params) -> (N, 2)``: airborne on that base's queue ring, slot
+    i div B (slots 60° apart), so no two drones start at the same point.
 ``drain(charge, airborne, speed_m_s, dpsi_rad, dt_s, v_nominal_m_s, params) -> charge``: one
     tick of energy use: time model de = −dt/T_end; model_a (excerpt Eqs. 12.16-12.18)
     de = −(α_Ed·max(|v|, V_n)·dt + α_Δψ·|Δψ|/π)/E_max with E_max = α_Ed·V_n·T_end.
@@ -118,6 +120,25 @@ def initial_battery(n: int, params: BatteryParams) -> BatteryState:
 def initial_bases(n: int, n_bases: int) -> IntArray:
     """(N,) index of the base above which agent i starts: i mod B (spec §9 'start')."""
     return np.arange(n, dtype=np.int64) % n_bases
+
+
+def initial_positions(n: int, bases_m: FloatArray, params: BatteryParams) -> FloatArray:
+    """(N, 2) start positions, m: airborne on the queue rings of the bases (spec §9 'start').
+
+    Agent i starts at base b = i mod B, in slot k = i div B of that base's ring: angle
+    (k mod s)·spacing, radius ring·(1 + k div s), s = 360°/spacing slots per ring, heading
+    convention (sin θ, cos θ) as :func:`queue_targets`. With the defaults (15 m ring, 60°) two
+    drones of one base start 15 m apart, so no two drones start closer than R_s (design
+    choice: agent i mod B alone would put drones i and i + B at the same point).
+    """
+    b = np.asarray(bases_m, dtype=np.float64).reshape(-1, 2)
+    i = np.arange(n, dtype=np.int64)
+    base = initial_bases(n, len(b))
+    k = i // len(b)
+    per_ring = max(1, round(360.0 / params.slot_spacing_deg))
+    theta = np.deg2rad(params.slot_spacing_deg) * (k % per_ring)
+    radius = params.queue_ring_m * (1 + k // per_ring)
+    return b[base] + radius[:, None] * np.stack([np.sin(theta), np.cos(theta)], axis=1)
 
 
 def is_airborne(mode: NDArray[np.int8]) -> BoolArray:

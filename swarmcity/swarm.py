@@ -46,7 +46,7 @@ from swarmcity.avoidance import (
 from swarmcity.battery import (
     BatteryState,
     battery_step,
-    initial_bases,
+    initial_positions,
     initial_battery,
     queue_targets,
 )
@@ -197,8 +197,8 @@ class Swarm:
         self.n_owners = self.knowledge.n_owners
         # --- drone state arrays (N, ...) ---
         bases = world.bases_xy_m
-        # start airborne above the bases, agent i at base i mod B (spec §9 "start")
-        start = bases[initial_bases(n, len(bases))].astype(np.float64)
+        # start airborne on the queue ring of base i mod B, slot i div B (spec §9 "start")
+        start = initial_positions(n, bases, params.battery)
         self._model: VehicleModel = make_vehicle(params.vehicle, n, self._rng_model)
         self._vs: VehicleState = self._model.init_state(start, self.control_dt_s)
         self._pid: PidState = pid_init(n)

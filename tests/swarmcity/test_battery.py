@@ -152,3 +152,29 @@ def test_depletion_is_lost() -> None:
     up = battery_step(mode, st, BASES[:2], np.zeros(2), np.zeros(2), 1.0, 1.0, BASES, V_N, p)
     assert up.lost[0] and up.mode[0] == Mode.LOST and not up.lost[1]
     assert up.mode[1] == Mode.LANDED and up.state.timer_s[1] == pytest.approx(29.0)
+
+
+def test_start_positions_on_queue_ring_apart() -> None:
+    """Drones start on their base's queue ring, slots 60° apart, never closer than R_s."""
+    from _plain import plain_world, small_params
+
+    from swarmcity.avoidance import AvoidanceParams
+    from swarmcity.battery import initial_positions
+    from swarmcity.swarm import Swarm
+
+    r_s = AvoidanceParams().r_s_m
+    p = BatteryParams()
+    for n in (10, 30, 40):
+        xy = initial_positions(n, BASES, p)
+        d = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
+        np.fill_diagonal(d, np.inf)
+        assert d.min() >= r_s
+        rad = np.linalg.norm(xy - BASES[np.arange(n) % len(BASES)], axis=1)
+        assert np.all(rad >= p.queue_ring_m - 1e-9)
+    xy = initial_positions(10, BASES, p)
+    np.testing.assert_allclose(np.linalg.norm(xy[:5] - BASES[:5], axis=1), p.queue_ring_m)
+    w = plain_world(200, 200)
+    sw = Swarm(w, small_params(), 10, "bbsva", 0)
+    d = np.linalg.norm(sw.true_xy_m[:, None] - sw.true_xy_m[None], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    assert d.min() >= sw.params.avoidance.r_s_m
