@@ -13,10 +13,10 @@ agent knows the same). The diagonal is always ignored. Cells are (I, J) search-c
 
 Public API:
 
-``AvoidanceParams``: enabled, R_s = 4 m, α_c = 1, μ_c = 2, ρ̃0 = 2, T_c = 1 s, k_r = 2.5,
+``AvoidanceParams``: enabled, R_s = 4 m, α_c = 1, μ_c = 2, ρ̃0 = 2, T_c = 1 s, k_r = 5 (spec: 2.5),
     capture factor 0.75 (× R_f), horizon_s (0: l_s/V_n).
 ``resolution_radius_m(params, v_nominal_m_s, epoch_s) -> float``: R_r = k_r·V_n·T_b + R_s
-    (Eq. 12.30 read as a distance; 10.25 m at the defaults).
+    (Eq. 12.30 read as a distance; 16.5 m at the defaults, 10.25 m with the spec's k_r = 2.5).
 ``horizon_s(params, v_nominal_m_s, search_cell_m) -> float``: t_h = l_s/V_n unless set.
 ``forecast(p_hat_m, vel_m_s, nbr_pos_m, nbr_vel_m_s, known, r_r_m, r_s_m, horizon_s) ->
     Forecast``: per pair (N, N): r = q_b − p̂_a, dist, d_min, t_col (inf if none), in_range
@@ -71,7 +71,12 @@ class AvoidanceParams:
     mu_c: float = param(2.0, lo=0.0, lo_open=True, doc="force exponent μ_c (Eq. 12.36)")
     rho0_factor: float = param(2.0, lo=0.0, lo_open=True, doc="ρ̃0: ρ0 = ρ̃0·R_s (Eq. 12.37)")
     t_c_s: float = param(1.0, lo=0.0, doc="coincident-goal timer T_c, s")
-    k_r: float = param(2.5, lo=0.0, doc="R_r = k_r·V_n·T_b + R_s (Eq. 12.30)")
+    # Design choice (spec §8.1 reading of Eq. 12.30): k_r = 5, R_r = 16.5 m at the defaults.
+    # Measured: with the spec's k_r = 2.5 (R_r = 10.25 m) head-on pairs in the full swarm
+    # (forecast + force + capture, models PM and Bn, several start offsets) got within
+    # 0.2-4 m, below R_s = 4 m, because the capture came too late; k_r = 5 kept them apart
+    # (tests/swarmcity/test_avoidance.py, test_swarm_full.py head-on tests, report_head_on()).
+    k_r: float = param(5.0, lo=0.0, doc="R_r = k_r·V_n·T_b + R_s (Eq. 12.30); spec 2.5")
     capture_factor: float = param(0.75, lo=0.0, doc="capture only if |p̂ − c(g)| > this·R_f")
     horizon_s: float = param(0.0, lo=0.0, doc="forecast horizon t_h, s (0: l_s/V_n)")
     exchange: bool = param(True, doc="goal-cell exchange on (capture and coincident rules)")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -28,7 +30,9 @@ COARSE = GridGeometry((0.0, 0.0), L_S, (12, 6))
 
 def test_radii() -> None:
     p = AvoidanceParams()
-    assert resolution_radius_m(p, V_N, T_B) == pytest.approx(10.25)
+    assert resolution_radius_m(p, V_N, T_B) == pytest.approx(16.5)  # default k_r = 5
+    spec = dataclasses.replace(p, k_r=2.5)
+    assert resolution_radius_m(spec, V_N, T_B) == pytest.approx(10.25)  # spec Eq. 12.30 reading
     assert horizon_s(p, V_N, L_S) == pytest.approx(3.2)
 
 
@@ -79,17 +83,20 @@ def _closed_loop(
     exchange: bool = True,
     lateral_m: float = 0.0,
     b_start_m: float = 112.0,
-    k_r: float = 5.0,
+    k_r: float | None = None,
 ) -> float:
     """Two drones flying head-on along a row of search cells; returns the minimum distance.
 
     Self-contained harness of the whole §8 loop: epoch snapshots (2 Hz) with extrapolation,
     carrot tracking (Eq. 12.28), forecast + virtual force, capture and coincident rules at
     epochs, cap 1.5 V_n, PID + vehicle model at 10 Hz. The goals of the two drones never
-    coincide (b_start_m = 112 or 100-116); k_r = 5 gives R_r = 16.5 m: with the spec default
-    k_r = 2.5 (R_r = 10.25 m) the capture comes too late for models B/Bn (see report_head_on).
+    coincide (b_start_m = 112 or 100-116); k_r None = the AvoidanceParams default (5, R_r =
+    16.5 m): with the spec's k_r = 2.5 (R_r = 10.25 m) the capture comes too late for models
+    B/Bn (see report_head_on).
     """
-    ap = AvoidanceParams(enabled=enabled, exchange=exchange, k_r=k_r)
+    ap = AvoidanceParams(enabled=enabled, exchange=exchange)
+    if k_r is not None:
+        ap = dataclasses.replace(ap, k_r=k_r)
     cp = ControlParams()
     model = make_vehicle(VehicleParams(model=model_name), 2, np.random.default_rng(seed))
     goal = np.array([[2, 2], [6, 2]])

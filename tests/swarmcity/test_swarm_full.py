@@ -90,7 +90,7 @@ def _head_on(enabled: bool, model: str, b_start_m: float, lateral_m: float = 0.0
     """Two drones flying head-on along a corridor one search cell wide (spec scale: V_n = 5,
     l_s = 16, R_f = 10), deciding cell by cell with B3 (straight) only; min true distance, m.
 
-    k_r = 5 (R_r = 16.5 m): with the spec default k_r = 2.5 (R_r = 10.25 m) the capture comes
+    Default k_r = 5 (R_r = 16.5 m): with the spec's k_r = 2.5 (R_r = 10.25 m) the capture comes
     too late and the pair gets within 0.2-4 m for several start offsets (models PM and Bn), as
     the body engineer's own harness found (tests/swarmcity/test_avoidance.py).
     """
@@ -98,7 +98,7 @@ def _head_on(enabled: bool, model: str, b_start_m: float, lateral_m: float = 0.0
     p = from_mapping(
         SwarmParams,
         {
-            "avoidance": {"enabled": enabled, "k_r": 5.0},
+            "avoidance": {"enabled": enabled},  # default k_r = 5
             "behaviours": {"weights": (0.0, 0.0, 1.0, 0.0, 0.0, 0.0)},
             "vehicle": {"model": model},
         },
