@@ -16,7 +16,7 @@ Events (``drain_events()``), plain dicts with "t_s", "type", "agent" and:
   "values"], "reason" ("goal" | "redecide").
 - "mode_change": "from", "to" (Mode names), "base" (target base or -1).
 - "battery_exchange": "base" (at the end of the exchange, charge back to 1).
-- "lost": "reason" ("depleted").
+- "lost": "reason" ("depleted" | "failure", spec §6.4 agent failure at t_fail).
 - "avoidance": onset of a conflict: "partners" (ids), "force_m_s" [fx, fy].
 - "goal_exchange": "kind" ("capture" | "take" | "redecide"), "partner" (id or -1), "old_goal",
   "goal" ([I, J]).
@@ -46,8 +46,8 @@ from swarmcity.avoidance import (
 from swarmcity.battery import (
     BatteryState,
     battery_step,
-    initial_positions,
     initial_battery,
+    initial_positions,
     queue_targets,
 )
 from swarmcity.behaviours import DecisionContext, far_field_offsets
@@ -67,7 +67,10 @@ from swarmcity.models import VehicleModel, VehicleState, hold, make_vehicle
 from swarmcity.modes import Mode, is_sensing
 from swarmcity.params import SwarmParams
 from swarmcity.radio import (
+    MAX_NIBBLE,
+    MAX_SOURCES,
     delivery_mask,
+    failure_times,
     position_error_init,
     position_error_step,
     quantise_position,
@@ -205,6 +208,9 @@ class Swarm:
         # staggered initial charge e_i(0) = 1 - 0.5 i/N (spec §9 "start")
         self._bat: BatteryState = initial_battery(n, params.battery)
         self._err_m = position_error_init(n, params.faults, self._rng_err)
+        # agent failures (spec §6.4): one more child of the seed, so the other streams keep
+        # their values whatever the fault settings
+        self.t_fail_s = failure_times(n, params.faults, np.random.default_rng(ss.spawn(1)[0]))
         self.mode = np.full(n, int(Mode.SURVEY), dtype=np.int8)
         self.goal_cell = grid.cell_of(self.est_xy_m).astype(np.int64)
         self.prev_cell = self.goal_cell.copy()
@@ -298,6 +304,7 @@ class Swarm:
         goal-cell exchange (§8.3)."""
         p = self.params
         self.t_s = float(t_s)
+        self._apply_failures()
         self._err_m = position_error_step(self._err_m, p.faults, self.epoch_s, self._rng_err)
         est = self.est_xy_m
         xy_q = quantise_position(est)
@@ -470,31 +477,53 @@ class Swarm:
         )
 
     def _accept_sources(self, det: Detections, est: FloatArray) -> list[list[IntArray]]:
-        """Per kind, per sender: accepted source fine cells (K, 2) (spec §4.2, §6.2)."""
+        """Per kind, per sender: source fine cells (K, 2) leaving in this epoch's message.
+
+        Spec §4.2, §6.2-§6.3: the sender tests each detection against its suppression list
+        (which holds its pending sources too); accepted sources enter the sender's FIFO
+        (``_pending[s][kind]``, world positions p̂ + offset, m) and leave in the next
+        message(s): at most 15 per kind (4-bit counts) and 29 in all, cars first.
+        """
         n = self.n_drones
         out: list[list[IntArray]] = [[np.zeros((0, 2), np.int64)] * n for _ in range(2)]
-        if len(det.drone) == 0:
-            return out
         grid = self.world.grid
         kn = self.knowledge
-        for kind, task in ((0, self.params.layers.traffic), (1, self.params.layers.pedestrians)):
-            sel = det.kind == kind
-            for s in np.unique(det.drone[sel]):
-                if not self.sensing[s]:
+        if len(det.drone):
+            for kind, task in (
+                (0, self.params.layers.traffic),
+                (1, self.params.layers.pedestrians),
+            ):
+                sel = det.kind == kind
+                for s in np.unique(det.drone[sel]):
+                    if not self.sensing[s]:
+                        continue
+                    rows = sel & (det.drone == s)
+                    xy = est[s] + det.rel_xy_m[rows]
+                    acc = suppress(
+                        self.t_s,
+                        xy,
+                        kn.sup_t[s][kind],
+                        kn.sup_xy[s][kind],
+                        task.dt_cars_s,
+                        task.r_cars_m,
+                    )
+                    xy = xy[acc]
+                    kn.sup_t[s][kind] = np.concatenate(
+                        [kn.sup_t[s][kind], np.full(len(xy), self.t_s)]
+                    )
+                    kn.sup_xy[s][kind] = np.concatenate([kn.sup_xy[s][kind], xy])
+                    self._pending[s][kind].extend((float(a), float(b)) for a, b in xy)
+        for s in range(n):
+            car, ped = self._pending[s]
+            if not (car or ped) or self.mode[s] == Mode.LOST:
+                continue
+            n_car = min(MAX_NIBBLE, len(car))
+            n_ped = min(MAX_NIBBLE, len(ped), MAX_SOURCES - n_car)
+            for kind, fifo, k in ((0, car, n_car), (1, ped, n_ped)):
+                if k == 0:
                     continue
-                rows = sel & (det.drone == s)
-                xy = est[s] + det.rel_xy_m[rows]
-                acc = suppress(
-                    self.t_s,
-                    xy,
-                    kn.sup_t[s][kind],
-                    kn.sup_xy[s][kind],
-                    task.dt_cars_s,
-                    task.r_cars_m,
-                )
-                xy = xy[acc][:15]
-                kn.sup_t[s][kind] = np.concatenate([kn.sup_t[s][kind], np.full(len(xy), self.t_s)])
-                kn.sup_xy[s][kind] = np.concatenate([kn.sup_xy[s][kind], xy])
+                xy = np.array(fifo[:k], dtype=np.float64).reshape(-1, 2)
+                del fifo[:k]
                 cells = grid.fine.index_of(xy)
                 out[kind][s] = cells[grid.fine.contains_index(cells)]
         return out
@@ -559,6 +588,30 @@ class Swarm:
         self._tick += 1
         self.t_s += dt
         self._battery()
+        self._apply_failures()
+
+    def _apply_failures(self) -> None:
+        """Agents whose t_fail has come stop broadcasting and leave: mode LOST (spec §6.4)."""
+        fail = (self.t_fail_s <= self.t_s + 1e-9) & (self.mode != Mode.LOST)
+        if not fail.any():
+            return
+        for a in np.flatnonzero(fail):
+            a = int(a)
+            self._events.append(
+                {
+                    "t_s": self.t_s,
+                    "type": "mode_change",
+                    "agent": a,
+                    "from": _MODE_NAMES[int(self.mode[a])],
+                    "to": "LOST",
+                    "base": -1,
+                }
+            )
+            self._events.append({"t_s": self.t_s, "type": "lost", "agent": a, "reason": "failure"})
+        self.mode = np.where(fail, np.int8(Mode.LOST), self.mode).astype(np.int8)
+        self._vs = hold(self._vs, fail)
+        self._pid = pid_reset(self._pid, fail)
+        self._exch = clear_lists(self._exch, fail)
 
     def _battery(self) -> None:
         """Energy, return trigger, base choice, queue, exchange, take-off, depletion (spec §9)."""

@@ -78,3 +78,51 @@ def test_lossy_defaults_to_per_agent() -> None:
         Swarm(
             w, small_params(faults={"p_loss": 0.3}, knowledge={"map_mode": "shared"}), 3, "bbsva", 1
         )
+
+
+def test_detection_sources_fifo_capacity() -> None:
+    """At most 15 per kind and 29 per message; the rest wait in a FIFO (spec §6.2-§6.3)."""
+    w = plain_world(120, 80)
+    road = np.ones(w.grid.fine.shape, bool)
+    w = type(w)(w.grid, road, road.copy(), w.bases_xy_m)
+    sw = Swarm(w, small_params(), 1, "bbsva", 3, "traffic")
+    # 40 cars and 20 pedestrians far apart (no suppression), all seen at epoch 0
+    car = np.stack([(np.arange(40) % 8) * 6.0 - 21.0, (np.arange(40) // 8) * 6.0 - 12.0], 1)
+    ped = car[:20] + 1.0
+    det = Detections(
+        np.zeros(60, np.int64),
+        np.r_[np.zeros(40), np.ones(20)].astype(np.int8),
+        np.r_[car, ped],
+    )
+    est = sw.est_xy_m.copy()
+    sent = []
+    for k in range(5):
+        sw.t_s = k * 0.5
+        out = sw._accept_sources(det if k == 0 else Detections.empty(), est)
+        sent.append((len(out[0][0]), len(out[1][0])))
+    assert sent[0] == (15, 14)  # cars first, 29 in all
+    assert sent[1] == (15, 6) and sent[2] == (10, 0)  # the FIFO drains in later messages
+    assert sum(c for c, _ in sent) == 40 and sum(p for _, p in sent) == 20
+    assert all(c <= 15 and p <= 15 and c + p <= 29 for c, p in sent)
+
+
+def test_agent_failure_stops_broadcasting_and_leaves() -> None:
+    """failure_share / failure_time_s: the failing agents go LOST with reason "failure"."""
+    w = plain_world(60, 40)
+    p = small_params(faults={"failure_share": 0.5, "failure_time_s": 5.0})
+    sw = Swarm(w, p, 4, "bbsva", 2)
+    failing = np.flatnonzero(np.isfinite(sw.t_fail_s))
+    assert len(failing) == 2
+    _run(sw, 20)
+    assert np.all(sw.mode[failing] == Mode.LOST)
+    assert np.all(sw.mode[np.isinf(sw.t_fail_s)] == Mode.SURVEY)
+    lost = [e for e in sw.drain_events() if e["type"] == "lost"]
+    assert sorted(e["agent"] for e in lost) == failing.tolist()
+    assert all(e["reason"] == "failure" and abs(e["t_s"] - 5.0) < 1e-6 for e in lost)
+    # no message from a failed agent after t_fail: the others' tables stop at t <= 5 s
+    alive = np.flatnonzero(np.isinf(sw.t_fail_s))
+    assert np.all(sw.knowledge.nb_t[np.ix_(alive, failing)] <= 5.0 - 0.5 + 1e-9)
+    pos = sw.true_xy_m[failing].copy()
+    for _ in range(5):
+        sw.step()
+    np.testing.assert_array_equal(sw.true_xy_m[failing], pos)
