@@ -496,10 +496,10 @@ def tune(
     # the defaults on the tuning seeds, and defaults vs best on the held-out seeds, in parallel
     held = replays[seeds:]
     jobs = [(obj, x0, s, log) for s, log in replays[:seeds]]
-    jobs += [(obj, x, s, log) for x in (x0, best) for s, log in held]
+    jobs += [(obj, x, s, log) for s, log in held for x in (x0, best)]  # pairs side by side
     fits = executor.map(_one, jobs)
     fit_default = float(np.mean(fits[:seeds]))
-    test_def, test_tuned = fits[seeds : seeds + len(held)], fits[seeds + len(held) :]
+    test_def, test_tuned = fits[seeds::2], fits[seeds + 1 :: 2]
     say(f"tuning seeds: defaults {fit_default:.4f}, best {-res.fun:.4f}")
     values = decode(best, genes, sc.swarm, task)
     result = TuneResult(
@@ -526,11 +526,38 @@ def tune(
             "warmup_s": warmup_s,
             "overrides": list(overrides),
             "model": "PM",
+            "code": _code_version(),
         },
     )
     frag.parent.mkdir(parents=True, exist_ok=True)
     frag.write_text(fragment_text(result))
     return result
+
+
+def _code_version() -> str:
+    """``git`` commit of the working tree (``+dirty`` if modified), or ``unknown``."""
+    import subprocess
+
+    here = Path(__file__).resolve().parent
+    try:
+        rev = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=here,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=here,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return rev + ("+dirty" if dirty else "")
 
 
 def _one(args: tuple[Objective, NDArray[np.float64], int, str]) -> float:
@@ -556,7 +583,7 @@ def fragment_text(r: TuneResult) -> str:
         f"model {s['model']}, tuning seeds {s['tuning_seeds']}",
         f"# budget: maxiter {s['maxiter']}, popsize {s['popsize']}, DE seed {s['de_seed']}; "
         f"{r.evaluations} runs, {r.wall_s:.0f} s wall",
-        f"# genes: {', '.join(r.genes)}",
+        f"# genes: {', '.join(r.genes)}; code {s.get('code', 'unknown')}",
         f"# fitness on the tuning seeds: defaults {r.tuning_fitness_default:.4f}, "
         f"tuned {r.tuning_fitness_best:.4f}",
         f"# fitness on held-out seeds {list(r.test_seeds)} (never used in tuning):",
