@@ -6,6 +6,10 @@ vehicle model, battery), for 10 drones with shared and per-agent maps and 100 dr
 and the cost of one simulated hour. Synthetic road mask: a Manhattan grid of 12 m roads every
 100 m; the full swarm (model PM, avoidance, batteries). Run:
 ``.venv/bin/python benchmarks/bench_swarm.py [--quick]``.
+
+Measured (2-core dev box, s per simulated hour, before -> after the sparse-mask / in-place
+FTCS / fast-path work): 10 shared environment 43 -> 18, traffic 58 -> 21, 10 per-agent 153 ->
+42, 100 shared 240 -> 139, 100 per-agent 1871 -> 740.
 """
 
 from __future__ import annotations
