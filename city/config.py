@@ -197,6 +197,13 @@ class EnvironmentConfig:
     )
     car_decay_s: float = param(300.0, lo=1.0, hi=86400.0, doc="e-folding time of car NOx, s")
     smoothing_m: float = param(25.0, lo=0.0, hi=500.0, doc="spatial smoothing of fields, m")
+    car_refresh_s: float = param(
+        5.0,
+        lo=0.0,
+        hi=600.0,
+        doc="the smoothed car-NOx field is recomputed at most this often, s (0 = every sample);"
+        " with car_decay_s = 300 s, 5 s of emissions change it by under 2 %",
+    )
 
 
 @dataclass(frozen=True)

@@ -96,6 +96,8 @@ class Environment:
     _car: FloatArray = field(init=False, repr=False)
     _car_geom: GridGeometry = field(init=False, repr=False)
     _car_smooth: FloatArray | None = field(init=False, default=None, repr=False)
+    _car_smooth_t_s: float = field(init=False, default=-np.inf, repr=False)
+    _car_dirty: bool = field(init=False, default=False, repr=False)
 
     def __post_init__(self) -> None:
         r = round(self.config.smoothing_m / self.geometry.cell_m / 2.0)
@@ -164,16 +166,21 @@ class Environment:
             + (cfg.centre_nox_ug_m3 * traffic * c)
         )
 
-    def _car_field(self) -> FloatArray:
-        if self._car_smooth is None:
+    def _car_field(self, t_s: float) -> FloatArray:
+        """The smoothed car-NOx field at ``t_s``: recomputed when emissions were added and at
+        least ``car_refresh_s`` has passed since the last smoothing (it changes slowly)."""
+        stale = t_s - self._car_smooth_t_s >= self.config.car_refresh_s - 1e-9
+        if self._car_smooth is None or (self._car_dirty and stale):
             r = round(self.config.smoothing_m / self._car_geom.cell_m / 2.0)
             self._car_smooth = box_blur(self._car, max(r, 1))
+            self._car_smooth_t_s = t_s
+            self._car_dirty = False
         return self._car_smooth
 
     def pollution(self, x_m: FloatArray, y_m: FloatArray, t_s: float) -> FloatArray:
         """NOx concentration, µg/m³, at points and time ``t_s`` (car part: latest state)."""
         c, i, _p, _r = self._landuse(x_m, y_m)
-        car = bilinear(self._car_field(), self._car_geom, x_m, y_m)
+        car = bilinear(self._car_field(t_s), self._car_geom, x_m, y_m)
         return self._static_nox(t_s, c, i) + car
 
     def add_emissions(self, xy_m: FloatArray, nox_mg_s: FloatArray, dt_s: float) -> None:
@@ -187,7 +194,7 @@ class Environment:
             volume_m3 = g.cell_m**2 * self.config.mixing_height_m
             ug = np.asarray(nox_mg_s, dtype=np.float64)[ok] * dt_s * 1000.0
             np.add.at(self._car, (idx[ok, 0], idx[ok, 1]), ug / volume_m3)
-        self._car_smooth = None
+        self._car_dirty = True
 
     # --- grids -----------------------------------------------------------------------------
     def grid(self, name: str, t_s: float) -> FloatArray:
@@ -200,7 +207,7 @@ class Environment:
         if name == "pollution":
             xs, ys = self.geometry.centres()
             gx, gy = np.meshgrid(xs, ys, indexing="ij")
-            car = bilinear(self._car_field(), self._car_geom, gx, gy)
+            car = bilinear(self._car_field(t_s), self._car_geom, gx, gy)
             return self._static_nox(t_s, c, i) + car
         raise KeyError(
             f"unknown environment field {name!r}; expected temperature, humidity, pollution"

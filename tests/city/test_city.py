@@ -120,10 +120,13 @@ def test_environment_orderings(city: City) -> None:
     # cars' NOx raises the field locally and decays
     before = env.pollution(np.array([400.0]), np.array([300.0]), noon)[0]
     env.add_emissions(np.array([[400.0, 300.0]] * 20), np.full(20, 5.0), 1.0)
-    after = env.pollution(np.array([400.0]), np.array([300.0]), noon)[0]
+    # the smoothed car field is refreshed at most every car_refresh_s of simulated time
+    later = noon + env.config.car_refresh_s
+    after = env.pollution(np.array([400.0]), np.array([300.0]), later)[0]
     assert after > before
     env.add_emissions(np.zeros((0, 2)), np.zeros(0), 3600.0)
-    assert env.pollution(np.array([400.0]), np.array([300.0]), noon)[0] < after
+    latest = later + env.config.car_refresh_s
+    assert env.pollution(np.array([400.0]), np.array([300.0]), latest)[0] < after
 
 
 def test_config_errors_name_the_field() -> None:
