@@ -309,15 +309,15 @@ class CoSimulation:
         env = self.environment
         idx = np.flatnonzero(sensing)
         if env is not None and len(idx) and log.due("env_samples", t_s):
-            px, py = xy[idx, 0], xy[idx, 1]
+            temp, rh, nox = env.sample(xy[idx, 0], xy[idx, 1], t_s)
             log.write_env_samples(
                 T.EnvironmentSamples(
                     t_s=t_s,
                     drone=idx.astype(np.int64),
                     xy_m=xy[idx],
-                    temperature_c=np.asarray(env.temperature(px, py, t_s), dtype=np.float64),
-                    humidity_pct=np.asarray(env.humidity(px, py, t_s), dtype=np.float64),
-                    pollution_ug_m3=np.asarray(env.pollution(px, py, t_s), dtype=np.float64),
+                    temperature_c=np.asarray(temp, dtype=np.float64),
+                    humidity_pct=np.asarray(rh, dtype=np.float64),
+                    pollution_ug_m3=np.asarray(nox, dtype=np.float64),
                 )
             )
         if log.due("maps", t_s):

@@ -183,6 +183,16 @@ class Environment:
         car = bilinear(self._car_field(t_s), self._car_geom, x_m, y_m)
         return self._static_nox(t_s, c, i) + car
 
+    def sample(
+        self, x_m: FloatArray, y_m: FloatArray, t_s: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(temperature °C, relative humidity %, NOx µg/m³) at points, with one land-use lookup
+        (what a drone's environmental probes read; same values as the three methods)."""
+        c, i, p, r = self._landuse(x_m, y_m)
+        temp = self._season_c(t_s) + self._diurnal_k(t_s) + self._warming_k(c, i, p, r)
+        car = bilinear(self._car_field(t_s), self._car_geom, x_m, y_m)
+        return temp, self._humidity(t_s, c, i, p, r), self._static_nox(t_s, c, i) + car
+
     def add_emissions(self, xy_m: FloatArray, nox_mg_s: FloatArray, dt_s: float) -> None:
         """Decay the car NOx by ``dt_s`` and add ``nox_mg_s`` (n,) emitted at ``xy_m`` (n, 2)."""
         self._car *= np.exp(-dt_s / self.config.car_decay_s)

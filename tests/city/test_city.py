@@ -112,6 +112,8 @@ def test_environment_orderings(city: City) -> None:
     p = env.pollution(pts[:, 0], pts[:, 1], noon)
     assert p[2] > p[3] + 10
     assert env.grid("temperature", noon).shape == (400, 400)
+    for got, want in zip(env.sample(pts[:, 0], pts[:, 1], noon), (t, h, p), strict=True):
+        np.testing.assert_array_equal(got, want)
     # afternoon warmer than night
     assert (
         env.temperature(centre[:1], centre[1:], 7 * 3600)[0]
