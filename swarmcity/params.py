@@ -161,5 +161,3 @@ class SwarmParams:
         """Whether faults can make deliveries differ between receivers (spec §6.5)."""
         f = self.faults
         return f.p_loss > 0.0 or (math.isfinite(f.r_com_m) and f.r_com_m < diagonal_m)
-
-

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from swarmcity import ticks as _ticks
 from swarmcity.ages import a_min_s
 from swarmcity.ages import initial_ages as _initial_ages
 from swarmcity.avoidance import (
@@ -63,7 +64,7 @@ from swarmcity.control import (
 from swarmcity.grid import MOORE, SearchGrid
 from swarmcity.knowledge import Knowledge, suppress
 from swarmcity.layers import TASKS, build_layers, epoch_update
-from swarmcity.models import VehicleModel, VehicleState, hold, make_vehicle
+from swarmcity.models import PointMass, VehicleModel, VehicleState, hold, make_vehicle
 from swarmcity.modes import Mode, is_sensing
 from swarmcity.params import SwarmParams
 from swarmcity.radio import (
@@ -234,7 +235,49 @@ class Swarm:
         fi = np.clip(grid.fine.index_of(centres), 0, np.asarray(grid.fine.shape) - 1)
         self._d_inv_cell = grid.d_inv_m[fi[..., 0], fi[..., 1]]
         self._ff = far_field_offsets(params.behaviours.r_ff_m, grid.cell_m)
+        self._init_fast_tick()
         self._strategy.setup(self)
+
+    def _init_fast_tick(self) -> None:
+        """Constants and buffers of the fused tick (swarmcity.ticks; see _step_fast)."""
+        p = self.params
+        n = self.n_drones
+        grid = self.world.grid
+        self._t_fail_min = float(np.min(self.t_fail_s)) if n else np.inf
+        self._due_buf = np.zeros(n, dtype=bool)
+        self._no_force = np.zeros(n, dtype=bool)
+        self._zero_force = np.zeros((n, 2))
+        ox, oy = (float(v) for v in grid.coarse.origin_m)
+        self._tick_consts = (ox, oy, float(grid.cell_m), float(p.behaviours.r_dec_m))
+        self._fast_tick_ok = (
+            _ticks.AVAILABLE
+            and isinstance(self._model, PointMass)
+            and p.battery.model == "time"
+            and self.world.bases_xy_m.shape[0] > 0
+        )
+        if not self._fast_tick_ok:
+            return
+        # ZOH constants computed exactly as models.first_order_zoh does (0-d numpy arrays)
+        dt = self.control_dt_s
+        tau = np.asarray(self._model.tau_s, dtype=np.float64)
+        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+            a = np.where(tau > 0, np.exp(-dt / np.where(tau > 0, tau, 1.0)), 0.0)
+        gain = np.where(tau > 0, tau * (1.0 - a), 0.0)
+        v_n = p.motion.speed_m_s
+        bp = p.battery
+        cp = p.control
+        self._zoh_consts = (
+            float(v_n),
+            float(cp.alpha_t_per_m),
+            float(cp.speed_cap * v_n),
+            float(dt),
+            float(a),
+            float(gain),
+            float(dt / bp.endurance_s),
+            float(bp.reserve_s),
+            float(bp.margin),
+            float(bp.endurance_s),
+        )
 
     # --- views ---
     @property
@@ -531,6 +574,71 @@ class Swarm:
     # --- control tick (spec §10) ---
     def step(self) -> None:
         """Advance all drones one control tick: decisions, tracking, avoidance, vehicle, battery."""
+        if FAST_PATHS and self._fast_tick_ok and self._step_fast():
+            return
+        self._step_full()
+
+    def _step_fast(self) -> bool:
+        """The common tick in fused kernels (swarmcity.ticks), bit-identical to _step_full.
+
+        Applies when every agent is in SURVEY or LOST, the model is PM and the battery model
+        ``time``; returns False (nothing done) otherwise.
+        """
+        vs = self._vs
+        err = self._err_m
+        n = self.n_drones
+        ox, oy, cell, r_dec = self._tick_consts
+        n_due, n_surv = _ticks.due_decisions(
+            vs.pos_m, err, self.goal_cell, self.leg_start_m, self.has_prev, self.mode,
+            ox, oy, cell, r_dec, self._due_buf,
+        )  # fmt: skip
+        if n_due < 0:
+            return False
+        p = self.params
+        if n_due:
+            due_mask = self._due_buf.copy()
+            self._exch = clear_lists(self._exch, due_mask)
+            self._decide(np.flatnonzero(due_mask))
+        has_force = self._no_force
+        force = self._zero_force
+        ap = p.avoidance
+        if ap.enabled and n > 1 and n_surv > 1:
+            est = vs.pos_m + err
+            active = self.mode == Mode.SURVEY
+            rows, f_a = self._avoid(est, active)
+            if rows.size >= 2:
+                has_force = np.zeros(n, dtype=bool)
+                has_force[rows] = True
+                force = np.zeros((n, 2))
+                force[rows] = f_a
+        pos = np.empty((n, 2))
+        vel = np.empty((n, 2))
+        charge = np.empty(n)
+        zc = self._zoh_consts
+        flag = _ticks.motion_pm(
+            vs.pos_m, vs.vel_m_s, err, self.goal_cell, self.leg_start_m, self.mode,
+            force, has_force, ox, oy, cell, zc[0], zc[1], zc[2], zc[3], zc[4], zc[5],
+            self._bat.charge, zc[6], self.world.bases_xy_m, zc[7], zc[8], zc[9],
+            pos, vel, charge,
+        )  # fmt: skip
+        self._new_leg = np.zeros(n, dtype=bool)
+        self._vs = VehicleState(pos, vel, vs.fifo, vs.t_turn_s, vs.dpsi_rad, vs.heading_rad)
+        if n_surv < n:  # LOST agents are held (velocity 0, PID reset)
+            self._pid = pid_reset(self._pid, self.mode != Mode.SURVEY)
+        self._tick += 1
+        self.t_s += self.control_dt_s
+        if flag:
+            self._battery()
+        else:
+            b = self._bat
+            self._bat = BatteryState(charge, b.target_base, b.queue_t_s, b.timer_s)
+            self._dpsi = np.zeros(n)
+        if self.t_s + 1e-9 >= self._t_fail_min:
+            self._apply_failures()
+        return True
+
+    def _step_full(self) -> None:
+        """The reference numpy tick (spec §10)."""
         p = self.params
         dt = self.control_dt_s
         grid = self.world.grid
@@ -573,7 +681,9 @@ class Swarm:
         # forecast + virtual force (spec §8.1-§8.2)
         ap = p.avoidance
         if ap.enabled and self.n_drones > 1 and active.sum() > 1:
-            self._avoid(est, active, v_ref)
+            rows, f_a = self._avoid(est, active)
+            if rows.size >= 2:
+                v_ref[rows] += f_a
         v_cmd = cap_speed(v_ref, cp.speed_cap * v_n)
         v_cmd[~active] = 0.0
         new_leg = self._new_leg
@@ -690,15 +800,17 @@ class Swarm:
         self.mode = up.mode
         self._bat = up.state
 
-    def _avoid(self, est: FloatArray, active: BoolArray, v_ref: FloatArray) -> None:
-        """Add F_A to v_ref in place for active agents; emit conflict-onset events.
+    def _avoid(self, est: FloatArray, active: BoolArray) -> tuple[IntArray, FloatArray]:
+        """F_A (R, 2), m/s, for the rows R of the avoidance gate; emit conflict-onset events.
 
-        Runs on the closed subset of agents that can be within R_r this epoch (_avoid_gate).
+        Runs on the closed subset of agents that can be within R_r this epoch (_avoid_gate);
+        returns (rows (R,), F_A); with fewer than 2 rows, F_A is empty and nothing is added.
         """
         p = self.params
         kn = self.knowledge
         rows = self._avoid_rows
         conf = np.zeros(self.n_drones, dtype=bool)
+        f_a = np.zeros((0, 2))
         if rows.size >= 2:
             q, ok, _ = kn.neighbours(
                 self.t_s, rows, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
@@ -716,7 +828,6 @@ class Swarm:
                 p.avoidance,
                 active[rows],
             )
-            v_ref[rows] += f_a
             conf[rows] = fc.conflict.any(axis=1)
             for r in np.flatnonzero(conf[rows] & ~self._in_conflict[rows]):
                 self._events.append(
@@ -729,6 +840,7 @@ class Swarm:
                     }
                 )
         self._in_conflict = conf
+        return rows, f_a
 
     def _decide(
         self,

@@ -1,0 +1,183 @@
+"""Fused per-tick motion kernels (numba) for the common control tick (spec algorithm.md §3.1,
+§7.1, §7.3 model PM, §9 time endurance).
+
+The swarm's numpy path (``swarm.Swarm.step`` with ``FAST_PATHS = False`` or when these kernels
+do not apply) stays the reference; the kernels repeat its float operations one by one, in the
+same order, so the results are bit-identical (tests/swarmcity/test_bit_identity.py):
+
+- ``due_decisions``: the decision test of §3.1 (|p̂ − c(g)| < r_dec by ``hypot``, or passed c(g)
+  along the leg), for SURVEY agents.
+- ``motion_pm``: carrot chasing (Eqs. 12.25-12.28) towards c(g) for SURVEY agents, plus the
+  collision force F_A on the rows that have one, speed cap, V_cmd = 0 for the others, the exact
+  ZOH step of PM, LOST agents held; then the time-model drain and the return trigger, into
+  separate buffers (the caller commits the charge only when no agent starts a return or is
+  depleted; otherwise it runs the full battery logic from the old state).
+
+Applicability (checked by the caller): every agent in SURVEY or LOST, model PM, battery model
+``time``. Arrays: positions/velocities (N, 2) float64 C-contiguous, cells (N, 2) int64.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+__all__ = ["AVAILABLE", "due_decisions", "motion_pm"]
+
+_SURVEY = 0
+_LOST = 5
+
+try:  # pragma: no cover - exercised when numba is present
+    import numba
+
+    @numba.njit(cache=True, nogil=True)
+    def due_decisions(
+        pos: FloatArray,
+        err: FloatArray,
+        goal: IntArray,
+        leg: FloatArray,
+        has_prev: BoolArray,
+        mode: NDArray[np.int8],
+        ox: float,
+        oy: float,
+        cell: float,
+        r_dec: float,
+        due: BoolArray,
+    ) -> tuple[int, int]:
+        """Write the (N,) decision-due mask into ``due`` (spec §3.1).
+
+        Returns (number due, number in SURVEY), or (-1, -1) if some agent is in a mode other
+        than SURVEY or LOST (the kernels do not apply).
+        """
+        n = pos.shape[0]
+        count = 0
+        n_surv = 0
+        for a in range(n):
+            if mode[a] != _SURVEY and mode[a] != _LOST:
+                return -1, -1
+        for a in range(n):
+            due[a] = False
+            if mode[a] != _SURVEY:
+                continue
+            n_surv += 1
+            cx = ox + (float(goal[a, 0]) + 0.5) * cell
+            cy = oy + (float(goal[a, 1]) + 0.5) * cell
+            dx = (pos[a, 0] + err[a, 0]) - cx
+            dy = (pos[a, 1] + err[a, 1]) - cy
+            near = math.hypot(dx, dy) < r_dec
+            passed = has_prev[a] and (dx * (cx - leg[a, 0]) + dy * (cy - leg[a, 1])) > 0
+            if near or passed:
+                due[a] = True
+                count += 1
+        return count, n_surv
+
+    @numba.njit(cache=True, nogil=True)
+    def _unit2(x: float, y: float) -> tuple[float, float]:
+        n = math.sqrt(x * x + y * y)
+        if n > 0:
+            return x / n, y / n
+        return 0.0, 0.0
+
+    @numba.njit(cache=True, nogil=True)
+    def motion_pm(
+        pos: FloatArray,
+        vel: FloatArray,
+        err: FloatArray,
+        goal: IntArray,
+        leg: FloatArray,
+        mode: NDArray[np.int8],
+        force: FloatArray,
+        has_force: BoolArray,
+        ox: float,
+        oy: float,
+        cell: float,
+        v_n: float,
+        alpha_t: float,
+        v_max: float,
+        dt: float,
+        zoh_a: float,
+        zoh_gain: float,
+        charge: FloatArray,
+        use: float,
+        bases: FloatArray,
+        reserve_s: float,
+        margin: float,
+        endurance_s: float,
+        pos_out: FloatArray,
+        vel_out: FloatArray,
+        charge_out: FloatArray,
+    ) -> int:
+        """One PM control tick for SURVEY / LOST agents (see the module docstring).
+
+        Returns 0 if the battery tick is the plain drain (charge_out committed by the caller),
+        1 if some agent is depleted or starts a return (the caller runs the full logic).
+        """
+        n = pos.shape[0]
+        nb = bases.shape[0]
+        flag = 0
+        for a in range(n):
+            if mode[a] != _SURVEY:  # LOST: held in place, velocity 0 (models.hold)
+                pos_out[a, 0] = pos[a, 0]
+                pos_out[a, 1] = pos[a, 1]
+                vel_out[a, 0] = 0.0
+                vel_out[a, 1] = 0.0
+                charge_out[a] = charge[a]
+                continue
+            px = pos[a, 0] + err[a, 0]
+            py = pos[a, 1] + err[a, 1]
+            w2x = ox + (float(goal[a, 0]) + 0.5) * cell
+            w2y = oy + (float(goal[a, 1]) + 0.5) * cell
+            rax, ray = _unit2(w2x - px, w2y - py)  # Eq. 12.25
+            rwx, rwy = _unit2(w2x - leg[a, 0], w2y - leg[a, 1])
+            dot = rwx * rax + rwy * ray
+            rtx = rax - rwx * dot  # Eq. 12.27c
+            rty = ray - rwy * dot
+            ux, uy = _unit2(rax + alpha_t * rtx, ray + alpha_t * rty)
+            vx = v_n * ux  # Eq. 12.28
+            vy = v_n * uy
+            if has_force[a]:
+                vx += force[a, 0]
+                vy += force[a, 1]
+            nv = math.sqrt(vx * vx + vy * vy)  # cap |V_cmd| <= 1.5 V_n (spec §7.1)
+            if nv > v_max:
+                s = v_max / (nv if nv > 0 else 1.0)
+                vx = vx * s
+                vy = vy * s
+            else:
+                vx = vx * 1.0
+                vy = vy * 1.0
+            dvx = vel[a, 0] - vx  # exact ZOH of tau dv/dt = w - v (models.first_order_zoh)
+            dvy = vel[a, 1] - vy
+            pos_out[a, 0] = pos[a, 0] + vx * dt + dvx * zoh_gain
+            pos_out[a, 1] = pos[a, 1] + vy * dt + dvy * zoh_gain
+            vel_out[a, 0] = vx + dvx * zoh_a
+            vel_out[a, 1] = vy + dvy * zoh_a
+            # energy (time model) and the return trigger at the new estimate (battery.py)
+            c = charge[a] - use
+            if c <= 0.0:
+                flag = 1
+            c = max(c, 0.0)
+            charge_out[a] = c
+            ex = pos_out[a, 0] + err[a, 0]
+            ey = pos_out[a, 1] + err[a, 1]
+            d_b = math.inf
+            for b in range(nb):
+                bx = ex - bases[b, 0]
+                by = ey - bases[b, 1]
+                d = math.sqrt(bx * bx + by * by)
+                if d < d_b:
+                    d_b = d
+            need = reserve_s + (1.0 + margin) * d_b / v_n
+            if c * endurance_s <= need:
+                flag = 1
+        return flag
+
+    AVAILABLE = True
+except ImportError:  # pragma: no cover - exercised when numba is absent
+    AVAILABLE = False
