@@ -42,6 +42,10 @@ __all__ = [
 #: Safety factor c_s of the sub-step rule (spec §5.2, design choice).
 C_S = 0.9
 
+#: Threads of the row-chunk parallel FTCS kernel (bit-identical to the serial one); 1 = serial.
+#: Default: min(2, CPU count); ``SWARMCITY_FTCS_THREADS`` overrides.
+PARALLEL_THREADS = int(os.environ.get("SWARMCITY_FTCS_THREADS", min(2, os.cpu_count() or 1)))
+
 
 class StabilityError(ValueError):
     """A time step above the FTCS positivity limit was requested with checking on."""
@@ -150,6 +154,89 @@ try:  # pragma: no cover - exercised when numba is present
                 for bj in range(ny // k):
                     means[bi, bj] = means[bi, bj] / kk
 
+    @numba.njit(cache=True, parallel=True, boundscheck=False)
+    def _ftcs_chunks_nb(
+        a: FloatArray,
+        cx: FloatArray,
+        cy: FloatArray,
+        src: FloatArray,
+        dt: float,
+        lose: float,
+        n_steps: int,
+        k: int,
+        means: FloatArray,
+        starts: NDArray[np.int64],
+    ) -> None:
+        """:func:`_ftcs_inplace_nb` run in parallel over row chunks [starts[c], starts[c+1]).
+
+        Same arithmetic term for term (bit-identical): before each step the original rows
+        next to every chunk edge are saved, so each chunk reads the old neighbours of its first
+        and last rows. Chunk starts must be multiples of ``k`` when ``means`` is written (each
+        block row then belongs to one chunk).
+        """
+        nx, ny = a.shape
+        nc = starts.shape[0] - 1
+        above = np.empty((nc, ny + 2))  # padded original row starts[c] - 1
+        below = np.empty((nc, ny))  # original row starts[c + 1]
+        do_means = means.shape[0] > 0
+        kk = float(k * k)
+        for step in range(n_steps):
+            last = do_means and step == n_steps - 1
+            for c in range(nc):
+                i0, i1 = starts[c], starts[c + 1]
+                if i0 > 0:
+                    for j in range(ny):
+                        above[c, j + 1] = a[i0 - 1, j]
+                    above[c, 0] = above[c, 1]
+                    above[c, ny + 1] = above[c, ny]
+                if i1 < nx:
+                    for j in range(ny):
+                        below[c, j] = a[i1, j]
+            for c in numba.prange(nc):
+                i0, i1 = starts[c], starts[c + 1]
+                prev = np.empty(ny + 2)
+                cur = np.empty(ny + 2)
+                row = np.empty(ny)
+                if i0 > 0:
+                    for j in range(ny + 2):
+                        prev[j] = above[c, j]
+                if last:
+                    for bi in range(i0 // k, (i1 + k - 1) // k):
+                        for bj in range(ny // k):
+                            means[bi, bj] = 0.0
+                for i in range(i0, i1):
+                    for j in range(ny):
+                        cur[j + 1] = a[i, j]
+                    cur[0] = cur[1]
+                    cur[ny + 1] = cur[ny]
+                    up = prev if i > 0 else cur
+                    ip = min(i + 1, nx - 1)
+                    down = a[ip] if (ip < i1 or ip == i) else below[c]
+                    cxi, cxn, cyi, si = cx[i], cx[i + 1], cy[i], src[i]
+                    for j in range(ny):
+                        p = cur[j + 1]
+                        acc = (
+                            cxn[j] * (down[j] - p)
+                            - cxi[j] * (p - up[j + 1])
+                            + cyi[j + 1] * (cur[j + 2] - p)
+                            - cyi[j] * (p - cur[j])
+                        )
+                        row[j] = p + acc + (si[j] * dt - lose * p)
+                    for j in range(ny):
+                        a[i, j] = row[j]
+                    if last:
+                        bi = i // k
+                        for bj in range(ny // k):
+                            s = means[bi, bj]
+                            for jj in range(bj * k, bj * k + k):
+                                s += a[i, jj]
+                            means[bi, bj] = s
+                    prev, cur = cur, prev
+                if last:
+                    for bi in range(i0 // k, (i1 + k - 1) // k):
+                        for bj in range(ny // k):
+                            means[bi, bj] = means[bi, bj] / kk
+
     @numba.njit(cache=True, nogil=True, boundscheck=False)
     def _block_means_nb(
         a: FloatArray, k: int, means: FloatArray, bi: NDArray[np.int64], bj: NDArray[np.int64]
@@ -167,6 +254,7 @@ try:  # pragma: no cover - exercised when numba is present
 except ImportError:  # pragma: no cover - exercised when numba is absent
     _ftcs_nb = None
     _ftcs_inplace_nb = None
+    _ftcs_chunks_nb = None
     _block_means_nb = None
     BACKEND = "numpy"
 
@@ -266,6 +354,7 @@ class FtcsOperator:
         use = backend or BACKEND
         self.backend = "numpy" if (use == "numba" and _ftcs_nb is None) else use
         self._buf = np.empty(self.shape)
+        self._starts: dict[tuple[int, int], NDArray[np.int64]] = {}
 
     def __call__(self, phi: FloatArray, source_per_s: FloatArray | None = None) -> FloatArray:
         """Advance ``phi`` (nx, ny) or (M, nx, ny) by ``duration_s`` in place; return it.
@@ -308,13 +397,36 @@ class FtcsOperator:
             return
         if self.backend == "numba":
             m = means if (means is not None and k > 0) else _NO_MEANS
-            _ftcs_inplace_nb(
-                phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub, k, m
-            )
+            starts = self._chunk_starts(max(k, 1))
+            if starts is None:
+                _ftcs_inplace_nb(
+                    phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub, k, m
+                )
+            else:
+                _ftcs_chunks_nb(
+                    phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub, k, m,
+                    starts,
+                )  # fmt: skip
         else:
             _ftcs_numpy(phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub)
             if means is not None and k > 0:
                 block_means(phi, k, means)
+
+    def _chunk_starts(self, k: int) -> NDArray[np.int64] | None:
+        """Row-chunk starts (C + 1,) for the parallel kernel, multiples of k; None = serial.
+
+        Parallel when :data:`PARALLEL_THREADS` > 1 and the grid has at least 64 rows per chunk.
+        """
+        n_thr = PARALLEL_THREADS
+        nx = self.shape[0]
+        if n_thr <= 1 or nx < 64 * n_thr or nx % k:
+            return None
+        key = (k, n_thr)
+        if key not in self._starts:
+            blocks = nx // k
+            edges = np.linspace(0, blocks, n_thr + 1).round().astype(np.int64) * k
+            self._starts[key] = np.ascontiguousarray(edges)
+        return self._starts[key]
 
 
 _NO_MEANS = np.zeros((0, 0))
