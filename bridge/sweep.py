@@ -452,7 +452,11 @@ def _error_tail(stderr: str, rc: int) -> str:
         if ln.startswith("swarmcity: error:"):
             return ln.removeprefix("swarmcity: error:").strip()
     tail = " | ".join(lines[-3:]) if lines else ""
-    return f"exit code {rc}" + (f": {tail}" if tail else "")
+    how = f"exit code {rc}"
+    if rc < 0:
+        with contextlib.suppress(ValueError):
+            how = f"killed by signal {signal.Signals(-rc).name}"
+    return how + (f": {tail}" if tail else "")
 
 
 def execute_run(run: RunSpec) -> dict[str, Any]:
