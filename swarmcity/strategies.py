@@ -23,8 +23,9 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmcity.behaviours import DecisionContext, score_all
-from swarmcity.decision import argmax_ties, fuse
+from swarmcity import fastscore as _fastscore
+from swarmcity.behaviours import BEHAVIOURS, DecisionContext, score_all
+from swarmcity.decision import argmax_ties, fuse, normalise_weights
 from swarmcity.grid import MOORE
 from swarmcity.params import SwarmParams
 
@@ -115,10 +116,48 @@ class BBSvA(_Base):
     """Fused behaviours (spec §3.3)."""
 
     def choose(self, swarm: Swarm, ctx: DecisionContext, u_tie: FloatArray) -> Choice:
+        from swarmcity import swarm as swarm_mod
+
+        if swarm_mod.FAST_PATHS and _fastscore.AVAILABLE and _default_behaviours():
+            return _fused_choice(ctx, u_tie)
         scores = score_all(ctx)
         v = fuse(scores, np.asarray(ctx.params.weights), ctx.valid)
         idx, tie = argmax_ties(v, u_tie)
         return Choice(idx, scores, v, tie)
+
+
+_DEFAULT_BEHAVIOURS = tuple(BEHAVIOURS.values())
+_DUMMY_MAP = np.zeros((1, 1, 1))
+
+
+def _default_behaviours() -> bool:
+    """Whether the registry still holds exactly the six default scorers (fused kernel valid)."""
+    return tuple(BEHAVIOURS.values()) == _DEFAULT_BEHAVIOURS and len(_DEFAULT_BEHAVIOURS) == 6
+
+
+def _fused_choice(ctx: DecisionContext, u_tie: FloatArray) -> Choice:
+    """BB-SvA choice by the fused numba kernel (swarmcity.fastscore), bit-identical."""
+    d = len(ctx.agent)
+    co = ctx.coarse
+    scores = np.empty((d, 6, 8))
+    values = np.empty((d, 8))
+    idx = np.empty(d, dtype=np.int64)
+    tie = np.empty(d, dtype=bool)
+    lay = ctx.layers
+    kappa = np.array([0.0, lay.traffic.kappa, lay.pedestrians.kappa])
+    bp = ctx.params
+    _fastscore.score_fuse(
+        ctx.owner, ctx.task, ctx.goal, ctx.prev, ctx.has_prev, ctx.cand, ctx.valid,
+        ctx.c_goal_m, ctx.c_cand_m, np.ascontiguousarray(ctx.nbr_q_m), ctx.nbr_ok,
+        np.ascontiguousarray(ctx.nbr_next),
+        co.get("environment/P", _DUMMY_MAP), co.get("traffic/L1", _DUMMY_MAP),
+        co.get("traffic/L2", _DUMMY_MAP), co.get("pedestrians/L1", _DUMMY_MAP),
+        co.get("pedestrians/L2", _DUMMY_MAP), kappa, ctx.d_inv_cell_m, ctx.valid_cells,
+        ctx.ff_offsets, np.ascontiguousarray(ctx.u_random), float(bp.d_r_m), int(bp.n_s),
+        float(bp.d_b_m), normalise_weights(np.asarray(bp.weights)),
+        np.ascontiguousarray(u_tie, dtype=np.float64), scores, values, idx, tie,
+    )  # fmt: skip
+    return Choice(idx, scores, values, tie)
 
 
 @strategy("random")
