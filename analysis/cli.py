@@ -59,6 +59,19 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     c.add_argument("--window", type=float, default=30.0, metavar="S")
     c.set_defaults(func=_compare)
 
+    r = sub.add_parser(
+        "results",
+        help="write docs/results.md from the results sweeps' summaries",
+        description="Write the results page (tables and plots) from the summary.json files of "
+        "the sweeps in scenarios/results/ (run them first with swarmcity sweep).",
+    )
+    r.add_argument("--main", type=Path, default=Path("out/results/main"), help="main sweep dir")
+    r.add_argument("--scaling", type=Path, default=Path("out/results/scaling"))
+    r.add_argument("--robustness", type=Path, default=Path("out/results/robustness"))
+    r.add_argument("--notes", type=Path, default=None, help="Markdown file appended as notes")
+    r.add_argument("--out", type=Path, default=Path("docs/results.md"))
+    r.set_defaults(func=_results)
+
 
 def _load(path: str) -> Any:
     from analysis.loader import load_log
@@ -209,3 +222,12 @@ def _compare(args: argparse.Namespace) -> int:
 def _default_metric(reps: list[dict[str, Any]]) -> str:
     task = reps[0]["run"]["task"] if reps else ""
     return {"environment": "E_final", "pedestrians": "eta_ped_final"}.get(task, "eta_cars_final")
+
+
+def _results(args: argparse.Namespace) -> int:
+    from analysis.results import write_results_doc
+
+    notes = args.notes.read_text() if args.notes is not None else ""
+    out = write_results_doc(args.main, args.out, args.scaling, args.robustness, notes)
+    print(f"wrote {out}")
+    return 0

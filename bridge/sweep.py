@@ -111,6 +111,10 @@ METRIC_PATHS: dict[str, tuple[str, ...]] = {
     "battery_swaps": ("operations", "battery_swaps"),
     "drones_lost": ("operations", "drones_lost"),
     "detections_cars": ("cars", "detections_total"),
+    "eta_max_cars": ("cars", "eta_max"),
+    "eta_max_ped": ("pedestrians", "eta_max"),
+    "q_heat_obs_cars": ("cars", "heat", "q_heat_obs"),
+    "q_heat_obs_ped": ("pedestrians", "heat", "q_heat_obs"),
 }
 #: Extra columns: means over *all* windows / instants (defined for runs shorter than the burn-in).
 EXTRA_METRICS = ("eta_cars_all", "eta_ped_all", "E_all")

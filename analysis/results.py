@@ -1,0 +1,247 @@
+"""``docs/results.md`` from the summaries of the results sweeps (scenarios/results/*.toml).
+
+Reads ``summary.json`` (per scenario/variant/strategy/drones group: n, mean, sd, 95 % t-interval
+of every metric, written by ``swarmcity sweep``) of the main, scaling and robustness sweeps and
+writes a Markdown report with its plots beside it. Every number in it comes from those files,
+which come from the logs the sweeps wrote.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from swarmcity.errors import InputError
+
+#: The dissertation's figures after one hour with 10 drones (excerpt §10.1.3).
+DISSERTATION = {"traffic": 0.28, "pedestrians": 0.11, "environment": 0.48}
+#: Which metric scores each task (metrics.md §1, §2).
+TASK_METRIC = {
+    "traffic": ("eta_cars_mean", "window efficiency of cars (30 s windows, after 300 s)"),
+    "pedestrians": ("eta_ped_mean", "window efficiency of pedestrians (30 s windows, after 300 s)"),
+    "environment": ("E_mean", "information-age efficiency E = a_min / mean age (after 5 a_min)"),
+}
+TASK_HEAT = {"traffic": "q_heat_cars", "pedestrians": "q_heat_ped"}
+TASK_BOUND = {"traffic": "eta_max_cars", "pedestrians": "eta_max_ped"}
+STRATEGY_ORDER = ("bbsva", "bbsva-tuned", "random", "sweep", "greedy", "evap", "kn-repel")
+VARIANT_LABELS = {
+    "nominal": "fault-free",
+    "loss50": "50 % of messages lost",
+    "loss80": "80 % of messages lost",
+    "loss95": "95 % of messages lost",
+    "pos5m": "position error σ = 5 m",
+    "pos10m": "position error σ = 10 m",
+    "fail25": "25 % of drones fail at 30 min",
+    "fail50": "50 % of drones fail at 30 min",
+}
+
+
+def load_summary(sweep_dir: str | Path) -> list[dict[str, Any]]:
+    """The group summaries of one sweep directory."""
+    p = Path(sweep_dir) / "summary.json"
+    if not p.exists():
+        raise InputError(f"{p}: not found; run the sweep first (swarmcity sweep ...)")
+    return json.loads(p.read_text())
+
+
+def task_of(scenario: str) -> str:
+    """The task of a sweep scenario path (``scenarios/traffic.toml`` -> ``traffic``)."""
+    stem = Path(scenario).stem
+    for task in DISSERTATION:
+        if stem.startswith(task):
+            return task
+    return stem
+
+
+def _cell(m: Mapping[str, Any] | None, digits: int = 3) -> str:
+    if not m or m.get("mean") is None:
+        return "–"
+    lo, hi = m.get("ci95", [None, None])
+    ci = f" [{lo:.{digits}f}, {hi:.{digits}f}]" if lo is not None and hi is not None else ""
+    return f"{m['mean']:.{digits}f}{ci}"
+
+
+def main_table(groups: Sequence[Mapping[str, Any]]) -> str:
+    """Markdown tables of the main sweep: one per task, one row per strategy."""
+    out: list[str] = []
+    for task, (metric, label) in TASK_METRIC.items():
+        rows = [g for g in groups if task_of(g["scenario"]) == task]
+        if not rows:
+            continue
+        rows.sort(key=lambda g: _order(g["strategy"]))
+        seeds = sorted({s for g in rows for s in g["seeds"]})
+        out.append(f"### {task.capitalize()}: {label}\n")
+        head = "| strategy | runs | efficiency, mean [95 % CI] |"
+        sep = "|---|---|---|"
+        if task in TASK_HEAT:
+            head += " Q_heat (S2 map vs truth) | Q_heat^obs (reference) | bound η_max |"
+            sep += "---|---|---|"
+        out += [head, sep]
+        for g in rows:
+            line = f"| {g['strategy']} | {g['n_runs']} | {_cell(g.get(metric))} |"
+            if task in TASK_HEAT:
+                obs = "q_heat_obs_cars" if task == "traffic" else "q_heat_obs_ped"
+                line += (
+                    f" {_cell(g.get(TASK_HEAT[task]), 2)} | {_cell(g.get(obs), 2)} |"
+                    f" {_cell(g.get(TASK_BOUND[task]), 3).split(' [')[0]} |"
+                )
+            out.append(line)
+        out.append(
+            f"\nDissertation (Unity city, best configuration, 1 h, 10 drones): "
+            f"**{DISSERTATION[task]:.2f}**. Seeds: {_seeds(seeds)}.\n"
+        )
+    return "\n".join(out)
+
+
+def _order(name: str) -> int:
+    return STRATEGY_ORDER.index(name) if name in STRATEGY_ORDER else len(STRATEGY_ORDER)
+
+
+def _seeds(seeds: Sequence[int]) -> str:
+    s = list(seeds)
+    if s and s == list(range(s[0], s[-1] + 1)):
+        return f"{s[0]}–{s[-1]} ({len(s)})"
+    return ", ".join(map(str, s))
+
+
+def scaling_table(groups: Sequence[Mapping[str, Any]], metric: str = "eta_cars_mean") -> str:
+    rows = sorted(groups, key=lambda g: g["drones"])
+    lines = [
+        "| drones | runs | window efficiency (cars) [95 % CI] | bound η_max |",
+        "|---|---|---|---|",
+    ]
+    for g in rows:
+        bound = _cell(g.get("eta_max_cars")).split(" [")[0]
+        lines.append(f"| {g['drones']} | {g['n_runs']} | {_cell(g.get(metric))} | {bound} |")
+    return "\n".join(lines)
+
+
+def robustness_table(groups: Sequence[Mapping[str, Any]], metric: str = "E_mean") -> str:
+    nominal = next((g for g in groups if g["variant"] == "nominal"), None)
+    base = nominal[metric]["mean"] if nominal and nominal[metric]["mean"] else None
+    lines = [
+        "| condition | runs | E, mean [95 % CI] | fraction of fault-free |",
+        "|---|---|---|---|",
+    ]
+    for key in VARIANT_LABELS:
+        g = next((x for x in groups if x["variant"] == key), None)
+        if g is None:
+            continue
+        m = g[metric]["mean"]
+        frac = f"{m / base:.2f}" if base and m is not None else "–"
+        lines.append(f"| {VARIANT_LABELS[key]} | {g['n_runs']} | {_cell(g.get(metric))} | {frac} |")
+    return "\n".join(lines)
+
+
+def _bar_plot(groups: Sequence[Mapping[str, Any]], out: Path) -> None:
+    fig = Figure(figsize=(12, 4), dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    axs = fig.subplots(1, 3)
+    for ax, (task, (metric, label)) in zip(axs, TASK_METRIC.items(), strict=True):
+        rows = sorted(
+            (g for g in groups if task_of(g["scenario"]) == task),
+            key=lambda g: _order(g["strategy"]),
+        )
+        names = [g["strategy"] for g in rows]
+        mean = np.array([g[metric]["mean"] or np.nan for g in rows], dtype=float)
+        lo = np.array([g[metric]["ci95"][0] or np.nan for g in rows], dtype=float)
+        hi = np.array([g[metric]["ci95"][1] or np.nan for g in rows], dtype=float)
+        x = np.arange(len(rows))
+        ax.bar(x, mean, color="tab:blue", alpha=0.8)
+        ax.errorbar(x, mean, yerr=[mean - lo, hi - mean], fmt="none", ecolor="k", capsize=3)
+        ax.axhline(DISSERTATION[task], color="tab:red", ls="--", label="dissertation")
+        ax.set_xticks(x, names, rotation=30, ha="right")
+        ax.set_title(task)
+        ax.set_ylabel(label.split(" (")[0])
+        ax.legend(loc="upper right", fontsize=8)
+    fig.suptitle("10 drones, 1 h: mean and 95 % t-interval over seeds")
+    fig.savefig(out)
+
+
+def _line_plot(
+    groups: Sequence[Mapping[str, Any]], x_key: str, metric: str, out: Path, title: str, xlabel: str
+) -> None:
+    fig = Figure(figsize=(6, 4), dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    rows = sorted(groups, key=lambda g: g[x_key])
+    x = np.array([g[x_key] for g in rows], dtype=float)
+    mean = np.array([g[metric]["mean"] or np.nan for g in rows], dtype=float)
+    lo = np.array([g[metric]["ci95"][0] or np.nan for g in rows], dtype=float)
+    hi = np.array([g[metric]["ci95"][1] or np.nan for g in rows], dtype=float)
+    ax.plot(x, mean, "o-")
+    ax.fill_between(x, lo, hi, alpha=0.25, label="95 % CI")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(metric)
+    ax.set_title(title)
+    ax.legend()
+    fig.savefig(out)
+
+
+def write_results_doc(
+    main_dir: str | Path,
+    out_md: str | Path,
+    scaling_dir: str | Path | None = None,
+    robustness_dir: str | Path | None = None,
+    notes: str = "",
+) -> Path:
+    """Write ``out_md`` and its PNGs (beside it, in ``<stem>/``) from the sweeps' summaries."""
+    out_md = Path(out_md)
+    img_dir = out_md.parent / out_md.stem
+    img_dir.mkdir(parents=True, exist_ok=True)
+    main = load_summary(main_dir)
+    parts = [
+        "# SwarmCity results\n",
+        "Produced by one command (see the end of this page) from the logs of the results sweeps;"
+        " every figure is a mean over seeds with its 95 % t-interval (metrics.md §6). Vehicle "
+        "model PM, V_n = 5 m/s, R_f = 10 m, 150 cars, fault-free unless stated. Traffic was "
+        "simulated once per (task, seed) and replayed to every strategy, so all strategies saw "
+        "the same cars.\n",
+        "## Strategies, 10 drones, 1 hour\n",
+        main_table(main),
+        f"![strategies]({img_dir.name}/strategies.png)\n",
+    ]
+    _bar_plot(main, img_dir / "strategies.png")
+    if scaling_dir is not None and (Path(scaling_dir) / "summary.json").exists():
+        sc = load_summary(scaling_dir)
+        _line_plot(
+            sc,
+            "drones",
+            "eta_cars_mean",
+            img_dir / "scaling.png",
+            "BB-SvA on traffic: efficiency against swarm size",
+            "drones",
+        )
+        parts += [
+            "## Scaling with the number of drones (traffic, BB-SvA)\n",
+            scaling_table(sc),
+            f"\n![scaling]({img_dir.name}/scaling.png)\n",
+        ]
+    if robustness_dir is not None and (Path(robustness_dir) / "summary.json").exists():
+        rb = load_summary(robustness_dir)
+        parts += [
+            "## Robustness (environment task, BB-SvA, 10 drones, 1 hour)\n",
+            robustness_table(rb),
+            "\nSource values for plain BB-SvA in its own scenarios (metrics.md §5): above 90 % of"
+            " nominal at 80 % loss, a clear drop only at 95 %; above 80 % at 10 m position error;"
+            " about −43 % when half of the agents fail.\n",
+        ]
+    if notes:
+        parts += ["## Notes\n", notes]
+    parts += [
+        "## How to reproduce\n",
+        "```bash\n"
+        "swarmcity sweep scenarios/results/main.toml\n"
+        "swarmcity sweep scenarios/results/scaling.toml\n"
+        "swarmcity sweep scenarios/results/robustness.toml\n"
+        "swarmcity results --out docs/results.md\n"
+        "```\n",
+    ]
+    out_md.write_text("\n".join(parts))
+    return out_md

@@ -1,0 +1,48 @@
+"""docs/results.md generation from sweep summaries (numbers in, the same numbers out)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from analysis.results import write_results_doc
+from bridge.sweep import METRIC_COLUMNS, summarise_rows
+
+
+def _row(scenario: str, strategy: str, seed: int, value: float, variant: str = "default") -> dict:
+    row = {
+        "scenario": scenario,
+        "variant": variant,
+        "strategy": strategy,
+        "drones": 10,
+        "seed": seed,
+        "status": "ok",
+    }
+    row.update({m: None for m in METRIC_COLUMNS})
+    row.update(eta_cars_mean=value, E_mean=value / 2, q_heat_cars=0.6, eta_max_cars=0.27)
+    return row
+
+
+def test_results_page_quotes_the_summaries(tmp_path: Path) -> None:
+    rows = [
+        _row("scenarios/traffic.toml", s, seed, v + 0.01 * seed)
+        for s, v in (("bbsva", 0.25), ("random", 0.08))
+        for seed in (1, 2, 3)
+    ]
+    main = tmp_path / "main"
+    main.mkdir()
+    (main / "summary.json").write_text(json.dumps(summarise_rows(rows)))
+    rob = tmp_path / "rob"
+    rob.mkdir()
+    rrows = [
+        _row("scenarios/environment.toml", "bbsva", seed, 1.0 if var == "nominal" else 0.8, var)
+        for var in ("nominal", "loss80")
+        for seed in (1, 2)
+    ]
+    (rob / "summary.json").write_text(json.dumps(summarise_rows(rrows)))
+    out = write_results_doc(main, tmp_path / "results.md", None, rob)
+    text = out.read_text()
+    assert "| bbsva | 3 | 0.270 [" in text and "| random | 3 | 0.100 [" in text
+    assert "**0.28**" in text
+    assert "| 80 % of messages lost | 2 | 0.400 [" in text and "| 0.80 |" in text
+    assert (tmp_path / "results" / "strategies.png").stat().st_size > 10_000
