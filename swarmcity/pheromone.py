@@ -43,8 +43,10 @@ __all__ = [
 C_S = 0.9
 
 #: Threads of the row-chunk parallel FTCS kernel (bit-identical to the serial one); 1 = serial.
-#: Default: min(2, CPU count); ``SWARMCITY_FTCS_THREADS`` overrides.
-PARALLEL_THREADS = int(os.environ.get("SWARMCITY_FTCS_THREADS", min(2, os.cpu_count() or 1)))
+#: Opt-in with ``SWARMCITY_FTCS_THREADS=2``: it gains ~25 % of the FTCS on an idle 2-core box,
+#: but under contention (other runs, tuning workers = CPU count) a parallel region waits for
+#: its slowest thread and a run became several times slower, so the default is serial.
+PARALLEL_THREADS = int(os.environ.get("SWARMCITY_FTCS_THREADS", "1"))
 
 
 class StabilityError(ValueError):

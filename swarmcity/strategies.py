@@ -10,8 +10,9 @@ Baselines replace only the goal selector; grids, motion, radio and metrics stay 
   as exp(-rho_E T_b) ([CH07]).
 - ``kn-repel``: heading in 8 directions, straight / +-45 deg chosen with P_x = (T - s_x)/(2T)
   from EVAP markers over the option's cell and the two beyond ([KN06]).
-- ``sweep``: N vertical strips of search-cell columns, one per drone, flown boustrophedon
-  (lanes one search cell apart; see the module note in the report).
+- ``sweep``: N vertical strips of equal width, one per drone, lanes 2·R_f apart, waypoints in
+  metres (``uses_waypoints``): closed circuit with an even number of lanes, back and forth
+  otherwise; resumes where it left off after a battery exchange.
 """
 
 from __future__ import annotations
@@ -74,6 +75,23 @@ class Strategy(Protocol):
         """Choose among ctx.cand; u_tie (D,) U(0,1) from each agent's decision stream."""
         ...
 
+    #: True for strategies that fly to waypoints in metres instead of search-cell centres
+    #: (``waypoints``); the swarm then tracks ``Swarm.goal_m`` and sets ``goal_cell`` to the
+    #: cell holding the waypoint (broadcasts, B2 of the others). False for every cell selector.
+    uses_waypoints: bool
+
+    def waypoints(self, swarm: Swarm, agents: IntArray) -> FloatArray:
+        """Next waypoints (D, 2), m, of the due ``agents`` (D,) (waypoint strategies only)."""
+        ...
+
+    def on_return(self, swarm: Swarm, agents: IntArray, p_hat_m: FloatArray) -> None:
+        """``agents`` (D,) leave the mission at p̂ (D, 2) m to exchange their battery."""
+        ...
+
+    def on_resume(self, swarm: Swarm, agents: IntArray) -> FloatArray | None:
+        """Waypoints (D, 2), m, to fly to after take-off, or None (decide from the base cell)."""
+        ...
+
 
 #: Registry: name -> factory.
 STRATEGIES: dict[str, Callable[[], Strategy]] = {}
@@ -100,9 +118,19 @@ def make_strategy(name: str) -> Strategy:
 
 class _Base:
     name = ""
+    uses_waypoints = False
 
     def adjust_params(self, params: SwarmParams) -> SwarmParams:
         return params
+
+    def waypoints(self, swarm: Swarm, agents: IntArray) -> FloatArray:
+        raise NotImplementedError(f"strategy {self.name!r} selects cells, not waypoints")
+
+    def on_return(self, swarm: Swarm, agents: IntArray, p_hat_m: FloatArray) -> None:
+        return None
+
+    def on_resume(self, swarm: Swarm, agents: IntArray) -> FloatArray | None:
+        return None
 
     def setup(self, swarm: Swarm) -> None:
         return None
@@ -271,38 +299,92 @@ class KnRepel(_Marked):
 
 @strategy("sweep")
 class Sweep(_Base):
-    """Boustrophedon over vertical strips of search-cell columns, one strip per drone."""
+    """Lane sweep of spec §13: N vertical strips of equal width, one per drone, lanes 2·R_f apart.
+
+    Strip i spans x in [x0 + i·W/N, x0 + (i+1)·W/N] of the flyable bounding box [x0, x1] x
+    [y0, y1] (roads ignored); its L = ceil((W/N)/(2 R_f)) lanes lie at x = strip start + R_f +
+    2 R_f·l (the last one clipped to the strip's far edge − R_f) and run edge to edge, y0 to
+    y1, alternately up and down (metrics.md §7: 4 lanes of 800 m). With L even the waypoints
+    form a closed circuit: after the last lane (which ends at the bottom) the drone flies back
+    along the bottom strip edge to the start of lane 0. With L odd it goes back and forth over
+    the same waypoint list. Waypoints are metres (``uses_waypoints``); lanes 2 R_f apart do not
+    line up with search cells. After a battery exchange the drone first flies back to the point
+    where it left the pattern, then continues to the waypoint it was heading for. The goal-cell
+    exchange (§8.3) is off for waypoint strategies (strips are disjoint); the force stays.
+    """
+
+
+    uses_waypoints = True
 
     def setup(self, swarm: Swarm) -> None:
-        ni, _ = swarm.world.grid.shape
+        grid = swarm.world.grid
+        fine = grid.fine
         n = swarm.n_drones
-        edges = np.linspace(0, ni, n + 1).round().astype(np.int64)
-        self.lo = edges[:-1]
-        self.hi = np.maximum(edges[1:], self.lo + 1)
-        self.dir_j = np.ones(n, dtype=np.int64)
+        r_f = swarm.params.sensing.footprint_radius_m
+        ii, jj = np.nonzero(grid.flyable)
+        x0 = fine.origin_m[0] + ii.min() * fine.cell_m
+        x1 = fine.origin_m[0] + (ii.max() + 1) * fine.cell_m
+        y0 = fine.origin_m[1] + jj.min() * fine.cell_m
+        y1 = fine.origin_m[1] + (jj.max() + 1) * fine.cell_m
+        width = (x1 - x0) / n
+        lo_y, hi_y = y0, y1  # lanes run edge to edge (metrics.md §7: 4 lanes of 800 m)
+        self.paths: list[FloatArray] = []
+        self.closed = np.zeros(n, dtype=bool)
+        for a in range(n):
+            s0 = x0 + a * width
+            n_lanes = max(1, int(np.ceil(width / (2 * r_f) - 1e-9)))
+            xs = np.minimum(s0 + r_f + 2 * r_f * np.arange(n_lanes), s0 + width - r_f)
+            xs = np.maximum(xs, s0 + min(r_f, width / 2))
+            pts = []
+            for lane, x in enumerate(xs):
+                ys = (lo_y, hi_y) if lane % 2 == 0 else (hi_y, lo_y)
+                pts.extend([(x, ys[0]), (x, ys[1])])
+            self.paths.append(np.asarray(pts, dtype=np.float64))
+            self.closed[a] = n_lanes % 2 == 0 and n_lanes > 1
+        self.index = np.full(n, -1, dtype=np.int64)  # waypoint being flown to (-1 not started)
+        self.step_dir = np.ones(n, dtype=np.int64)  # +1 / -1 along the list (back-and-forth)
+        self.resume_m = np.full((n, 2), np.nan)  # where the pattern was left for an exchange
+
+    def _advance(self, a: int) -> int:
+        path = self.paths[a]
+        m = len(path)
+        k = int(self.index[a])
+        if k < 0:  # first waypoint: the start of lane 0
+            return 0
+        if m == 1:
+            return 0
+        if self.closed[a]:
+            return (k + 1) % m
+        nxt = k + int(self.step_dir[a])
+        if nxt < 0 or nxt >= m:
+            self.step_dir[a] *= -1
+            nxt = k + int(self.step_dir[a])
+        return nxt
+
+    def waypoints(self, swarm: Swarm, agents: IntArray) -> FloatArray:
+        out = np.empty((len(agents), 2))
+        for r, a in enumerate(np.asarray(agents, dtype=np.int64)):
+            a = int(a)
+            if np.isfinite(self.resume_m[a, 0]):  # back at the exit point: continue
+                self.resume_m[a] = np.nan
+                out[r] = self.paths[a][max(int(self.index[a]), 0)]
+                continue
+            self.index[a] = self._advance(a)
+            out[r] = self.paths[a][self.index[a]]
+        return out
+
+    def on_return(self, swarm: Swarm, agents: IntArray, p_hat_m: FloatArray) -> None:
+        self.resume_m[np.asarray(agents, dtype=np.int64)] = p_hat_m
+
+    def on_resume(self, swarm: Swarm, agents: IntArray) -> FloatArray | None:
+        a = np.asarray(agents, dtype=np.int64)
+        out = self.resume_m[a].copy()
+        for r, ag in enumerate(a):  # never left the pattern (started on the ground): waypoint
+            if not np.isfinite(out[r, 0]):
+                out[r] = self.paths[int(ag)][max(int(self.index[ag]), 0)]
+        return out
 
     def choose(self, swarm: Swarm, ctx: DecisionContext, u_tie: FloatArray) -> Choice:
+        """Not used (waypoint strategy); keeps the goal."""
         d = len(ctx.agent)
-        nj = swarm.world.grid.shape[1]
-        idx = np.full(d, -1, dtype=np.int64)
-        for r, a in enumerate(ctx.agent):
-            i, j = ctx.goal[r]
-            lo, hi = self.lo[a], self.hi[a] - 1
-            if i < lo or i > hi:  # go towards the strip
-                target = np.array([np.clip(i, lo, hi), j])
-            else:
-                jn = j + self.dir_j[a]
-                if 0 <= jn < nj:
-                    target = np.array([i, jn])
-                else:
-                    self.dir_j[a] *= -1
-                    ni_ = i + 1 if i < hi else lo
-                    target = np.array([ni_, j])
-            delta = np.clip(target - ctx.goal[r], -1, 1)
-            match = np.flatnonzero(np.all(MOORE == delta, axis=1))
-            if match.size and ctx.valid[r, match[0]]:
-                idx[r] = match[0]
-            else:
-                ok = np.flatnonzero(ctx.valid[r])
-                idx[r] = ok[0] if ok.size else -1
-        return Choice(idx, None, None, np.zeros(d, dtype=bool))
+        return Choice(np.full(d, -1, dtype=np.int64), None, None, np.zeros(d, dtype=bool))

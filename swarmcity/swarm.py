@@ -235,8 +235,14 @@ class Swarm:
         fi = np.clip(grid.fine.index_of(centres), 0, np.asarray(grid.fine.shape) - 1)
         self._d_inv_cell = grid.d_inv_m[fi[..., 0], fi[..., 1]]
         self._ff = far_field_offsets(params.behaviours.r_ff_m, grid.cell_m)
+        # waypoint goals in metres (strategies with uses_waypoints, e.g. the sweep); NaN = the
+        # centre of goal_cell
+        self.goal_m = np.full((n, 2), np.nan)
+        self._waypoints = bool(getattr(self._strategy, "uses_waypoints", False))
         self._init_fast_tick()
         self._strategy.setup(self)
+        if self._waypoints:  # first decision at the first tick (the goal is where it stands)
+            self.goal_m = self.est_xy_m.copy()
 
     def _init_fast_tick(self) -> None:
         """Constants and buffers of the fused tick (swarmcity.ticks; see _step_fast)."""
@@ -251,6 +257,7 @@ class Swarm:
         self._tick_consts = (ox, oy, float(grid.cell_m), float(p.behaviours.r_dec_m))
         self._fast_tick_ok = (
             _ticks.AVAILABLE
+            and not self._waypoints
             and isinstance(self._model, PointMass)
             and p.battery.model == "time"
             and self.world.bases_xy_m.shape[0] > 0
@@ -418,6 +425,8 @@ class Swarm:
         """Goal-cell exchange after message processing, SURVEY agents only (spec §8.3)."""
         ap = self.params.avoidance
         if not (ap.enabled and ap.exchange) or self.n_drones < 2:
+            return
+        if self._waypoints:  # lanes are disjoint strips; swapping cells has no meaning there
             return
         p = self.params
         kn = self.knowledge
@@ -641,14 +650,13 @@ class Swarm:
         """The reference numpy tick (spec §10)."""
         p = self.params
         dt = self.control_dt_s
-        grid = self.world.grid
         bases = self.world.bases_xy_m
         v_n = p.motion.speed_m_s
         cp = p.control
         est = self.est_xy_m
         mode = self.mode
         surv = mode == Mode.SURVEY
-        c_g = grid.cell_centre(self.goal_cell)
+        c_g = self._goal_xy()
         d = est - c_g
         near = np.hypot(d[:, 0], d[:, 1]) < p.behaviours.r_dec_m
         # passed c(g) along the leg (spec §3.1); the leg starts at c(g-) or where it started
@@ -659,7 +667,7 @@ class Swarm:
             due_mask[due] = True
             self._exch = clear_lists(self._exch, due_mask)
             self._decide(due)
-            c_g = grid.cell_centre(self.goal_cell)
+            c_g = self._goal_xy()
         # reference velocity (spec §7.1, §9)
         v_ref = np.zeros((self.n_drones, 2))
         if surv.any():
@@ -699,6 +707,53 @@ class Swarm:
         self.t_s += dt
         self._battery()
         self._apply_failures()
+
+    def _goal_xy(self) -> FloatArray:
+        """(N, 2) goal points, m: c(g), or the metre waypoint of a waypoint strategy."""
+        c_g = self.world.grid.cell_centre(self.goal_cell)
+        if self._waypoints:
+            wp = np.isfinite(self.goal_m[:, 0])
+            c_g[wp] = self.goal_m[wp]
+        return c_g
+
+    def _decide_waypoints(self, agents: IntArray) -> None:
+        """Decision round of a waypoint strategy: the next waypoint in metres (spec §13 SWEEP).
+
+        The new leg runs from the reached waypoint to the next one; goal_cell becomes the cell
+        holding the waypoint (broadcast next_cell). The decision record keeps its format, with
+        that cell as the only candidate.
+        """
+        grid = self.world.grid
+        wp = np.asarray(self._strategy.waypoints(self, agents), dtype=np.float64)
+        old_goal = self._goal_xy()
+        cells = grid.cell_of(wp)
+        for r, a in enumerate(agents):
+            a = int(a)
+            self._events.append(
+                {
+                    "t_s": self.t_s,
+                    "type": "decision",
+                    "agent": a,
+                    "task": int(self.task[a]),
+                    "prev": self.prev_cell[a].tolist() if self.has_prev[a] else None,
+                    "goal": self.goal_cell[a].tolist(),
+                    "candidates": [cells[r].tolist()],
+                    "chosen": 0,
+                    "tie": False,
+                    "reason": "goal",
+                }
+            )
+            old_dir = old_goal[a] - self.leg_start_m[a]
+            new_dir = wp[r] - old_goal[a]
+            self.prev_cell[a] = self.goal_cell[a]
+            self.goal_cell[a] = cells[r]
+            self.has_prev[a] = True
+            self.leg_start_m[a] = old_goal[a]
+            self.goal_m[a] = wp[r]
+            self._new_leg[a] = True
+            if np.any(old_dir != 0) and np.any(new_dir != 0):
+                dpsi = np.arctan2(new_dir[0], new_dir[1]) - np.arctan2(old_dir[0], old_dir[1])
+                self._dpsi[a] = abs((dpsi + np.pi) % (2 * np.pi) - np.pi)
 
     def _apply_failures(self) -> None:
         """Agents whose t_fail has come stop broadcasting and leave: mode LOST (spec §6.4)."""
@@ -785,6 +840,8 @@ class Swarm:
                 self._pid = pid_reset(self._pid, stop)
             ret = up.started_return
             if ret.any():  # straight leg from here; no goal exchange while returning
+                if self._waypoints:
+                    self._strategy.on_return(self, np.flatnonzero(ret), est[ret])
                 self.leg_start_m[ret] = est[ret]
                 self._new_leg |= ret
                 self._exch = clear_lists(self._exch, ret)
@@ -797,6 +854,11 @@ class Swarm:
                 self.leg_start_m[res] = est[res]
                 self._new_leg |= res
                 self._exch = clear_lists(self._exch, res)
+                if self._waypoints:  # back to where the pattern was left (spec §13 SWEEP)
+                    wp = self._strategy.on_resume(self, np.flatnonzero(res))
+                    if wp is not None:
+                        self.goal_m[res] = wp
+                        self.goal_cell[res] = self.world.grid.cell_of(wp)
         self.mode = up.mode
         self._bat = up.state
 
@@ -854,6 +916,9 @@ class Swarm:
         ``exclude`` (D, 2) removes a cell (the coincident goal, spec §8.3 rule 2, where the
         centre is the cell of p̂ and the new leg starts at p̂).
         """
+        if self._waypoints and centre is None:
+            self._decide_waypoints(np.asarray(agents, dtype=np.int64))
+            return
         p = self.params
         grid = self.world.grid
         kn = self.knowledge

@@ -34,7 +34,8 @@ def test_every_strategy_flies(name: str) -> None:
         for _ in range(5):
             sw.step()
     moves = [e for e in sw.drain_events() if e["type"] == "decision"]
-    assert len(moves) > 10
+    # the sweep flies whole lanes (metre waypoints), the cell selectors one cell per decision
+    assert len(moves) > (3 if name == "sweep" else 10)
     # goals always valid cells, adjacent to the previous goal
     assert np.all(w.grid.valid[sw.goal_cell[:, 0], sw.goal_cell[:, 1]])
 
