@@ -313,7 +313,6 @@ class Sweep(_Base):
     exchange (§8.3) is off for waypoint strategies (strips are disjoint); the force stays.
     """
 
-
     uses_waypoints = True
 
     def setup(self, swarm: Swarm) -> None:
