@@ -10,6 +10,15 @@ and the cost of one simulated hour. Synthetic road mask: a Manhattan grid of 12 
 Measured (2-core dev box, s per simulated hour, before -> after the sparse-mask / in-place
 FTCS / fast-path work): 10 shared environment 43 -> 18, traffic 58 -> 21, 10 per-agent 153 ->
 42, 100 shared 240 -> 139, 100 per-agent 1871 -> 740.
+
+Fused tick (swarmcity/ticks.py) + fused BB-SvA scorer (swarmcity/fastscore.py), same box
+with other jobs running (load ~3), b8869c2 -> now, s per simulated hour [ms per simulated s:
+epoch / decisions / avoidance / dynamics]: 10 shared environment 17.7 -> 8.1 [1.61/1.05/
+0.23/2.03 -> 1.44/0.43/0.20/0.18], 10 shared traffic 22.3 -> 11.2 [2.26/1.34/0.45/2.15 ->
+2.09/0.45/0.38/0.19], 10 per-agent 50.5 -> 33.4, 100 shared 152.6 -> 118.4, 100 per-agent
+1011 -> 712. The FTCS kernel (~1.1 ms per simulated s for two 400 x 400 layers) is now half
+of the traffic case. ``SWARMCITY_FTCS_THREADS=2`` (row-chunk parallel FTCS) helps only on an
+idle machine; under load it made every case several times slower.
 """
 
 from __future__ import annotations
