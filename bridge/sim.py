@@ -261,6 +261,10 @@ class CoSimulation:
             log.write_traffic(frame)
         swarm = self.swarm
         if swarm is None:
+            # No swarm (--drones 0): empty state and detections still mark the sensing instants,
+            # so the analysis scores the run (at 0) from the log alone.
+            log.write_state(_empty_state(t_s))
+            log.write_detections(T.Detections.empty(t_s))
             self._log_truth_env(t_s)
             return
         n = swarm.n_drones
@@ -395,6 +399,22 @@ class CoSimulation:
         end_age = self._ages.mean_age(t_end_s)
         eff["E_end"] = self.a_min_s / end_age if end_age > 0 else nan
         eff["a_min_s"] = self.a_min_s
+
+
+def _empty_state(t_s: float) -> T.SwarmState:
+    z = np.zeros(0)
+    return T.SwarmState(
+        t_s=t_s,
+        drone_id=np.zeros(0, dtype=np.int64),
+        xy_m=np.zeros((0, 2)),
+        est_xy_m=np.zeros((0, 2)),
+        v_m_s=np.zeros((0, 2)),
+        mode=np.zeros(0, dtype=np.int64),
+        charge=z,
+        goal_ij=np.zeros((0, 2), dtype=np.int64),
+        task=(),
+        sensing=np.zeros(0, dtype=bool),
+    )
 
 
 def _f(x: Any) -> float | None:

@@ -206,3 +206,21 @@ def test_bad_scenario_field_is_a_clear_error(tmp_path: Path) -> None:
     assert "Traceback" not in proc.stderr
     proc = swarmcity("run", "--set", "swarm.motion.speed_m_s=-1", check=False)
     assert proc.returncode == 2 and "swarm.motion.speed_m_s" in proc.stderr
+
+
+def test_traffic_alone_has_zero_efficiency_and_no_swarm_topics(tmp_path: Path) -> None:
+    """``--drones 0``: SUMO and the truth, no detections; the analysis scores it at 0."""
+    from analysis.loader import load_log
+    from analysis.report import compute_report
+
+    out = tmp_path / "alone.mcap"
+    swarmcity(
+        "run", TRAFFIC, "--drones", "0", "--duration", "120", "--out", str(out), "--no-progress"
+    )
+    with LogReader(out) as log:
+        topics = log.topics()
+        assert topics[T.TRUTH_TRAFFIC] == topics[T.DETECTIONS] == 240
+        assert all(len(d.drone) == 0 for d in log.read(T.DETECTIONS))
+    rep = compute_report(load_log(out))
+    eta = rep["cars"]["series"]["eta"]
+    assert len(eta) == 4 and all(e == 0.0 for e in eta)
