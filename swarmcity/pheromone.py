@@ -93,6 +93,51 @@ try:  # pragma: no cover - exercised when numba is present
                     b[i, j] = p + acc + (src[i, j] * dt - lose * p)
             a, b = b, a
 
+    @numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+    def _ftcs_row(
+        a: FloatArray,
+        i: int,
+        up: FloatArray,
+        cur: FloatArray,
+        down: FloatArray,
+        cx: FloatArray,
+        cy: FloatArray,
+        src: FloatArray,
+        dt: float,
+        lose: float,
+        row: FloatArray,
+    ) -> None:
+        """Row ``i`` of one FTCS step, in place: ``cur`` (ny + 2) holds the original row i with
+        ghost cells, ``up`` (padded) the original row i-1, ``down`` (ny) the original row i+1
+        (the arithmetic of :func:`_ftcs_nb`, term for term)."""
+        ny = a.shape[1]
+        for j in range(ny):
+            cur[j + 1] = a[i, j]
+        cur[0] = cur[1]
+        cur[ny + 1] = cur[ny]
+        cxi, cxn, cyi, si = cx[i], cx[i + 1], cy[i], src[i]
+        for j in range(ny):
+            p = cur[j + 1]
+            acc = (
+                cxn[j] * (down[j] - p)
+                - cxi[j] * (p - up[j + 1])
+                + cyi[j + 1] * (cur[j + 2] - p)
+                - cyi[j] * (p - cur[j])
+            )
+            row[j] = p + acc + (si[j] * dt - lose * p)
+        for j in range(ny):
+            a[i, j] = row[j]
+
+    @numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+    def _add_row_to_means(a: FloatArray, i: int, k: int, means: FloatArray) -> None:
+        """Add row ``i`` of ``a`` to the k x k block sums in ``means`` (row-major order)."""
+        bi = i // k
+        for bj in range(a.shape[1] // k):
+            s = means[bi, bj]
+            for jj in range(bj * k, bj * k + k):
+                s += a[i, jj]
+            means[bi, bj] = s
+
     @numba.njit(cache=True, nogil=True, boundscheck=False)
     def _ftcs_inplace_nb(
         a: FloatArray,
@@ -124,32 +169,10 @@ try:  # pragma: no cover - exercised when numba is present
             if last:
                 means[:, :] = 0.0
             for i in range(nx):
-                for j in range(ny):
-                    cur[j + 1] = a[i, j]
-                cur[0] = cur[1]
-                cur[ny + 1] = cur[ny]
                 up = prev if i > 0 else cur
-                ip = min(i + 1, nx - 1)
-                down = a[ip]
-                cxi, cxn, cyi, si = cx[i], cx[i + 1], cy[i], src[i]
-                for j in range(ny):
-                    p = cur[j + 1]
-                    acc = (
-                        cxn[j] * (down[j] - p)
-                        - cxi[j] * (p - up[j + 1])
-                        + cyi[j + 1] * (cur[j + 2] - p)
-                        - cyi[j] * (p - cur[j])
-                    )
-                    row[j] = p + acc + (si[j] * dt - lose * p)
-                for j in range(ny):
-                    a[i, j] = row[j]
+                _ftcs_row(a, i, up, cur, a[min(i + 1, nx - 1)], cx, cy, src, dt, lose, row)
                 if last:
-                    bi = i // k
-                    for bj in range(ny // k):
-                        s = means[bi, bj]
-                        for jj in range(bj * k, bj * k + k):
-                            s += a[i, jj]
-                        means[bi, bj] = s
+                    _add_row_to_means(a, i, k, means)
                 prev, cur = cur, prev
         if do_means:
             for bi in range(nx // k):
@@ -207,32 +230,12 @@ try:  # pragma: no cover - exercised when numba is present
                         for bj in range(ny // k):
                             means[bi, bj] = 0.0
                 for i in range(i0, i1):
-                    for j in range(ny):
-                        cur[j + 1] = a[i, j]
-                    cur[0] = cur[1]
-                    cur[ny + 1] = cur[ny]
                     up = prev if i > 0 else cur
                     ip = min(i + 1, nx - 1)
                     down = a[ip] if (ip < i1 or ip == i) else below[c]
-                    cxi, cxn, cyi, si = cx[i], cx[i + 1], cy[i], src[i]
-                    for j in range(ny):
-                        p = cur[j + 1]
-                        acc = (
-                            cxn[j] * (down[j] - p)
-                            - cxi[j] * (p - up[j + 1])
-                            + cyi[j + 1] * (cur[j + 2] - p)
-                            - cyi[j] * (p - cur[j])
-                        )
-                        row[j] = p + acc + (si[j] * dt - lose * p)
-                    for j in range(ny):
-                        a[i, j] = row[j]
+                    _ftcs_row(a, i, up, cur, down, cx, cy, src, dt, lose, row)
                     if last:
-                        bi = i // k
-                        for bj in range(ny // k):
-                            s = means[bi, bj]
-                            for jj in range(bj * k, bj * k + k):
-                                s += a[i, jj]
-                            means[bi, bj] = s
+                        _add_row_to_means(a, i, k, means)
                     prev, cur = cur, prev
                 if last:
                     for bi in range(i0 // k, (i1 + k - 1) // k):
