@@ -160,3 +160,18 @@ def test_consume_partial() -> None:
     m[1, 1] = True
     ph.consume(phi, m, 0.25)
     assert phi[1, 1] == 1.5 and phi[0, 0] == 2.0
+
+
+@pytest.mark.skipif(ph.BACKEND != "numba", reason="numba kernels only")
+def test_row_chunk_kernel_equals_the_serial_kernel_bit_for_bit() -> None:
+    rng = np.random.default_rng(5)
+    a = rng.random((64, 48))
+    cx, cy = rng.random((65, 48)) * 0.2, rng.random((64, 49)) * 0.2
+    cx[0] = cx[-1] = 0.0
+    cy[:, 0] = cy[:, -1] = 0.0
+    src = rng.random((64, 48))
+    serial, chunks = a.copy(), a.copy()
+    m_serial, m_chunks = np.zeros((8, 6)), np.zeros((8, 6))
+    ph._ftcs_inplace_nb(serial, cx, cy, src, 0.5, 0.01, 3, 8, m_serial)
+    ph._ftcs_chunks_nb(chunks, cx, cy, src, 0.5, 0.01, 3, 8, m_chunks, np.array([0, 24, 64]))
+    assert np.array_equal(serial, chunks) and np.array_equal(m_serial, m_chunks)
