@@ -41,7 +41,8 @@ def swarmcity(*args: str, check: bool = True) -> subprocess.CompletedProcess[str
     return proc
 
 
-def live_run(out: Path, seed: int = 7, *extra: str) -> Path:
+def mission(out: Path, seed: int = 7, *extra: str) -> Path:
+    """A short traffic mission with a few walkers (live SUMO unless ``extra`` says replay)."""
     swarmcity(
         "run",
         TRAFFIC,
@@ -66,29 +67,10 @@ def live_run(out: Path, seed: int = 7, *extra: str) -> Path:
 @pytest.fixture(scope="module")
 def logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     d = tmp_path_factory.mktemp("e2e")
-    a = live_run(d / "a.mcap")
-    b = live_run(d / "b.mcap")
-    replay = d / "replay.mcap"
-    swarmcity(
-        "run",
-        TRAFFIC,
-        "--duration",
-        str(DURATION_S),
-        "--drones",
-        str(DRONES),
-        "--seed",
-        "7",
-        "--out",
-        str(replay),
-        "--no-progress",
-        "--set",
-        "pedestrians.enabled=true",
-        "--set",
-        "pedestrians.count=80",
-        "--set",
-        "run.traffic_source=replay",
-        "--set",
-        f"run.replay_log={a}",
+    a = mission(d / "a.mcap")
+    b = mission(d / "b.mcap")
+    replay = mission(
+        d / "replay.mcap", 7, "--set", "run.traffic_source=replay", "--set", f"run.replay_log={a}"
     )
     return {"a": a, "b": b, "replay": replay}
 
