@@ -175,12 +175,10 @@ class CoSimulation:
                     ]
                 ).reshape(-1, 2),
             )
-            est_before = swarm.est_xy_m.copy()
             swarm.epoch(t_s, det)
         self._metrics(t_s, frame, xy, sensing, cars.obj, peds.obj)
         self._log(t_s, frame, xy, sensing, cars, peds)
         if swarm is not None:
-            del est_before
             for _ in range(self.clock.ticks_per_epoch):
                 swarm.step()
             self._events()
