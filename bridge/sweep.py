@@ -509,6 +509,21 @@ def execute_run(run: RunSpec) -> dict[str, Any]:
     return row
 
 
+def completed_rows(runs: Sequence[RunSpec]) -> list[dict[str, Any]]:
+    """Rows of the runs whose logs are complete, with their cached (or computed) metrics; runs
+    not done yet are left out. Runs nothing: for a table of a sweep still in progress."""
+    rows = []
+    for run in runs:
+        if log_status(run.out) != "completed":
+            continue
+        row = _blank_row(run)
+        row.update(dict.fromkeys(METRIC_COLUMNS), status="ok", reused=True)
+        if run.metrics:
+            row.update(log_metrics(run.out))
+        rows.append(row)
+    return rows
+
+
 def _failed(row: dict[str, Any], error: str, t0: float) -> dict[str, Any]:
     row["status"] = "failed"
     row["error"] = error

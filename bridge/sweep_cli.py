@@ -73,6 +73,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         help="directory of logs and tables (default: the file's out_dir)",
     )
     p.add_argument("--dry-run", action="store_true", help="print the planned runs and stop")
+    p.add_argument(
+        "--tables-only",
+        action="store_true",
+        help="run nothing: write results/summary tables of the runs already complete",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=sweep_command)
 
@@ -132,6 +137,13 @@ def sweep_command(args: argparse.Namespace) -> int:
             src = f"  (replays {r['source_id']})" if r["source_id"] else "  (live traffic)"
             print(r["run_id"] + src)
         print(f"{len(runs)} runs -> {out_dir}")
+        return 0
+    if args.tables_only:
+        from bridge.sweep import completed_rows
+
+        rows = completed_rows(runs)
+        write_results(rows, out_dir)
+        print(f"{len(rows)} of {len(runs)} runs complete; tables written to {out_dir}")
         return 0
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", "workers", f"expected at least 1, got {args.workers}")

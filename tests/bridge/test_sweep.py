@@ -96,6 +96,34 @@ def test_dask_sweep_completes(dask_reference: Path) -> None:
     assert (dask_reference / "summary.json").is_file()
 
 
+def test_tables_only_rebuilds_the_same_table_from_the_logs(
+    tmp_path: Path, dask_reference: Path
+) -> None:
+    """``--tables-only`` runs nothing and tabulates the complete logs: the same table."""
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(dask_reference, out)
+    for f in ("results.csv", "results.json", "summary.csv", "summary.json"):
+        (out / f).unlink()
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "bridge.cli",
+            "sweep",
+            str(_sweep_file(tmp_path, out)),
+            "--tables-only",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "6 of 6 runs complete" in proc.stdout
+    assert _table(out) == _table(dask_reference)
+
+
 def test_interrupted_sweep_resumes_to_same_table(tmp_path: Path, dask_reference: Path) -> None:
     out = tmp_path / "out"
     sweep = _sweep_file(tmp_path, out)
