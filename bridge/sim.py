@@ -39,9 +39,10 @@ from bridge.log.writer import LogWriter
 from bridge.sensors import KIND_CAR, KIND_PEDESTRIAN, camera_hits
 from bridge.traffic.protocol import TrafficFrame, TrafficSource
 from swarmcity.ages import AgeTracker
-from swarmcity.grid import footprint_cells
 from swarmcity.modes import Mode
 from swarmcity.swarm import Detections, Swarm, World
+from swarmcity.swarm import _footprints as footprint_stencil
+from swarmcity.swarm import _union_cells as union_cells
 
 FloatArray = NDArray[np.float64]
 
@@ -58,9 +59,13 @@ class IdTable:
     def codes(self, ids: tuple[str, ...]) -> NDArray[np.int64]:
         """Integer codes (n,) of ``ids``, adding new ones."""
         table = self._ids
-        return np.fromiter(
-            (table.setdefault(i, len(table)) for i in ids), dtype=np.int64, count=len(ids)
-        )
+        get = table.get
+        codes = [get(i) for i in ids]
+        if None in codes:  # new ids: number them in order of first appearance
+            for k, i in enumerate(ids):
+                if codes[k] is None:
+                    codes[k] = table.setdefault(i, len(table))
+        return np.array(codes, dtype=np.int64).reshape(-1)
 
 
 @dataclass
@@ -209,7 +214,10 @@ class CoSimulation:
         ped_codes = self._ids["pedestrian"].codes(frame.person_ids)
         done_cars = self._windows["cars"].update(t_s, car_codes, np.unique(car_codes[car_obj]))
         self._windows["pedestrians"].update(t_s, ped_codes, np.unique(ped_codes[ped_obj]))
-        cells = footprint_cells(self.world.grid.fine, xy[sensing], self.footprint_radius_m)
+        # the same cells as swarmcity.grid.footprint_cells(fine, xy[sensing], R_f), through the
+        # swarm's vectorised stencil (sorted unique flat indices)
+        flat, keep = footprint_stencil(self.world.grid.fine, xy, self.footprint_radius_m)
+        cells = union_cells(flat, keep, sensing)
         self._ages.observe(t_s, cells)
         mean_age = self._ages.mean_age(t_s)
         self._win_age_sum += mean_age
