@@ -286,19 +286,15 @@ class LiveSumo:
             t = float(ls.simulation.getTime())
         except Exception as exc:
             raise SimulationError(f"SUMO failed reading the frame: {exc}") from None
-        ids = tuple(v for v in vres if v in self._vinfo and ls.VAR_POSITION in vres[v])
-        n = len(ids)
-        xy = np.empty((n, 2))
-        nox = np.empty(n)
-        colour = np.empty((n, 3), dtype=np.uint8)
-        vtypes = []
-        for i, v in enumerate(ids):
-            r = vres[v]
-            xy[i] = r[ls.VAR_POSITION]
-            nox[i] = max(0.0, float(r.get(ls.VAR_NOXEMISSION, 0.0)))
-            vt, col = self._vinfo[v]
-            vtypes.append(vt)
-            colour[i] = col
+        pos_key, nox_key, vinfo = ls.VAR_POSITION, ls.VAR_NOXEMISSION, self._vinfo
+        ids = tuple(v for v, r in vres.items() if v in vinfo and pos_key in r)
+        rows = [vres[v] for v in ids]
+        info = [vinfo[v] for v in ids]
+        xy = np.array([r[pos_key] for r in rows], dtype=np.float64).reshape(-1, 2)
+        raw = np.array([float(r.get(nox_key, 0.0)) for r in rows], dtype=np.float64)
+        nox = np.where(raw > 0.0, raw, 0.0)  # max(0, nox); NaN -> 0
+        colour = np.array([c for _vt, c in info], dtype=np.uint8).reshape(-1, 3)
+        vtypes = [vt for vt, _c in info]
         pids = tuple(p for p in pres if ls.VAR_POSITION in pres[p])
         pxy = np.array([pres[p][ls.VAR_POSITION] for p in pids], dtype=np.float64).reshape(-1, 2)
         tele, self._teleports = self._teleports, 0
