@@ -73,6 +73,29 @@ def bilinear(
     )
 
 
+def _bilinear_stack(
+    stack: FloatArray, geom: GridGeometry, x_m: FloatArray, y_m: FloatArray
+) -> FloatArray:
+    """:func:`bilinear` of every field of a (nx, ny, F) stack at once: (..., F), the same
+    floating-point operations per field (one index computation, one gather per corner)."""
+    fx = (np.asarray(x_m, dtype=np.float64) - geom.origin_m[0]) / geom.cell_m - 0.5
+    fy = (np.asarray(y_m, dtype=np.float64) - geom.origin_m[1]) / geom.cell_m - 0.5
+    nx, ny = stack.shape[:2]
+    fx = np.clip(fx, 0.0, nx - 1.0)
+    fy = np.clip(fy, 0.0, ny - 1.0)
+    i0 = np.minimum(np.floor(fx).astype(np.int64), nx - 2) if nx > 1 else np.zeros_like(fx, int)
+    j0 = np.minimum(np.floor(fy).astype(np.int64), ny - 2) if ny > 1 else np.zeros_like(fy, int)
+    tx, ty = fx - i0, fy - j0
+    i1, j1 = np.minimum(i0 + 1, nx - 1), np.minimum(j0 + 1, ny - 1)
+    tx, ty = tx[..., None], ty[..., None]
+    return (
+        stack[i0, j0] * (1 - tx) * (1 - ty)
+        + stack[i1, j0] * tx * (1 - ty)
+        + stack[i0, j1] * (1 - tx) * ty
+        + stack[i1, j1] * tx * ty
+    )
+
+
 @dataclass(eq=False)
 class Environment:
     """Temperature, humidity and NOx over the city.
@@ -98,6 +121,8 @@ class Environment:
     _car_smooth: FloatArray | None = field(init=False, default=None, repr=False)
     _car_smooth_t_s: float = field(init=False, default=-np.inf, repr=False)
     _car_dirty: bool = field(init=False, default=False, repr=False)
+    _lu_stack: FloatArray | None = field(init=False, default=None, repr=False)
+    _lu_key: tuple[int, ...] = field(init=False, default=(), repr=False)
 
     def __post_init__(self) -> None:
         r = round(self.config.smoothing_m / self.geometry.cell_m / 2.0)
@@ -127,10 +152,14 @@ class Environment:
 
     # --- fields at points ------------------------------------------------------------------
     def _landuse(self, x_m: FloatArray, y_m: FloatArray) -> tuple[FloatArray, ...]:
-        g = self.geometry
-        return tuple(
-            bilinear(f, g, x_m, y_m) for f in (self.centre, self.industrial, self.park, self.road)
-        )
+        fields = (self.centre, self.industrial, self.park, self.road)
+        key = tuple(id(f) for f in fields)
+        if self._lu_stack is None or key != self._lu_key:
+            # one (nx, ny, 4) stack of the land-use fractions: one gather per corner
+            self._lu_stack = np.stack([np.asarray(f, dtype=np.float64) for f in fields], axis=-1)
+            self._lu_key = key
+        v = _bilinear_stack(self._lu_stack, self.geometry, x_m, y_m)
+        return v[..., 0], v[..., 1], v[..., 2], v[..., 3]
 
     def temperature(self, x_m: FloatArray, y_m: FloatArray, t_s: float) -> FloatArray:
         """Air temperature, °C, at points (same shape as ``x_m``) and time ``t_s``."""
