@@ -37,14 +37,26 @@ def suppress(
     k = len(cand_xy_m)
     acc = np.zeros(k, dtype=bool)
     recent = hist_t_s > t_s - window_s
-    pts = [p for p in hist_xy_m[recent]]
+    hist = np.asarray(hist_xy_m, dtype=np.float64)[recent].reshape(-1, 2)
+    h = len(hist)
+    # the recent history, then the candidates accepted so far (rows 0..n_pts)
+    pts = np.empty((h + k, 2))
+    pts[:h] = hist
+    n_pts = h
     r2 = radius_m * radius_m
     for i in range(k):
         x = cand_xy_m[i]
-        if pts and min(float(np.sum((x - p) ** 2)) for p in pts) < r2:
-            continue
+        if n_pts:
+            # per point float(np.sum((x - p) ** 2)); min as the builtin takes it (NaN-aware)
+            d2 = np.sum((x - pts[:n_pts]) ** 2, axis=1)
+            m = d2.min()
+            if m != m:
+                m = min(d2.tolist())
+            if m < r2:
+                continue
         acc[i] = True
-        pts.append(x)
+        pts[n_pts] = x
+        n_pts += 1
     return acc
 
 

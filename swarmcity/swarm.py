@@ -551,19 +551,16 @@ class Swarm:
                         continue
                     rows = sel & (det.drone == s)
                     xy = est[s] + det.rel_xy_m[rows]
-                    acc = suppress(
-                        self.t_s,
-                        xy,
-                        kn.sup_t[s][kind],
-                        kn.sup_xy[s][kind],
-                        task.dt_cars_s,
-                        task.r_cars_m,
-                    )
+                    h_t, h_xy = kn.sup_t[s][kind], kn.sup_xy[s][kind]
+                    if len(h_t) and not h_t[0] > self.t_s - task.dt_cars_s:
+                        # drop the entries that have left the window (times only grow, so
+                        # suppress would never look at them again)
+                        live = h_t > self.t_s - task.dt_cars_s
+                        h_t, h_xy = h_t[live], h_xy[live]
+                    acc = suppress(self.t_s, xy, h_t, h_xy, task.dt_cars_s, task.r_cars_m)
                     xy = xy[acc]
-                    kn.sup_t[s][kind] = np.concatenate(
-                        [kn.sup_t[s][kind], np.full(len(xy), self.t_s)]
-                    )
-                    kn.sup_xy[s][kind] = np.concatenate([kn.sup_xy[s][kind], xy])
+                    kn.sup_t[s][kind] = np.concatenate([h_t, np.full(len(xy), self.t_s)])
+                    kn.sup_xy[s][kind] = np.concatenate([h_xy, xy])
                     self._pending[s][kind].extend((float(a), float(b)) for a, b in xy)
         for s in range(n):
             car, ped = self._pending[s]
