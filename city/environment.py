@@ -123,6 +123,7 @@ class Environment:
     _car_dirty: bool = field(init=False, default=False, repr=False)
     _lu_stack: FloatArray | None = field(init=False, default=None, repr=False)
     _lu_key: tuple[int, ...] = field(init=False, default=(), repr=False)
+    _car_at_fine: tuple[FloatArray, ...] | None = field(init=False, default=None, repr=False)
 
     def __post_init__(self) -> None:
         r = round(self.config.smoothing_m / self.geometry.cell_m / 2.0)
@@ -236,6 +237,39 @@ class Environment:
         self._car_dirty = True
 
     # --- grids -----------------------------------------------------------------------------
+    def _car_on_fine(self, car: FloatArray) -> FloatArray:
+        """``bilinear(car, car_geom, fine centres)``: the corner indices and weights of the
+        fine-grid centres are fixed, so they are computed once (same operations per call)."""
+        if self._car_at_fine is None:
+            xs, ys = self.geometry.centres()
+            gx, gy = np.meshgrid(xs, ys, indexing="ij")
+            g = self._car_geom
+            fx = (np.asarray(gx, dtype=np.float64) - g.origin_m[0]) / g.cell_m - 0.5
+            fy = (np.asarray(gy, dtype=np.float64) - g.origin_m[1]) / g.cell_m - 0.5
+            nx, ny = g.shape
+            fx = np.clip(fx, 0.0, nx - 1.0)
+            fy = np.clip(fy, 0.0, ny - 1.0)
+            i0 = (
+                np.minimum(np.floor(fx).astype(np.int64), nx - 2)
+                if nx > 1
+                else np.zeros_like(fx, int)
+            )
+            j0 = (
+                np.minimum(np.floor(fy).astype(np.int64), ny - 2)
+                if ny > 1
+                else np.zeros_like(fy, int)
+            )
+            tx, ty = fx - i0, fy - j0
+            i1, j1 = np.minimum(i0 + 1, nx - 1), np.minimum(j0 + 1, ny - 1)
+            self._car_at_fine = (i0, j0, i1, j1, tx, ty, 1 - tx, 1 - ty)
+        i0, j0, i1, j1, tx, ty, ux, uy = self._car_at_fine
+        return (
+            car[i0, j0] * ux * uy
+            + car[i1, j0] * tx * uy
+            + car[i0, j1] * ux * ty
+            + car[i1, j1] * tx * ty
+        )
+
     def grid(self, name: str, t_s: float) -> FloatArray:
         """Field ``name`` ('temperature', 'humidity', 'pollution') on the fine grid (nx, ny)."""
         c, i, p, r = self.centre, self.industrial, self.park, self.road
@@ -244,9 +278,7 @@ class Environment:
         if name == "humidity":
             return self._humidity(t_s, c, i, p, r)
         if name == "pollution":
-            xs, ys = self.geometry.centres()
-            gx, gy = np.meshgrid(xs, ys, indexing="ij")
-            car = bilinear(self._car_field(t_s), self._car_geom, gx, gy)
+            car = self._car_on_fine(self._car_field(t_s))
             return self._static_nox(t_s, c, i) + car
         raise KeyError(
             f"unknown environment field {name!r}; expected temperature, humidity, pollution"
