@@ -686,15 +686,23 @@ def quantise(values: Any, dtype: str) -> tuple[NDArray[Any], float, float, int]:
     nan_code = int(np.iinfo(np_dtype).max)
     v = np.asarray(values, dtype=np.float64)
     finite = np.isfinite(v)
-    if finite.any():
-        lo, hi = float(v[finite].min()), float(v[finite].max())
-    else:
-        lo, hi = 0.0, 0.0
+    all_finite = bool(finite.all())
+    lo = hi = 0.0
+    if all_finite and v.size and v.flags.c_contiguous:
+        # no copy of the finite values; a signed-zero extreme takes the reference path below
+        flat = v.reshape(-1)
+        lo, hi = float(flat.min()), float(flat.max())
+    if lo == 0.0 or hi == 0.0:
+        if finite.any():
+            lo, hi = float(v[finite].min()), float(v[finite].max())
+        else:
+            lo, hi = 0.0, 0.0
     levels = nan_code - 1
     scale = (hi - lo) / levels if hi > lo else 1.0
-    codes = np.rint((np.where(finite, v, lo) - lo) / scale)
+    codes = np.rint(((v if all_finite else np.where(finite, v, lo)) - lo) / scale)
     codes = np.clip(codes, 0, levels).astype(np_dtype)
-    codes[~finite] = nan_code
+    if not all_finite:
+        codes[~finite] = nan_code
     return codes, scale, lo, nan_code
 
 
