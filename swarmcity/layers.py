@@ -207,6 +207,17 @@ def _index_lists(f_k: BoolArray | Sequence[IntArray], n_owners: int) -> list[Int
     return [np.asarray(x, dtype=np.int64) for x in f_k]
 
 
+def _split_sorted(fk: IntArray, prev: IntArray) -> tuple[IntArray, IntArray]:
+    """(cells of ``fk`` also in ``prev``, cells of ``fk`` not in ``prev``) for sorted unique
+    ``fk`` and ``prev``: ``intersect1d`` and ``setdiff1d`` (assume_unique) by one search."""
+    if prev.size == 0 or fk.size == 0:
+        return fk[:0], fk
+    pos = np.searchsorted(prev, fk)
+    np.minimum(pos, prev.size - 1, out=pos)
+    inside = prev[pos] == fk
+    return fk[inside], fk[~inside]
+
+
 def _blocks_of(cells: IntArray, ny: int, k: int) -> tuple[IntArray, IntArray]:
     """Unique search-cell blocks (bi, bj) holding flat fine cells ``cells``."""
     nbj = ny // k
@@ -244,10 +255,8 @@ def epoch_update(
     fac = float(np.exp(-layers.k_delta_1_s * epoch_s))
     for m in range(m_own):
         prev, fk = layers.f_idx[m], cur[m]
-        h = np.intersect1d(prev, fk, assume_unique=True)
-        touched = (
-            np.setdiff1d(fk, prev, assume_unique=True) if layers.consumption == "entry" else fk
-        )
+        h, entered = _split_sorted(fk, prev)  # F_{k-1} & F_k, F_k & ~F_{k-1} (sorted)
+        touched = entered if layers.consumption == "entry" else fk
         blocks = _blocks_of(touched, ny, k) if touched.size else None
         for d in layers.defs:
             phi = layers.phi[d.name][m]
