@@ -240,7 +240,7 @@ def write_results_doc(
         "swarmcity sweep scenarios/results/main.toml\n"
         "swarmcity sweep scenarios/results/scaling.toml\n"
         "swarmcity sweep scenarios/results/robustness.toml\n"
-        "swarmcity results --out docs/results.md\n"
+        "swarmcity results --notes docs/results-notes.md --out docs/results.md\n"
         "```\n",
     ]
     out_md.write_text("\n".join(parts))
