@@ -63,7 +63,8 @@ def _cell(m: Mapping[str, Any] | None, digits: int = 3) -> str:
     if not m or m.get("mean") is None:
         return "–"
     lo, hi = m.get("ci95", [None, None])
-    ci = f" [{lo:.{digits}f}, {hi:.{digits}f}]" if lo is not None and hi is not None else ""
+    show = lo is not None and hi is not None and m.get("n", 0) >= 2  # no interval from one run
+    ci = f" [{lo:.{digits}f}, {hi:.{digits}f}]" if show else ""
     return f"{m['mean']:.{digits}f}{ci}"
 
 
