@@ -200,8 +200,18 @@ def _base_state(positions_m: FloatArray, velocities_m_s: FloatArray | None) -> V
     )
 
 
+class _NoDelay:
+    """Models without an input delay: the state is just positions and velocities."""
+
+    def init_state(
+        self, positions_m: FloatArray, dt_s: float, velocities_m_s: FloatArray | None = None
+    ) -> VehicleState:
+        """Initial state at positions (N, 2) m, velocities (N, 2) m/s (default 0)."""
+        return _base_state(positions_m, velocities_m_s)
+
+
 @dataclass(frozen=True)
-class PointMass:
+class PointMass(_NoDelay):
     """PM: dv/dt = (V_cmd − v)/τ_pm (spec §7.3, design choice); input V_cmd (N, 2) m/s."""
 
     tau_s: float
@@ -209,12 +219,6 @@ class PointMass:
     needs_pid: bool = False
     nominal_gain_m_s: FloatArray = field(default_factory=lambda: np.ones(2))
     alpha_max_rad: float = math.radians(25.0)
-
-    def init_state(
-        self, positions_m: FloatArray, dt_s: float, velocities_m_s: FloatArray | None = None
-    ) -> VehicleState:
-        """Initial state at positions (N, 2) m, velocities (N, 2) m/s (default 0)."""
-        return _base_state(positions_m, velocities_m_s)
 
     def step(
         self, state: VehicleState, cmd: FloatArray, dt_s: float, new_leg: BoolArray | None = None
@@ -225,7 +229,7 @@ class PointMass:
 
 
 @dataclass(frozen=True)
-class GenericA:
+class GenericA(_NoDelay):
     """Model A (excerpt §12.2.1, Eqs. 12.13-12.15): velocity along the commanded heading.
 
     Speed = |V_cmd|·model_a_factor(t − t_d, Δψ): with |V_cmd| = V_n this is Eq. 12.15; the
@@ -238,12 +242,6 @@ class GenericA:
     needs_pid: bool = False
     nominal_gain_m_s: FloatArray = field(default_factory=lambda: np.ones(2))
     alpha_max_rad: float = math.radians(25.0)
-
-    def init_state(
-        self, positions_m: FloatArray, dt_s: float, velocities_m_s: FloatArray | None = None
-    ) -> VehicleState:
-        """Initial state at positions (N, 2) m, velocities (N, 2) m/s (default 0)."""
-        return _base_state(positions_m, velocities_m_s)
 
     def step(
         self, state: VehicleState, cmd: FloatArray, dt_s: float, new_leg: BoolArray | None = None
