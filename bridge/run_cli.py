@@ -54,16 +54,23 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--out", metavar="PATH", help="MCAP log to write (default out/run.mcap)")
     p.add_argument("--net", metavar="NET", help="your own SUMO .net.xml instead of SwarmCity")
     p.add_argument("--routes", metavar="ROUTES", help="route file for --net (optional)")
+    add_set_option(p)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_command)
+
+
+def add_set_option(
+    p: argparse.ArgumentParser, help: str = "override any scenario field (repeatable)"
+) -> None:
+    """``--set SECTION.FIELD=VALUE`` (repeatable), collected in ``args.overrides``."""
     p.add_argument(
         "--set",
         dest="overrides",
         action="append",
         default=[],
         metavar="SECTION.FIELD=VALUE",
-        help="override any scenario field (repeatable)",
+        help=help,
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run_command)
 
 
 def cli_overrides(args: argparse.Namespace) -> dict[str, Any]:

@@ -7,6 +7,7 @@ import json
 import sys
 import time
 
+from bridge.run_cli import add_set_option
 from swarmcity.errors import ConfigError
 
 SWEEP_HELP = """\
@@ -107,14 +108,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "--out", metavar="PATH", help="TOML fragment to write (default out/tuned-*.toml)"
     )
     t.add_argument("--work-dir", metavar="DIR", help="logs of the evaluations (default out/tune-*)")
-    t.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="SECTION.FIELD=VALUE",
-        help="override any scenario field of every evaluation (repeatable)",
-    )
+    add_set_option(t, "override any scenario field of every evaluation (repeatable)")
     t.add_argument("--no-progress", action="store_true", help="no progress output")
     t.set_defaults(func=tune_command)
 
