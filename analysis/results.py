@@ -75,7 +75,7 @@ def main_table(groups: Sequence[Mapping[str, Any]]) -> str:
         rows = [g for g in groups if task_of(g["scenario"]) == task]
         if not rows:
             continue
-        rows.sort(key=lambda g: _order(g["strategy"]))
+        rows.sort(key=lambda g: _order(row_label(g)))
         seeds = sorted({s for g in rows for s in g["seeds"]})
         out.append(f"### {task.capitalize()}: {label}\n")
         head = "| strategy | runs | efficiency, mean [95 % CI] |"
@@ -85,7 +85,7 @@ def main_table(groups: Sequence[Mapping[str, Any]]) -> str:
             sep += "---|---|---|"
         out += [head, sep]
         for g in rows:
-            line = f"| {g['strategy']} | {g['n_runs']} | {_cell(g.get(metric))} |"
+            line = f"| {row_label(g)} | {g['n_runs']} | {_cell(g.get(metric))} |"
             if task in TASK_HEAT:
                 obs = "q_heat_obs_cars" if task == "traffic" else "q_heat_obs_ped"
                 line += (
@@ -98,6 +98,12 @@ def main_table(groups: Sequence[Mapping[str, Any]]) -> str:
             f"**{DISSERTATION[task]:.2f}**. Seeds: {_seeds(seeds)}.\n"
         )
     return "\n".join(out)
+
+
+def row_label(g: Mapping[str, Any]) -> str:
+    """A main-table row's name: the strategy, with its variant unless that is ``default``."""
+    v = g.get("variant", "default")
+    return g["strategy"] if v in ("default", "", None) else f"{g['strategy']}-{v}"
 
 
 def _order(name: str) -> int:
@@ -147,9 +153,9 @@ def _bar_plot(groups: Sequence[Mapping[str, Any]], out: Path) -> None:
     for ax, (task, (metric, label)) in zip(axs, TASK_METRIC.items(), strict=True):
         rows = sorted(
             (g for g in groups if task_of(g["scenario"]) == task),
-            key=lambda g: _order(g["strategy"]),
+            key=lambda g: _order(row_label(g)),
         )
-        names = [g["strategy"] for g in rows]
+        names = [row_label(g) for g in rows]
         mean = np.array([g[metric]["mean"] or np.nan for g in rows], dtype=float)
         lo = np.array([g[metric]["ci95"][0] or np.nan for g in rows], dtype=float)
         hi = np.array([g[metric]["ci95"][1] or np.nan for g in rows], dtype=float)

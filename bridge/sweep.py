@@ -19,6 +19,11 @@ and the field)::
     [[sweep.variants]]
     name = "loss50"
     set  = ["swarm.faults.p_loss=0.5"]
+    [[sweep.variants]]                        # only for some strategies / scenario files
+    name       = "tuned"
+    strategies = ["bbsva"]
+    scenarios  = ["scenarios/traffic.toml"]
+    set        = ["swarm.behaviours.d_r_m=48.0"]
 
 **Traffic replay.** Per (scenario, seed, traffic-relevant overrides) the first run in plan order
 (first variant, first strategy, first drone count) simulates SUMO live; every other run of that
@@ -141,10 +146,24 @@ ROW_COLUMNS: tuple[str, ...] = (
 
 @dataclass(frozen=True)
 class SweepVariant:
-    """One fault / parameter setting: a name and its ``--set`` overrides."""
+    """One fault / parameter setting: a name, its ``--set`` overrides, and where it applies.
+
+    ``strategies`` and ``scenarios`` restrict the variant to some of the sweep's strategies and
+    scenario files (empty: all), e.g. tuned BB-SvA parameters that only BB-SvA reads, tuned for
+    one task. Two variants may share a name when their ``scenarios`` lists are disjoint (one
+    tuned fragment per task under one label).
+    """
 
     name: str = param("", doc="label of the variant (default: its overrides joined)")
     set: tuple[str, ...] = param((), doc="section.field=value overrides of this variant")
+    strategies: tuple[str, ...] = param((), doc="only these strategies run it (empty: all)")
+    scenarios: tuple[str, ...] = param((), doc="only these scenario files run it (empty: all)")
+
+    def applies(self, scenario: str, strategy: str) -> bool:
+        """Whether this variant runs for ``scenario`` (as listed in the sweep) and ``strategy``."""
+        return (not self.strategies or strategy in self.strategies) and (
+            not self.scenarios or scenario in self.scenarios
+        )
 
 
 @dataclass(frozen=True)
@@ -170,9 +189,27 @@ class SweepSpec:
                 raise ConfigError("", name, "must list at least one value")
             if len(set(values)) != len(values):
                 raise ConfigError("", name, f"has duplicates: {list(values)}")
-        names = [v.name or _variant_label(v.set) for v in self.variants]
-        if len(set(names)) != len(names):
-            raise ConfigError("", "variants", f"variant names must be unique, got {names}")
+        seen: dict[str, tuple[str, ...]] = {}
+        for i, v in enumerate(self.variants):
+            for name, values in (("strategies", v.strategies), ("scenarios", v.scenarios)):
+                unknown = [x for x in values if x not in getattr(self, name)]
+                if unknown:
+                    raise ConfigError(
+                        "",
+                        f"variants[{i}].{name}",
+                        f"{unknown} not in the sweep's {name} {list(getattr(self, name))}",
+                    )
+            vname = v.name or _variant_label(v.set)
+            if vname in seen:
+                other = seen[vname]
+                if not (v.scenarios and other and not set(v.scenarios) & set(other)):
+                    raise ConfigError(
+                        "",
+                        f"variants[{i}].name",
+                        f"{vname!r} is used twice; variant names must be unique unless their "
+                        "scenarios lists are disjoint",
+                    )
+            seen[vname] = v.scenarios
         for field, sets in [("set", self.set)] + [
             (f"variants[{i}].set", v.set) for i, v in enumerate(self.variants)
         ]:
@@ -286,6 +323,8 @@ def plan_sweep(spec: SweepSpec, out_dir: str | Path | None = None) -> list[RunSp
                 sets.append(f"run.duration_s={spec.duration_s!r}")
             for seed in spec.seeds:
                 for strategy in spec.strategies:
+                    if not var.applies(scen_path, strategy):
+                        continue
                     for n in spec.drones:
                         sc = load_scenario(
                             p, sets, {"run": {"seed": seed, "strategy": strategy, "drones": n}}

@@ -57,6 +57,11 @@ __all__ = [
 ]
 
 
+#: Tuning seeds are TUNE_SEED_BASE + 1.., held-out seeds HELD_OUT_SEED_BASE + 1.. (results use 1..).
+TUNE_SEED_BASE = 100
+HELD_OUT_SEED_BASE = 1000
+
+
 # --- genes ------------------------------------------------------------------------------------
 
 
@@ -407,7 +412,9 @@ def tune(
 ) -> TuneResult:
     """Tune the swarm's parameters for a scenario; write the fragment; return the result.
 
-    Tuning seeds are 1..M, held-out seeds 1001..1000+K (never seen in tuning).
+    Tuning seeds are 101..100+M, held-out seeds 1001..1000+K (never seen in tuning); both are
+    disjoint from the seeds of the results sweeps (1..100), so a tuned row in a results table is
+    scored on traffic that tuning never saw.
     """
     from scipy.optimize import differential_evolution
 
@@ -438,8 +445,8 @@ def tune(
     wd = Path(work_dir or f"out/tune-{stem}").resolve()
     (wd / "eval").mkdir(parents=True, exist_ok=True)
     frag = Path(out or f"out/tuned-{stem}.toml")
-    tune_seeds = list(range(1, seeds + 1))
-    held_out = list(range(1001, 1001 + test_seeds))
+    tune_seeds = list(range(TUNE_SEED_BASE + 1, TUNE_SEED_BASE + 1 + seeds))
+    held_out = list(range(HELD_OUT_SEED_BASE + 1, HELD_OUT_SEED_BASE + 1 + test_seeds))
     rec_base = [*base, "run.drones=0"]
 
     def say(msg: str) -> None:
@@ -591,6 +598,8 @@ def fragment_text(r: TuneResult) -> str:
         f"#   tuned:    {_ci(r.test_tuned)}",
         f"#   tuned - defaults (paired): {_ci(diff)}",
         "# Use: merge these tables into a scenario file, or pass each line as --set swarm.<...>.",
+        "# As a sweep variant (see bridge/sweep.py):",
+        "#   set = " + json.dumps(as_overrides(r.best_values)),
         "",
     ]
     tables: dict[str, dict[str, Any]] = {}

@@ -28,7 +28,7 @@ def test_results_page_quotes_the_summaries(tmp_path: Path) -> None:
         _row("scenarios/traffic.toml", s, seed, v + 0.01 * seed)
         for s, v in (("bbsva", 0.25), ("random", 0.08))
         for seed in (1, 2, 3)
-    ]
+    ] + [_row("scenarios/traffic.toml", "bbsva", seed, 0.35, "tuned") for seed in (1, 2, 3)]
     main = tmp_path / "main"
     main.mkdir()
     (main / "summary.json").write_text(json.dumps(summarise_rows(rows)))
@@ -43,6 +43,9 @@ def test_results_page_quotes_the_summaries(tmp_path: Path) -> None:
     out = write_results_doc(main, tmp_path / "results.md", None, rob)
     text = out.read_text()
     assert "| bbsva | 3 | 0.270 [" in text and "| random | 3 | 0.100 [" in text
+    # the tuned variant gets its own row, right after the defaults
+    tuned = text.index("| bbsva-tuned | 3 | 0.350")
+    assert text.index("| bbsva | 3") < tuned < text.index("| random")
     assert "**0.28**" in text
     assert "| 80 % of messages lost | 2 | 0.400 [" in text and "| 0.80 |" in text
     assert (tmp_path / "results" / "strategies.png").stat().st_size > 10_000

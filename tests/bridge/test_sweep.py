@@ -87,6 +87,65 @@ def test_plan_replays_first_strategy(tmp_path: Path) -> None:
             assert "run.traffic_source=replay" in r.command()
 
 
+def test_variant_limited_to_strategies_and_scenarios_replays_the_shared_traffic(
+    tmp_path: Path,
+) -> None:
+    traffic, peds = REPO / "scenarios" / "traffic.toml", REPO / "scenarios" / "pedestrians.toml"
+    f = tmp_path / "sweep.toml"
+    f.write_text(
+        f"""
+[sweep]
+scenarios  = ["{traffic}", "{peds}"]
+strategies = ["bbsva", "random"]
+drones     = [2]
+seeds      = [1, 2]
+duration_s = 40.0
+out_dir    = "{tmp_path / "o"}"
+[[sweep.variants]]
+name = "default"
+[[sweep.variants]]
+name       = "tuned"
+strategies = ["bbsva"]
+scenarios  = ["{traffic}"]
+set        = ["swarm.behaviours.d_r_m=48.0"]
+[[sweep.variants]]
+name       = "tuned"
+strategies = ["bbsva"]
+scenarios  = ["{peds}"]
+set        = ["swarm.behaviours.d_r_m=30.0"]
+"""
+    )
+    runs = plan_sweep(load_sweep(f))
+    tuned = [r for r in runs if r.variant == "tuned"]
+    assert len(runs) == 2 * 2 * 2 + 2 * 2 and {r.strategy for r in tuned} == {"bbsva"}
+    for r in tuned:
+        want = "48.0" if r.scenario_name == "traffic" else "30.0"
+        assert f"swarm.behaviours.d_r_m={want}" in r.overrides
+        src = next(s for s in runs if s.run_id == r.source_id)  # same traffic as the default
+        assert (src.variant, src.strategy, src.seed, src.scenario_name) == (
+            "default",
+            "bbsva",
+            r.seed,
+            r.scenario_name,
+        )
+
+
+@pytest.mark.parametrize(
+    ("variants", "field"),
+    [
+        ('[[sweep.variants]]\nname = "a"\nstrategies = ["greedy"]', "sweep.variants[0].strategies"),
+        ('[[sweep.variants]]\nname = "a"\nscenarios = ["y.toml"]', "sweep.variants[0].scenarios"),
+        ('[[sweep.variants]]\nname = "a"\n' * 2, "sweep.variants[1].name"),
+    ],
+)
+def test_bad_variant_filters_name_the_field(tmp_path: Path, variants: str, field: str) -> None:
+    f = tmp_path / "bad.toml"
+    f.write_text(f'[sweep]\nscenarios = ["x.toml"]\nstrategies = ["bbsva"]\n{variants}\n')
+    with pytest.raises(ConfigError) as e:
+        load_sweep(f)
+    assert str(f) in str(e.value) and f"'{field}'" in str(e.value)
+
+
 def test_dask_sweep_completes(dask_reference: Path) -> None:
     rows = _table(dask_reference)
     assert len(rows) == 6
