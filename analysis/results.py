@@ -37,6 +37,8 @@ VARIANT_LABELS = {
     "loss95": "95 % of messages lost",
     "pos5m": "position error σ = 5 m",
     "pos10m": "position error σ = 10 m",
+    "pos5m-tau60": "position error σ = 5 m, correlated (τ = 60 s)",
+    "pos10m-tau60": "position error σ = 10 m, correlated (τ = 60 s)",
     "fail25": "25 % of drones fail at 30 min",
     "fail50": "50 % of drones fail at 30 min",
 }
