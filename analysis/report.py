@@ -297,9 +297,20 @@ def format_report(rep: dict[str, Any]) -> str:
         f"params    R_f={r['footprint_radius_m']} m  V_n={r['speed_m_s']} m/s  "
         f"R_s={r['safety_radius_m']} m",
         "",
-        f"{'window efficiency (T_w = 30 s)':34s} {'cars':>10s} {'pedestrians':>12s}",
     ]
     c, pd = rep["cars"], rep["pedestrians"]
+    # a kind that never appeared in the ground truth (e.g. no walkers simulated) gets no column
+    kinds = [
+        (name, part, w)
+        for name, part, w in (("cars", c, 10), ("pedestrians", pd, 12))
+        if part.get("mean_present")
+    ]
+    if not kinds:
+        kinds = [("cars", c, 10)]
+    lines.append(
+        f"{'window efficiency (T_w = 30 s)':34s} "
+        + " ".join(f"{name:>{w}s}" for name, _, w in kinds)
+    )
     rows = [
         ("η_final (last 600 s)", "eta_final"),
         ("η_mean (after 300 s)", "eta_mean"),
@@ -312,17 +323,22 @@ def format_report(rep: dict[str, Any]) -> str:
         ("detections", "detections_total"),
     ]
     for label, key in rows:
-        lines.append(f"  {label:32s} {_fmt(c.get(key)):>10s} {_fmt(pd.get(key)):>12s}")
+        cells = " ".join(f"{_fmt(part.get(key)):>{w}s}" for _, part, w in kinds)
+        lines.append(f"  {label:32s} {cells}")
     for label, key in [
         ("Q_heat (map vs truth)", "q_heat"),
         ("  cells", "n_cells"),
         ("Q_heat^obs (reference)", "q_heat_obs"),
         ("  coverage", "coverage_obs"),
     ]:
-        lines.append(
-            f"  {label:32s} {_fmt(c['heat'].get(key)):>10s} {_fmt(pd['heat'].get(key)):>12s}"
-        )
-    lines.append(f"  {'map used':32s} {c['heat']['map']}")
+        cells = " ".join(f"{_fmt(part['heat'].get(key)):>{w}s}" for _, part, w in kinds)
+        lines.append(f"  {label:32s} {cells}")
+    lines.append(f"  {'map used':32s} {kinds[0][1]['heat']['map']}")
+    missing = [
+        name for name, part in (("cars", c), ("pedestrians", pd)) if not part.get("mean_present")
+    ]
+    if missing:
+        lines.append(f"  (no {' or '.join(missing)} in this run's ground truth)")
     a = rep.get("age") or {}
     if a:
         lines += [

@@ -209,6 +209,11 @@ def test_load_and_report(log_path: tuple[Path, dict]) -> None:
     assert rep["fields"]["temperature"]["n_cells"] > 0
     text = format_report(rep)
     assert "η_final" in text and "seed=0" in text
+    # a kind absent from the ground truth gets no column, and the report says so
+    header = next(line for line in text.splitlines() if line.startswith("window efficiency"))
+    has_ped = bool(rep["pedestrians"]["mean_present"])
+    assert ("pedestrians" in header) == has_ped
+    assert ("no pedestrians in this run" in text) == (not has_ped)
 
 
 def test_cli_report_map_compare(
