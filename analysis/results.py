@@ -131,11 +131,50 @@ def scaling_table(groups: Sequence[Mapping[str, Any]], metric: str = "eta_cars_m
     return "\n".join(lines)
 
 
-def robustness_table(groups: Sequence[Mapping[str, Any]], metric: str = "E_mean") -> str:
+def paired_fractions(
+    rows: Sequence[Mapping[str, Any]], metric: str = "E_mean", nominal: str = "nominal"
+) -> dict[str, dict[str, Any]]:
+    """Per variant: the per-seed ratio metric(variant, seed) / metric(nominal, seed).
+
+    ``rows`` are a sweep's per-run rows (``results.json``). Returns {variant: {"n", "mean",
+    "ci95": [lo, hi], "seeds"}} over the seeds that both the variant and the nominal run completed.
+    """
+    from analysis.compare import t_interval
+
+    ok = [r for r in rows if r.get("status") == "ok" and r.get(metric) is not None]
+    base = {
+        (r["scenario"], r["strategy"], r["drones"], r["seed"]): float(r[metric])
+        for r in ok
+        if r["variant"] == nominal
+    }
+    ratios: dict[str, list[tuple[int, float]]] = {}
+    for r in ok:
+        b = base.get((r["scenario"], r["strategy"], r["drones"], r["seed"]))
+        if b:
+            ratios.setdefault(r["variant"], []).append((int(r["seed"]), float(r[metric]) / b))
+    out = {}
+    for v, pairs in ratios.items():
+        mean, _, lo, hi = t_interval([x for _, x in pairs])
+        out[v] = {"n": len(pairs), "mean": mean, "ci95": [lo, hi], "seeds": [s for s, _ in pairs]}
+    return out
+
+
+def robustness_table(
+    groups: Sequence[Mapping[str, Any]],
+    metric: str = "E_mean",
+    rows: Sequence[Mapping[str, Any]] | None = None,
+) -> str:
+    """Markdown table of the robustness sweep: E per condition and its fraction of fault-free.
+
+    With the per-run ``rows``, the fraction is paired per seed (mean [95 % CI] of the ratios);
+    without, it is the ratio of the group means.
+    """
     nominal = next((g for g in groups if g["variant"] == "nominal"), None)
     base = nominal[metric]["mean"] if nominal and nominal[metric]["mean"] else None
+    paired = paired_fractions(rows, metric) if rows else {}
     lines = [
-        "| condition | runs | E, mean [95 % CI] | fraction of fault-free |",
+        "| condition | runs | E, mean [95 % CI] | fraction of fault-free"
+        + (", paired per seed [95 % CI] |" if paired else " |"),
         "|---|---|---|---|",
     ]
     for key in VARIANT_LABELS:
@@ -143,9 +182,60 @@ def robustness_table(groups: Sequence[Mapping[str, Any]], metric: str = "E_mean"
         if g is None:
             continue
         m = g[metric]["mean"]
-        frac = f"{m / base:.2f}" if base and m is not None else "–"
+        if key in paired:
+            frac = _cell(paired[key], 2)
+        else:
+            frac = f"{m / base:.2f}" if base and m is not None else "–"
         lines.append(f"| {VARIANT_LABELS[key]} | {g['n_runs']} | {_cell(g.get(metric))} | {frac} |")
     return "\n".join(lines)
+
+
+def _robustness_plot(fractions: Mapping[str, Mapping[str, Any]], out: Path) -> None:
+    """Fraction of the fault-free efficiency per fault kind, against the fault's size."""
+    series = {
+        "message loss": (
+            "loss",
+            [("nominal", 0.0), ("loss50", 50.0), ("loss80", 80.0), ("loss95", 95.0)],
+            "lost messages, %",
+        ),
+        "position error (white)": (
+            "pos",
+            [("nominal", 0.0), ("pos5m", 5.0), ("pos10m", 10.0)],
+            "σ, m",
+        ),
+        "position error (τ = 60 s)": (
+            "pos",
+            [("nominal", 0.0), ("pos5m-tau60", 5.0), ("pos10m-tau60", 10.0)],
+            "σ, m",
+        ),
+        "drone failures at 30 min": (
+            "fail",
+            [("nominal", 0.0), ("fail25", 25.0), ("fail50", 50.0)],
+            "failed drones, %",
+        ),
+    }
+    fig = Figure(figsize=(12, 3.6), dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    axs = dict(zip(("loss", "pos", "fail"), fig.subplots(1, 3), strict=True))
+    for name, (ax_key, points, xlabel) in series.items():
+        pts = [(x, fractions[v]) for v, x in points if v in fractions or v == "nominal"]
+        pts = [(x, f if isinstance(f, Mapping) else None) for x, f in pts]
+        x = np.array([p for p, _ in pts], dtype=float)
+        mean = np.array([1.0 if f is None else f["mean"] for _, f in pts], dtype=float)
+        lo = np.array([1.0 if f is None else f["ci95"][0] for _, f in pts], dtype=float)
+        hi = np.array([1.0 if f is None else f["ci95"][1] for _, f in pts], dtype=float)
+        if len(x) < 2:
+            continue
+        ax = axs[ax_key]
+        ax.plot(x, mean, "o-", label=name)
+        ax.fill_between(x, lo, hi, alpha=0.2)
+        ax.set_xlabel(xlabel)
+        ax.set_ylim(0, 1.2)
+        ax.axhline(1.0, color="0.6", lw=0.8)
+        ax.legend(fontsize=8, loc="lower left")
+    axs["loss"].set_ylabel("fraction of fault-free E")
+    fig.suptitle("BB-SvA, environment task, 10 drones, 1 h: paired per seed, mean and 95 % CI")
+    fig.savefig(out)
 
 
 def _bar_plot(groups: Sequence[Mapping[str, Any]], out: Path) -> None:
@@ -234,13 +324,19 @@ def write_results_doc(
         ]
     if robustness_dir is not None and (Path(robustness_dir) / "summary.json").exists():
         rb = load_summary(robustness_dir)
+        rows_path = Path(robustness_dir) / "results.json"
+        rb_rows = json.loads(rows_path.read_text()) if rows_path.exists() else None
+        if rb_rows:
+            _robustness_plot(paired_fractions(rb_rows), img_dir / "robustness.png")
         parts += [
             "## Robustness (environment task, BB-SvA, 10 drones, 1 hour)\n",
-            robustness_table(rb),
+            robustness_table(rb, rows=rb_rows),
             "\nSource values for plain BB-SvA in its own scenarios (metrics.md §5): above 90 % of"
             " nominal at 80 % loss, a clear drop only at 95 %; above 80 % at 10 m position error;"
             " about −43 % when half of the agents fail.\n",
         ]
+        if rb_rows:
+            parts.append(f"![robustness]({img_dir.name}/robustness.png)\n")
     if notes:
         parts += ["## Notes\n", notes]
     parts += [

@@ -49,3 +49,23 @@ def test_results_page_quotes_the_summaries(tmp_path: Path) -> None:
     assert "**0.28**" in text
     assert "| 80 % of messages lost | 2 | 0.400 [" in text and "| 0.80 |" in text
     assert (tmp_path / "results" / "strategies.png").stat().st_size > 10_000
+
+
+def test_robustness_fraction_is_paired_per_seed(tmp_path: Path) -> None:
+    env = "scenarios/environment.toml"
+    nominal = {1: 0.6, 2: 0.8, 3: 0.7}
+    loss = {1: 0.3, 2: 0.6, 3: 0.7}  # ratios 0.5, 0.75, 1.0: mean 0.75
+    rows = [_row(env, "bbsva", s, 2 * v, "nominal") for s, v in nominal.items()]
+    rows += [_row(env, "bbsva", s, 2 * v, "loss80") for s, v in loss.items()]
+    rob = tmp_path / "rob"
+    rob.mkdir()
+    (rob / "summary.json").write_text(json.dumps(summarise_rows(rows)))
+    (rob / "results.json").write_text(json.dumps(rows))
+    main = tmp_path / "main"
+    main.mkdir()
+    (main / "summary.json").write_text(json.dumps(summarise_rows(rows[:3])))
+    text = write_results_doc(main, tmp_path / "r.md", None, rob).read_text()
+    line = next(x for x in text.splitlines() if x.startswith("| 80 % of messages lost"))
+    # paired mean of the ratios is 0.75; the ratio of the means would be 1.6 / 2.1 = 0.76
+    assert "| 0.75 [" in line and "paired per seed" in text
+    assert (tmp_path / "r" / "robustness.png").stat().st_size > 10_000
