@@ -33,6 +33,11 @@ sweep file (TOML):
   [[sweep.variants]]                       # optional fault / parameter settings
   name = "loss50"
   set  = ["swarm.faults.p_loss=0.5"]
+  [[sweep.variants]]                       # ... limited to some strategies / scenario files
+  name       = "tuned"                     # (a tuned fragment's "set = [...]" comment line)
+  strategies = ["bbsva"]
+  scenarios  = ["scenarios/traffic.toml"]
+  set        = ["swarm.behaviours.d_r_m=48.0"]
 
 examples:
   swarmcity sweep scenarios/sweep-demo.toml
@@ -53,7 +58,10 @@ examples:
   swarmcity tune scenarios/traffic.toml --maxiter 2 --popsize 2 --duration 300 --seeds 2
   swarmcity tune scenarios/environment.toml --out out/tuned-env.toml --scheduler tcp://host:8786
 then:
-  swarmcity run scenarios/traffic.toml --set ...   or merge the fragment's tables into a scenario
+  swarmcity run scenarios/traffic.toml --set ...   or merge the fragment's tables into a scenario,
+  or copy its "set = [...]" line into a sweep variant (swarmcity sweep --help)
+seeds: tuning uses 101..100+M, the held-out scores 1001..1000+K, so results sweeps over seeds 1..100
+never score a tuned row on traffic that tuning saw.
 """
 
 
