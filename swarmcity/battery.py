@@ -52,7 +52,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmcity.config import param
-from swarmcity.modes import Mode
+from swarmcity.modes import LANDED as _LANDED
+from swarmcity.modes import LOST as _LOST
+from swarmcity.modes import QUEUED as _QUEUED
+from swarmcity.modes import RETURN as _RETURN
+from swarmcity.modes import SURVEY as _SURVEY
+from swarmcity.modes import TAKEOFF as _TAKEOFF
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -147,7 +152,7 @@ def is_airborne(mode: NDArray[np.int8]) -> BoolArray:
     Mode codes 0..4 are exactly these (LANDED = 3 excluded): direct comparisons, no np.isin.
     """
     m = np.asarray(mode)
-    return (m <= Mode.TAKEOFF) & (m != Mode.LANDED)
+    return (m <= _TAKEOFF) & (m != _LANDED)
 
 
 def drain(
@@ -219,7 +224,7 @@ def choose_base(
 
 
 def _pad_busy(mode: NDArray[np.int8], target: IntArray, n_bases: int) -> BoolArray:
-    on_pad = (mode == Mode.LANDED) | (mode == Mode.TAKEOFF)
+    on_pad = (mode == _LANDED) | (mode == _TAKEOFF)
     busy = np.zeros(n_bases, dtype=bool)
     busy[target[on_pad & (target >= 0)]] = True
     return busy
@@ -228,7 +233,7 @@ def _pad_busy(mode: NDArray[np.int8], target: IntArray, n_bases: int) -> BoolArr
 def _queue_rank(mode: NDArray[np.int8], state: BatteryState, n_bases: int) -> IntArray:
     """(N,) 0-based FIFO rank of QUEUED agents in their base's queue (-1 for others)."""
     n = len(mode)
-    q = mode == Mode.QUEUED
+    q = mode == _QUEUED
     rank = np.full(n, -1, dtype=np.int64)
     if not q.any():
         return rank
@@ -260,7 +265,7 @@ def queue_targets(
     targets = np.full((n, 2), np.nan)
     to_pad = np.zeros(n, dtype=bool)
     tb = state.target_base
-    ret = (mode == Mode.RETURN) & (tb >= 0)
+    ret = (mode == _RETURN) & (tb >= 0)
     targets[ret] = b[tb[ret]]
     to_pad |= ret
     rank = _queue_rank(mode, state, len(b))
@@ -326,11 +331,11 @@ def battery_step(
     done = np.zeros(n, dtype=bool)
 
     lost = air & (charge <= 0.0)
-    mode[lost] = Mode.LOST
+    mode[lost] = _LOST
     charge = np.maximum(charge, 0.0)
     done |= lost
-    if fast and np.all((mode == Mode.SURVEY) | (mode == Mode.LOST)):
-        survey = (mode == Mode.SURVEY) & ~done
+    if fast and np.all((mode == _SURVEY) | (mode == _LOST)):
+        survey = (mode == _SURVEY) & ~done
         start = survey & needs_return(charge, p, b, v_nominal_m_s, params)
         if not start.any():
             z = np.zeros(n, dtype=bool)
@@ -345,46 +350,46 @@ def battery_step(
                 lost=lost,
             )
 
-    survey = (mode == Mode.SURVEY) & ~done
+    survey = (mode == _SURVEY) & ~done
     start = survey & needs_return(charge, p, b, v_nominal_m_s, params)
     if start.any():
         target[start] = choose_base(p[start], b, v_nominal_m_s, params, _rows(base_load, start))
-        mode[start] = Mode.RETURN
+        mode[start] = _RETURN
     done |= start
 
     dist = np.full(n, np.inf)
     has = target >= 0
     dist[has] = np.linalg.norm(p[has] - b[target[has]], axis=1)
 
-    arrive = (mode == Mode.RETURN) & ~done & (dist <= params.queue_ring_m)
-    mode[arrive] = Mode.QUEUED
+    arrive = (mode == _RETURN) & ~done & (dist <= params.queue_ring_m)
+    mode[arrive] = _QUEUED
     queue_t[arrive] = t_s
     done |= arrive
 
     # landing: the head of a free pad's queue, within land_radius_m of the pad
     inter = BatteryState(charge, target, queue_t, timer)
     _, to_pad = queue_targets(mode, inter, p, b, params)
-    land = (mode == Mode.QUEUED) & to_pad & ~done & (dist <= params.land_radius_m)
+    land = (mode == _QUEUED) & to_pad & ~done & (dist <= params.land_radius_m)
     if land.any():  # at most one per base (the head), by construction of to_pad
-        mode[land] = Mode.LANDED
+        mode[land] = _LANDED
         timer[land] = params.exchange_s
         queue_t[land] = np.inf
     done |= land
 
-    landed = (mode == Mode.LANDED) & ~done
+    landed = (mode == _LANDED) & ~done
     timer[landed] -= dt_s
     exchanged = landed & (timer <= 1e-9)
     charge[exchanged] = 1.0
     resumed = np.zeros(n, dtype=bool)
     if params.takeoff_s > 0.0:
-        mode[exchanged] = Mode.TAKEOFF
+        mode[exchanged] = _TAKEOFF
         timer[exchanged] = params.takeoff_s
-        climbing = (mode == Mode.TAKEOFF) & ~done & ~exchanged
+        climbing = (mode == _TAKEOFF) & ~done & ~exchanged
         timer[climbing] -= dt_s
         resumed = climbing & (timer <= 1e-9)
     else:
         resumed = exchanged
-    mode[resumed] = Mode.SURVEY
+    mode[resumed] = _SURVEY
     timer[resumed] = 0.0
     resumed_base = np.where(resumed, target, -1)
     target[resumed] = -1

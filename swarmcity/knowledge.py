@@ -12,6 +12,11 @@ from numpy.typing import NDArray
 
 from swarmcity.grid import SearchGrid
 from swarmcity.layers import LayerSet
+from swarmcity.modes import LANDED as _LANDED
+from swarmcity.modes import LOST as _LOST
+from swarmcity.modes import QUEUED as _QUEUED
+from swarmcity.modes import RETURN as _RETURN
+from swarmcity.modes import TAKEOFF as _TAKEOFF
 from swarmcity.modes import Mode
 
 FloatArray = NDArray[np.float64]
@@ -131,7 +136,7 @@ class Knowledge:
         queued at or landed on each base (spec §9 ``least_eta``)."""
         n = self.n
         m = self.nb_mode
-        busy = (m == Mode.RETURN) | (m == Mode.QUEUED) | (m == Mode.LANDED) | (m == Mode.TAKEOFF)
+        busy = (m == _RETURN) | (m == _QUEUED) | (m == _LANDED) | (m == _TAKEOFF)
         ok = busy & (t_s - self.nb_t <= t_stale_s) & (self.nb_base >= 0)
         ok[np.arange(n), np.arange(n)] = False
         load = np.zeros((n, n_bases), dtype=np.int64)
@@ -150,7 +155,7 @@ class Knowledge:
         age = t_s - self.nb_t[agents]
         q = self.nb_xy[agents] + self.nb_v[agents] * np.minimum(age, extrap_s)[..., None]
         m = self.nb_mode[agents]
-        airborne = (m != Mode.LANDED) & (m != Mode.LOST)
+        airborne = (m != _LANDED) & (m != _LOST)
         ok = (age <= t_stale_s) & airborne
         ok[np.arange(len(agents)), agents] = False
         return np.where(np.isfinite(q), q, 0.0), ok, self.nb_next[agents]

@@ -10,7 +10,17 @@ from enum import IntEnum
 
 import numpy as np
 
-__all__ = ["AIRBORNE_SENSING", "Mode", "is_sensing"]
+__all__ = [
+    "AIRBORNE_SENSING",
+    "LANDED",
+    "LOST",
+    "QUEUED",
+    "RETURN",
+    "SURVEY",
+    "TAKEOFF",
+    "Mode",
+    "is_sensing",
+]
 
 
 class Mode(IntEnum):
@@ -24,6 +34,11 @@ class Mode(IntEnum):
     LOST = 5  #: failed / removed from the swarm (fault), not sensing
 
 
+#: The codes as plain ints, for hot paths: comparing an array with an IntEnum member makes numpy
+#: look up attributes on the enum class, which goes through ``EnumType.__getattr__`` (a Python
+#: call) in CPython 3.11. Same values, same results.
+SURVEY, RETURN, QUEUED, LANDED, TAKEOFF, LOST = (int(m) for m in Mode)
+
 #: Modes in which a drone is airborne with sensing on (metrics.md §0).
 AIRBORNE_SENSING: tuple[Mode, ...] = (Mode.SURVEY, Mode.RETURN, Mode.QUEUED)
 
@@ -31,4 +46,4 @@ AIRBORNE_SENSING: tuple[Mode, ...] = (Mode.SURVEY, Mode.RETURN, Mode.QUEUED)
 def is_sensing(mode: np.ndarray) -> np.ndarray:
     """(N,) bool: airborne with sensing on, for an (N,) int8 mode array."""
     m = np.asarray(mode)
-    return (m == Mode.SURVEY) | (m == Mode.RETURN) | (m == Mode.QUEUED)
+    return (m == SURVEY) | (m == RETURN) | (m == QUEUED)

@@ -65,6 +65,11 @@ from swarmcity.grid import MOORE, SearchGrid
 from swarmcity.knowledge import Knowledge, suppress
 from swarmcity.layers import TASKS, build_layers, epoch_update
 from swarmcity.models import PointMass, VehicleModel, VehicleState, hold, make_vehicle
+from swarmcity.modes import LANDED as _LANDED
+from swarmcity.modes import LOST as _LOST
+from swarmcity.modes import QUEUED as _QUEUED
+from swarmcity.modes import RETURN as _RETURN
+from swarmcity.modes import SURVEY as _SURVEY
 from swarmcity.modes import Mode, is_sensing
 from swarmcity.params import SwarmParams
 from swarmcity.radio import (
@@ -360,11 +365,11 @@ class Swarm:
         xy_q = quantise_position(est)
         v_q = quantise_velocity(self.vel_m_s)
         sensing = self.sensing
-        alive = self.mode != Mode.LOST
+        alive = self.mode != _LOST
         self.broadcast_xy_m, self.broadcast_sensing = xy_q, sensing & alive
         srcs = self._accept_sources(detections, est)
         delivered = delivery_mask(self.true_xy_m, alive, p.faults, self._rng_loss)
-        surv = self.mode == Mode.SURVEY
+        surv = self.mode == _SURVEY
         # next_cell / exchanged_next_cell are invalid outside SURVEY (spec §9 "returning")
         nxt = np.where(surv[:, None], self.goal_cell, -1)
         exch = np.where(surv[:, None], self._exch.exchanged_next_cell, -1)
@@ -411,8 +416,8 @@ class Swarm:
         v_n = p.motion.speed_m_s
         r_r = resolution_radius_m(p.avoidance, v_n, self.epoch_s)
         ext = p.knowledge.extrapolate_max_s
-        usable = (self.t_s - kn.nb_t <= p.knowledge.t_stale_s) & (kn.nb_mode != Mode.LANDED)
-        usable &= kn.nb_mode != Mode.LOST
+        usable = (self.t_s - kn.nb_t <= p.knowledge.t_stale_s) & (kn.nb_mode != _LANDED)
+        usable &= kn.nb_mode != _LOST
         np.fill_diagonal(usable, False)
         d = np.linalg.norm(kn.nb_xy - est[:, None, :], axis=-1)
         vb = np.linalg.norm(kn.nb_v, axis=-1)
@@ -432,7 +437,7 @@ class Swarm:
         kn = self.knowledge
         grid = self.world.grid
         n = self.n_drones
-        surv = self.mode == Mode.SURVEY
+        surv = self.mode == _SURVEY
         if surv.sum() < 1:
             return
         est = self.est_xy_m
@@ -564,7 +569,7 @@ class Swarm:
                     self._pending[s][kind].extend((float(a), float(b)) for a, b in xy)
         for s in range(n):
             car, ped = self._pending[s]
-            if not (car or ped) or self.mode[s] == Mode.LOST:
+            if not (car or ped) or self.mode[s] == _LOST:
                 continue
             n_car = min(MAX_NIBBLE, len(car))
             n_ped = min(MAX_NIBBLE, len(ped), MAX_SOURCES - n_car)
@@ -585,32 +590,55 @@ class Swarm:
         self._step_full()
 
     def _step_fast(self) -> bool:
-        """The common tick in fused kernels (swarmcity.ticks), bit-identical to _step_full.
+        """The tick in fused kernels (swarmcity.ticks), bit-identical to _step_full.
 
-        Applies when every agent is in SURVEY or LOST, the model is PM and the battery model
-        ``time``; returns False (nothing done) otherwise.
+        Applies when the model is PM and the battery model ``time`` (checked by the caller:
+        ``_fast_tick_ok``). The reference velocities of RETURN / QUEUED agents are computed
+        here with the numpy functions of the full path; the battery logic runs in full when
+        some agent is in a battery mode, starts a return or is depleted. Returns True.
         """
         vs = self._vs
         err = self._err_m
         n = self.n_drones
         ox, oy, cell, r_dec = self._tick_consts
+        mode = self.mode
         n_due, n_surv = _ticks.due_decisions(
-            vs.pos_m, err, self.goal_cell, self.leg_start_m, self.has_prev, self.mode,
+            vs.pos_m, err, self.goal_cell, self.leg_start_m, self.has_prev, mode,
             ox, oy, cell, r_dec, self._due_buf,
         )  # fmt: skip
-        if n_due < 0:
-            return False
         p = self.params
         if n_due:
             due_mask = self._due_buf.copy()
             self._exch = clear_lists(self._exch, due_mask)
             self._decide(np.flatnonzero(due_mask))
+        vref = self._zero_force
+        active: BoolArray | None = None
+        n_active = n_surv
+        if n_surv < n and not bool(np.all((mode == _SURVEY) | (mode == _LOST))):
+            active = is_sensing(mode)  # the modes that fly, avoid and sense (_AIR_ACTIVE)
+            n_active = int(active.sum())
+            home = (mode == _RETURN) | (mode == _QUEUED)
+            if home.any():  # reference velocities of the full path (spec §9)
+                est = vs.pos_m + err
+                cp = p.control
+                v_n = p.motion.speed_m_s
+                vref = np.zeros((n, 2))
+                targets, _ = queue_targets(mode, self._bat, est, self.world.bases_xy_m, p.battery)
+                ret = mode == _RETURN
+                if ret.any():
+                    vref[ret] = carrot_velocity(
+                        est[ret], self.leg_start_m[ret], targets[ret], v_n, cp.alpha_t_per_m
+                    )
+                que = mode == _QUEUED
+                if que.any():
+                    vref[que] = approach_velocity(est[que], targets[que], v_n, cp.slow_radius_m)
         has_force = self._no_force
         force = self._zero_force
         ap = p.avoidance
-        if ap.enabled and n > 1 and n_surv > 1:
+        if ap.enabled and n > 1 and n_active > 1:
             est = vs.pos_m + err
-            active = self.mode == Mode.SURVEY
+            if active is None:
+                active = mode == _SURVEY
             rows, f_a = self._avoid(est, active)
             if rows.size >= 2:
                 has_force = np.zeros(n, dtype=bool)
@@ -622,15 +650,17 @@ class Swarm:
         charge = np.empty(n)
         zc = self._zoh_consts
         flag = _ticks.motion_pm(
-            vs.pos_m, vs.vel_m_s, err, self.goal_cell, self.leg_start_m, self.mode,
-            force, has_force, ox, oy, cell, zc[0], zc[1], zc[2], zc[3], zc[4], zc[5],
+            vs.pos_m, vs.vel_m_s, err, self.goal_cell, self.leg_start_m, mode,
+            vref, force, has_force, ox, oy, cell, zc[0], zc[1], zc[2], zc[3], zc[4], zc[5],
             self._bat.charge, zc[6], self.world.bases_xy_m, zc[7], zc[8], zc[9],
             pos, vel, charge,
         )  # fmt: skip
         self._new_leg = np.zeros(n, dtype=bool)
         self._vs = VehicleState(pos, vel, vs.fifo, vs.t_turn_s, vs.dpsi_rad, vs.heading_rad)
-        if n_surv < n:  # LOST agents are held (velocity 0, PID reset)
-            self._pid = pid_reset(self._pid, self.mode != Mode.SURVEY)
+        if n_surv < n:  # LANDED / TAKEOFF / LOST agents are held (velocity 0, PID reset)
+            still = (mode != _SURVEY) if active is None else ~active
+            if still.any():
+                self._pid = pid_reset(self._pid, still)
         self._tick += 1
         self.t_s += self.control_dt_s
         if flag:
@@ -652,7 +682,7 @@ class Swarm:
         cp = p.control
         est = self.est_xy_m
         mode = self.mode
-        surv = mode == Mode.SURVEY
+        surv = mode == _SURVEY
         c_g = self._goal_xy()
         d = est - c_g
         near = np.hypot(d[:, 0], d[:, 1]) < p.behaviours.r_dec_m
@@ -671,15 +701,15 @@ class Swarm:
             v_ref[surv] = carrot_velocity(
                 est[surv], self.leg_start_m[surv], c_g[surv], v_n, cp.alpha_t_per_m
             )
-        home = (mode == Mode.RETURN) | (mode == Mode.QUEUED)
+        home = (mode == _RETURN) | (mode == _QUEUED)
         if home.any():
             targets, _ = queue_targets(mode, self._bat, est, bases, p.battery)
-            ret = mode == Mode.RETURN
+            ret = mode == _RETURN
             if ret.any():  # straight leg with path tracking (spec §9 "returning")
                 v_ref[ret] = carrot_velocity(
                     est[ret], self.leg_start_m[ret], targets[ret], v_n, cp.alpha_t_per_m
                 )
-            que = mode == Mode.QUEUED
+            que = mode == _QUEUED
             if que.any():  # ring slot or pad (design choice: go-to-point with slow-down)
                 v_ref[que] = approach_velocity(est[que], targets[que], v_n, cp.slow_radius_m)
         active = is_sensing(mode)  # the modes that fly, avoid and sense (_AIR_ACTIVE)
@@ -754,7 +784,7 @@ class Swarm:
 
     def _apply_failures(self) -> None:
         """Agents whose t_fail has come stop broadcasting and leave: mode LOST (spec §6.4)."""
-        fail = (self.t_fail_s <= self.t_s + 1e-9) & (self.mode != Mode.LOST)
+        fail = (self.t_fail_s <= self.t_s + 1e-9) & (self.mode != _LOST)
         if not fail.any():
             return
         for a in np.flatnonzero(fail):
@@ -770,7 +800,7 @@ class Swarm:
                 }
             )
             self._events.append({"t_s": self.t_s, "type": "lost", "agent": a, "reason": "failure"})
-        self.mode = np.where(fail, np.int8(Mode.LOST), self.mode).astype(np.int8)
+        self.mode = np.where(fail, np.int8(_LOST), self.mode).astype(np.int8)
         self._vs = hold(self._vs, fail)
         self._pid = pid_reset(self._pid, fail)
         self._exch = clear_lists(self._exch, fail)
@@ -804,7 +834,7 @@ class Swarm:
         old = self.mode
         changed = np.flatnonzero(up.mode != old)
         if changed.size:
-            exchanged = (old == Mode.LANDED) & (up.mode != Mode.LANDED) & ~up.lost
+            exchanged = (old == _LANDED) & (up.mode != _LANDED) & ~up.lost
             base_of = np.where(up.resumed, up.resumed_base, up.state.target_base)
             for a in changed:
                 a = int(a)

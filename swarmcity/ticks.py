@@ -7,14 +7,16 @@ same order, so the results are bit-identical (tests/swarmcity/test_bit_identity.
 
 - ``due_decisions``: the decision test of §3.1 (|p̂ − c(g)| < r_dec by ``hypot``, or passed c(g)
   along the leg), for SURVEY agents.
-- ``motion_pm``: carrot chasing (Eqs. 12.25-12.28) towards c(g) for SURVEY agents, plus the
-  collision force F_A on the rows that have one, speed cap, V_cmd = 0 for the others, the exact
-  ZOH step of PM, LOST agents held; then the time-model drain and the return trigger, into
-  separate buffers (the caller commits the charge only when no agent starts a return or is
-  depleted; otherwise it runs the full battery logic from the old state).
+- ``motion_pm``: carrot chasing (Eqs. 12.25-12.28) towards c(g) for SURVEY agents, the
+  reference velocity computed by the caller (numpy, as in the full path) for RETURN / QUEUED
+  agents, plus the collision force F_A on the rows that have one, speed cap, the exact ZOH step
+  of PM; LANDED / TAKEOFF / LOST agents held (V_cmd = 0, then position kept, velocity 0); then
+  the time-model drain and the return trigger, into separate buffers (the caller commits the
+  charge only when every agent is in SURVEY or LOST and none starts a return or is depleted;
+  otherwise it runs the full battery logic from the old state).
 
-Applicability (checked by the caller): every agent in SURVEY or LOST, model PM, battery model
-``time``. Arrays: positions/velocities (N, 2) float64 C-contiguous, cells (N, 2) int64.
+Applicability (checked by the caller): model PM, battery model ``time``. Arrays:
+positions/velocities (N, 2) float64 C-contiguous, cells (N, 2) int64.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ IntArray = NDArray[np.int64]
 __all__ = ["AVAILABLE", "due_decisions", "motion_pm"]
 
 _SURVEY = 0
+_RETURN = 1
+_QUEUED = 2
 _LOST = 5
 
 try:  # pragma: no cover - exercised when numba is present
@@ -50,17 +54,13 @@ try:  # pragma: no cover - exercised when numba is present
         r_dec: float,
         due: BoolArray,
     ) -> tuple[int, int]:
-        """Write the (N,) decision-due mask into ``due`` (spec §3.1).
+        """Write the (N,) decision-due mask into ``due`` (spec §3.1; SURVEY agents only).
 
-        Returns (number due, number in SURVEY), or (-1, -1) if some agent is in a mode other
-        than SURVEY or LOST (the kernels do not apply).
+        Returns (number due, number in SURVEY).
         """
         n = pos.shape[0]
         count = 0
         n_surv = 0
-        for a in range(n):
-            if mode[a] != _SURVEY and mode[a] != _LOST:
-                return -1, -1
         for a in range(n):
             due[a] = False
             if mode[a] != _SURVEY:
@@ -92,6 +92,7 @@ try:  # pragma: no cover - exercised when numba is present
         goal: IntArray,
         leg: FloatArray,
         mode: NDArray[np.int8],
+        vref: FloatArray,
         force: FloatArray,
         has_force: BoolArray,
         ox: float,
@@ -113,34 +114,44 @@ try:  # pragma: no cover - exercised when numba is present
         vel_out: FloatArray,
         charge_out: FloatArray,
     ) -> int:
-        """One PM control tick for SURVEY / LOST agents (see the module docstring).
+        """One PM control tick (see the module docstring); ``vref`` (N, 2) holds the reference
+        velocity of the RETURN / QUEUED agents (other rows are not read).
 
         Returns 0 if the battery tick is the plain drain (charge_out committed by the caller),
-        1 if some agent is depleted or starts a return (the caller runs the full logic).
+        1 if some agent is depleted, starts a return or is in a battery mode (RETURN, QUEUED,
+        LANDED, TAKEOFF): the caller then runs the full logic.
         """
         n = pos.shape[0]
         nb = bases.shape[0]
         flag = 0
         for a in range(n):
-            if mode[a] != _SURVEY:  # LOST: held in place, velocity 0 (models.hold)
+            m = mode[a]
+            home = m == _RETURN or m == _QUEUED
+            if m != _SURVEY and m != _LOST:
+                flag = 1
+            if m != _SURVEY and not home:  # LANDED / TAKEOFF / LOST: held (models.hold)
                 pos_out[a, 0] = pos[a, 0]
                 pos_out[a, 1] = pos[a, 1]
                 vel_out[a, 0] = 0.0
                 vel_out[a, 1] = 0.0
                 charge_out[a] = charge[a]
                 continue
-            px = pos[a, 0] + err[a, 0]
-            py = pos[a, 1] + err[a, 1]
-            w2x = ox + (float(goal[a, 0]) + 0.5) * cell
-            w2y = oy + (float(goal[a, 1]) + 0.5) * cell
-            rax, ray = _unit2(w2x - px, w2y - py)  # Eq. 12.25
-            rwx, rwy = _unit2(w2x - leg[a, 0], w2y - leg[a, 1])
-            dot = rwx * rax + rwy * ray
-            rtx = rax - rwx * dot  # Eq. 12.27c
-            rty = ray - rwy * dot
-            ux, uy = _unit2(rax + alpha_t * rtx, ray + alpha_t * rty)
-            vx = v_n * ux  # Eq. 12.28
-            vy = v_n * uy
+            if home:
+                vx = vref[a, 0]
+                vy = vref[a, 1]
+            else:
+                px = pos[a, 0] + err[a, 0]
+                py = pos[a, 1] + err[a, 1]
+                w2x = ox + (float(goal[a, 0]) + 0.5) * cell
+                w2y = oy + (float(goal[a, 1]) + 0.5) * cell
+                rax, ray = _unit2(w2x - px, w2y - py)  # Eq. 12.25
+                rwx, rwy = _unit2(w2x - leg[a, 0], w2y - leg[a, 1])
+                dot = rwx * rax + rwy * ray
+                rtx = rax - rwx * dot  # Eq. 12.27c
+                rty = ray - rwy * dot
+                ux, uy = _unit2(rax + alpha_t * rtx, ray + alpha_t * rty)
+                vx = v_n * ux  # Eq. 12.28
+                vy = v_n * uy
             if has_force[a]:
                 vx += force[a, 0]
                 vy += force[a, 1]
