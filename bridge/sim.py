@@ -218,7 +218,7 @@ class CoSimulation:
         # swarm's vectorised stencil (sorted unique flat indices)
         flat, keep = footprint_stencil(self.world.grid.fine, xy, self.footprint_radius_m)
         cells = union_cells(flat, keep, sensing)
-        self._ages.observe(t_s, cells)
+        self._ages.observe(t_s, cells, sorted_unique=True)
         mean_age = self._ages.mean_age(t_s)
         self._win_age_sum += mean_age
         self._win_age_n += 1

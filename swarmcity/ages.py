@@ -104,14 +104,17 @@ class AgeTracker:
         v.flags.writeable = False
         return v
 
-    def observe(self, t_s: float, cells_flat: IntArray) -> None:
+    def observe(self, t_s: float, cells_flat: IntArray, *, sorted_unique: bool = False) -> None:
         """Mark fine cells (flat indices into an (nx, ny) ravel) as observed at ``t_s``.
 
-        Cells outside the metric mask are ignored; duplicates are allowed. Cost O(len(cells)).
+        Cells outside the metric mask are ignored; duplicates are allowed unless
+        ``sorted_unique`` says the cells are already sorted and unique (then they are used as
+        given, the result is the same). Cost O(len(cells)).
         """
         cells = np.asarray(cells_flat, dtype=np.int64).ravel()
         if cells.size:
-            cells = np.unique(cells)
+            if not sorted_unique:
+                cells = np.unique(cells)
             cells = cells[self._mask_flat[cells]]
         if cells.size:
             t = float(t_s)

@@ -151,8 +151,13 @@ def match_topics(patterns: str | Sequence[str] | None, topics: Sequence[str]) ->
 # --- JSON helpers -----------------------------------------------------------------------------
 
 
+#: The encoder of every JSON message; ``json.dumps`` with these options builds the same
+#: encoder on each call (same bytes, one object fewer per message).
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+
+
 def _dumps(obj: Any) -> bytes:
-    return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+    return _ENCODER.encode(obj).encode()
 
 
 def _floats(a: Any) -> list[Any]:
@@ -685,19 +690,25 @@ def quantise(values: Any, dtype: str) -> tuple[NDArray[Any], float, float, int]:
     np_dtype = _GRID_TYPES[dtype][1]
     nan_code = int(np.iinfo(np_dtype).max)
     v = np.asarray(values, dtype=np.float64)
+    levels = nan_code - 1
+    if v.size and v.flags.c_contiguous:
+        # fast path: min and max propagate NaN, so finite extremes mean every value is finite
+        # (no mask pass); a signed-zero extreme takes the reference path below
+        flat = v.reshape(-1)
+        lo, hi = float(flat.min()), float(flat.max())
+        if math.isfinite(lo) and math.isfinite(hi) and lo != 0.0 and hi != 0.0:
+            scale = (hi - lo) / levels if hi > lo else 1.0
+            # the operations of the reference path, in place in one buffer
+            c = np.subtract(v, lo)
+            np.divide(c, scale, out=c)
+            np.rint(c, out=c)
+            np.clip(c, 0, levels, out=c)
+            return c.astype(np_dtype), scale, lo, nan_code
     finite = np.isfinite(v)
     all_finite = bool(finite.all())
     lo = hi = 0.0
-    if all_finite and v.size and v.flags.c_contiguous:
-        # no copy of the finite values; a signed-zero extreme takes the reference path below
-        flat = v.reshape(-1)
-        lo, hi = float(flat.min()), float(flat.max())
-    if lo == 0.0 or hi == 0.0:
-        if finite.any():
-            lo, hi = float(v[finite].min()), float(v[finite].max())
-        else:
-            lo, hi = 0.0, 0.0
-    levels = nan_code - 1
+    if finite.any():
+        lo, hi = float(v[finite].min()), float(v[finite].max())
     scale = (hi - lo) / levels if hi > lo else 1.0
     codes = np.rint(((v if all_finite else np.where(finite, v, lo)) - lo) / scale)
     codes = np.clip(codes, 0, levels).astype(np_dtype)
