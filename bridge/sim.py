@@ -127,6 +127,8 @@ class CoSimulation:
         self._win_age_sum = 0.0
         self._win_age_n = 0
         self._mode_names = tuple(m.name for m in Mode)
+        self._task_key: bytes | None = None
+        self._task_tuple: tuple[str, ...] = ()
         # Mission time 0 is the source's time when the run starts (live SUMO has already made
         # its first step to insert the cars); frames are re-stamped with mission time, so a
         # replay of this log is indexed by mission time.
@@ -274,7 +276,7 @@ class CoSimulation:
             self._log_truth_env(t_s)
             return
         n = swarm.n_drones
-        task_names = _task_names(swarm)
+        task_names = self._task_names(swarm)
         log.write_state(
             T.SwarmState(
                 t_s=t_s,
@@ -370,7 +372,7 @@ class CoSimulation:
             T.Decision(
                 t_s=t_s,
                 drone=agent,
-                task=_task_names(swarm)[agent] if agent >= 0 else "",
+                task=self._task_names(swarm)[agent] if agent >= 0 else "",
                 prev_goal=tuple(prev) if prev is not None else None,
                 goal=tuple(ev.get("goal", (-1, -1))),
                 candidates=cand,
@@ -381,6 +383,13 @@ class CoSimulation:
                 tie=bool(ev.get("tie", False)),
             )
         )
+
+    def _task_names(self, swarm: Swarm) -> tuple[str, ...]:
+        """The drones' task names, rebuilt only when ``swarm.task`` changes."""
+        key = swarm.task.tobytes()
+        if key != self._task_key:
+            self._task_tuple, self._task_key = _task_names(swarm), key
+        return self._task_tuple
 
     def _finish(self, t_end_s: float) -> None:
         """Close the last windows, write the final maps and the summary figures."""

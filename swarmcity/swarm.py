@@ -41,6 +41,7 @@ from swarmcity.avoidance import (
     capture_goals,
     clear_lists,
     exchange_init,
+    horizon_s,
     resolution_radius_m,
     resolve_coincident,
 )
@@ -905,31 +906,74 @@ class Swarm:
                 self.t_s, rows, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
             )
             sub = np.ix_(np.arange(rows.size), rows)
-            f_a, fc = avoidance_force(
-                est[rows],
-                self.vel_m_s[rows],
-                q[sub],
-                kn.nb_v[np.ix_(rows, rows)],
-                ok[sub],
-                p.motion.speed_m_s,
-                self.epoch_s,
-                self.world.grid.cell_m,
-                p.avoidance,
-                active[rows],
-            )
-            conf[rows] = fc.conflict.any(axis=1)
+            if FAST_PATHS and _ticks.AVAILABLE and p.avoidance.mu_c in _ticks.EXACT_POWERS:
+                f_a, conflict = self._pair_forces(
+                    est[rows], q[sub], kn.nb_v[np.ix_(rows, rows)], ok[sub], active[rows]
+                )
+            else:
+                f_a, fc = avoidance_force(
+                    est[rows],
+                    self.vel_m_s[rows],
+                    q[sub],
+                    kn.nb_v[np.ix_(rows, rows)],
+                    ok[sub],
+                    p.motion.speed_m_s,
+                    self.epoch_s,
+                    self.world.grid.cell_m,
+                    p.avoidance,
+                    active[rows],
+                )
+                conflict = fc.conflict
+            conf[rows] = conflict.any(axis=1)
             for r in np.flatnonzero(conf[rows] & ~self._in_conflict[rows]):
                 self._events.append(
                     {
                         "t_s": self.t_s,
                         "type": "avoidance",
                         "agent": int(rows[r]),
-                        "partners": rows[np.flatnonzero(fc.conflict[r])].tolist(),
+                        "partners": rows[np.flatnonzero(conflict[r])].tolist(),
                         "force_m_s": [float(f_a[r, 0]), float(f_a[r, 1])],
                     }
                 )
         self._in_conflict = conf
         return rows, f_a
+
+    def _pair_forces(
+        self,
+        est_r: FloatArray,
+        q_r: FloatArray,
+        vb_r: FloatArray,
+        ok_r: BoolArray,
+        active_r: BoolArray,
+    ) -> tuple[FloatArray, BoolArray]:
+        """``avoidance_force`` for the rows R of ``_avoid`` in the fused kernel (bit-identical):
+        (F_A (R, 2), conflict (R, R)). est_r (R, 2); q_r, vb_r (R, R, 2); ok_r (R, R)."""
+        p = self.params
+        ap = p.avoidance
+        v_n = p.motion.speed_m_s
+        n = len(est_r)
+        f = np.empty((n, n, 2))
+        conflict = np.empty((n, n), dtype=bool)
+        rows = self._avoid_rows
+        _ticks.pair_forces(
+            np.ascontiguousarray(est_r),
+            np.ascontiguousarray(self.vel_m_s[rows]),
+            np.ascontiguousarray(q_r, dtype=np.float64),
+            np.ascontiguousarray(vb_r, dtype=np.float64),
+            np.ascontiguousarray(ok_r, dtype=bool),
+            np.ascontiguousarray(active_r, dtype=bool),
+            bool(ap.enabled),
+            float(resolution_radius_m(ap, v_n, self.epoch_s)),
+            float(ap.r_s_m),
+            float(ap.r_s_m**2),
+            float(horizon_s(ap, v_n, self.world.grid.cell_m)),
+            float(v_n * ap.alpha_c),
+            float(ap.rho0_factor * ap.r_s_m),
+            float(ap.mu_c),
+            f,
+            conflict,
+        )
+        return f.sum(axis=1), conflict  # Eq. 12.39, numpy's summation as the reference
 
     def _decide(
         self,

@@ -15,8 +15,13 @@ same order, so the results are bit-identical (tests/swarmcity/test_bit_identity.
   charge only when every agent is in SURVEY or LOST and none starts a return or is depleted;
   otherwise it runs the full battery logic from the old state).
 
-Applicability (checked by the caller): model PM, battery model ``time``. Arrays:
-positions/velocities (N, 2) float64 C-contiguous, cells (N, 2) int64.
+- ``pair_forces``: the conflict forecast (Eqs. 12.31-12.35) and the per-pair virtual forces
+  (Eqs. 12.36-12.38) of ``avoidance.avoidance_force`` for one set of agents, pair by pair with
+  numpy's element-wise semantics (``np.maximum``/``np.minimum`` NaN rules, ``x**2`` as
+  ``x*x``); the caller sums the pairs with ``f.sum(axis=1)`` as the reference does.
+
+Applicability of ``motion_pm`` (checked by the caller): model PM, battery model ``time``.
+Arrays: positions/velocities (N, 2) float64 C-contiguous, cells (N, 2) int64.
 """
 
 from __future__ import annotations
@@ -30,7 +35,10 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
-__all__ = ["AVAILABLE", "due_decisions", "motion_pm"]
+__all__ = ["AVAILABLE", "EXACT_POWERS", "due_decisions", "motion_pm", "pair_forces"]
+
+#: Exponents mu_c that ``pair_forces`` reproduces bit for bit (others: the numpy path).
+EXACT_POWERS = (2.0, 1.0, 0.5)
 
 _SURVEY = 0
 _RETURN = 1
@@ -188,6 +196,87 @@ try:  # pragma: no cover - exercised when numba is present
             if c * endurance_s <= need:
                 flag = 1
         return flag
+
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def _np_max(a: float, b: float) -> float:
+        """``np.maximum(a, b)`` for scalars (NaN in ``a`` wins, then ``b``)."""
+        return a if (a >= b or a != a) else b
+
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def _np_min(a: float, b: float) -> float:
+        """``np.minimum(a, b)`` for scalars."""
+        return a if (a <= b or a != a) else b
+
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def _np_pow(x: float, mu: float) -> float:
+        """``ndarray ** mu`` for ``mu`` in :data:`EXACT_POWERS`: numpy's fast scalar powers are
+        exact operations (numpy's general power is not libm's ``pow`` bit for bit)."""
+        if mu == 2.0:
+            return x * x
+        if mu == 1.0:
+            return x
+        return np.sqrt(x)  # mu == 0.5
+
+    @numba.njit(cache=True, nogil=True)
+    def pair_forces(
+        p: FloatArray,
+        v: FloatArray,
+        q: FloatArray,
+        vb: FloatArray,
+        known: BoolArray,
+        active: BoolArray,
+        enabled: bool,
+        r_r: float,
+        r_s: float,
+        r_s2: float,
+        horizon: float,
+        v_alpha: float,
+        rho0: float,
+        mu: float,
+        f_out: FloatArray,
+        conflict: BoolArray,
+    ) -> None:
+        """Per-pair forces F (R, R, 2) into ``f_out`` and the conflict mask (R, R).
+
+        p, v: (R, 2) own estimates and velocities; q, vb: (R, R, 2) neighbour positions and
+        velocities as known by each agent; known (R, R) usable pairs; active (R,) agents that
+        avoid. Scalars as in ``avoidance.forecast`` / ``virtual_force``: R_r, R_s, R_s**2 (the
+        Python power), t_h, V_n·α_c, ρ0, μ_c (one of :data:`EXACT_POWERS`).
+        """
+        n = p.shape[0]
+        for a in range(n):
+            for b in range(n):
+                rx = q[a, b, 0] - p[a, 0]
+                ry = q[a, b, 1] - p[a, 1]
+                vx = v[a, 0] - vb[a, b, 0]
+                vy = v[a, 1] - vb[a, b, 1]
+                dist = np.sqrt(rx * rx + ry * ry)
+                speed = np.sqrt(vx * vx + vy * vy)
+                moving = speed > 0
+                s = (rx * vx + ry * vy) / speed if moving else 0.0
+                closing = moving and s > 0
+                d_min = np.sqrt(_np_max(dist * dist - s * s, 0.0)) if closing else np.inf
+                m = _np_min(d_min, r_s)
+                pd_pc = np.sqrt(_np_max(r_s2 - m * m, 0.0))
+                t_col = (s - pd_pc) / speed if (closing and d_min < r_s) else np.inf
+                if dist < r_s:
+                    t_col = 0.0
+                mask = known[a, b] and active[a] and enabled and a != b
+                c = mask and dist <= r_r and (dist < r_s or t_col <= horizon)
+                conflict[a, b] = c
+                if not (c and dist > 0):
+                    f_out[a, b, 0] = 0.0
+                    f_out[a, b, 1] = 0.0
+                    continue
+                safe = dist
+                mag = v_alpha * _np_pow(_np_max(0.0, 1.0 - dist / rho0), mu)
+                nx = rx / safe
+                ny = ry / safe
+                px = -ry / safe
+                py = rx / safe
+                sgn = 1.0 if (vx * px + vy * py) >= 0 else -1.0
+                f_out[a, b, 0] = mag * (-nx + sgn * px)
+                f_out[a, b, 1] = mag * (-ny + sgn * py)
 
     AVAILABLE = True
 except ImportError:  # pragma: no cover - exercised when numba is absent
