@@ -44,12 +44,23 @@ def box_blur(a: FloatArray, r: int, passes: int = 3) -> FloatArray:
         return np.moveaxis(out, 0, axis)
 
     num = a.astype(np.float64)
-    den = np.ones_like(num)
+    key = (num.shape, r, passes)
+    den = _BLUR_NORM.get(key)
     for _ in range(passes):
         for ax in (0, 1):
             num = box(num, ax)
-            den = box(den, ax)
+    if den is None:  # the blurred ones-mask depends on the shape only: computed once
+        den = np.ones_like(num)
+        for _ in range(passes):
+            for ax in (0, 1):
+                den = box(den, ax)
+        den.flags.writeable = False
+        _BLUR_NORM[key] = den
     return num / den
+
+
+#: Blurred ones-masks of :func:`box_blur` by (shape, r, passes) (same values on every call).
+_BLUR_NORM: dict[tuple[tuple[int, ...], int, int], FloatArray] = {}
 
 
 def bilinear(
