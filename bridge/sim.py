@@ -40,9 +40,7 @@ from bridge.sensors import KIND_CAR, KIND_PEDESTRIAN, camera_hits
 from bridge.traffic.protocol import TrafficFrame, TrafficSource
 from swarmcity.ages import AgeTracker
 from swarmcity.modes import Mode
-from swarmcity.swarm import Detections, Swarm, World
-from swarmcity.swarm import _footprints as footprint_stencil
-from swarmcity.swarm import _union_cells as union_cells
+from swarmcity.swarm import Detections, Swarm, World, footprint_union
 
 FloatArray = NDArray[np.float64]
 
@@ -217,9 +215,8 @@ class CoSimulation:
         done_cars = self._windows["cars"].update(t_s, car_codes, np.unique(car_codes[car_obj]))
         self._windows["pedestrians"].update(t_s, ped_codes, np.unique(ped_codes[ped_obj]))
         # the same cells as swarmcity.grid.footprint_cells(fine, xy[sensing], R_f), through the
-        # swarm's vectorised stencil (sorted unique flat indices)
-        flat, keep = footprint_stencil(self.world.grid.fine, xy, self.footprint_radius_m)
-        cells = union_cells(flat, keep, sensing)
+        # swarm's footprint union (sorted unique flat indices)
+        cells = footprint_union(self.world.grid.fine, xy, self.footprint_radius_m, sensing)
         self._ages.observe(t_s, cells, sorted_unique=True)
         mean_age = self._ages.mean_age(t_s)
         self._win_age_sum += mean_age

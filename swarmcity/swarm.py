@@ -378,14 +378,13 @@ class Swarm:
         kn.receive(self.t_s, delivered, xy_q, v_q, nxt, exch, self.mode, self._bat.target_base)
         grid = self.world.grid
         r_f = p.sensing.footprint_radius_m
-        fp_flat, fp_keep = _footprints(grid.fine, xy_q, r_f)
         f_k: list[IntArray] = []  # per owner: sorted unique flat fine cells of F_k (sparse)
         lay = kn.layers
         sources: dict[str, list[IntArray]] = {name: [] for name in lay.s2}
         for m in range(kn.n_owners):
             rcv = kn.receiver_of(m)
             who = delivered[:, rcv] & self.broadcast_sensing
-            f_k.append(_union_cells(fp_flat, fp_keep, who))
+            f_k.append(footprint_union(grid.fine, xy_q, r_f, who))
             for kind, task in ((0, "traffic"), (1, "pedestrians")):
                 name = f"{task}/S2"
                 if name in sources:
@@ -1094,6 +1093,28 @@ def _footprints(fine: Any, points_m: FloatArray, radius_m: float) -> tuple[IntAr
     keep = (d2 <= radius_m**2) & (ci >= 0) & (ci < nx) & (cj >= 0) & (cj < ny)
     flat = np.where(keep, ci * ny + cj, 0)
     return flat, keep
+
+
+def footprint_union(fine: Any, points_m: FloatArray, radius_m: float, who: BoolArray) -> IntArray:
+    """Sorted unique flat fine cells of the footprints of the drones ``who`` (N,) bool at
+    ``points_m`` (N, 2): ``_union_cells(*_footprints(fine, points_m, radius_m), who)``, in the
+    fused kernel when numba is there (same cells)."""
+    if not (FAST_PATHS and _ticks.AVAILABLE):
+        flat, keep = _footprints(fine, points_m, radius_m)
+        return _union_cells(flat, keep, who)
+    x0, y0 = (float(v) for v in fine.origin_m)
+    nx, ny = (int(v) for v in fine.shape)
+    return _ticks.footprint_union(
+        np.ascontiguousarray(points_m, dtype=np.float64).reshape(-1, 2),
+        np.ascontiguousarray(who, dtype=bool),
+        x0,
+        y0,
+        float(fine.cell_m),
+        nx,
+        ny,
+        int(np.ceil(radius_m / fine.cell_m)) + 1,
+        float(radius_m**2),
+    )
 
 
 def _union_cells(flat: IntArray, keep: BoolArray, who: BoolArray) -> IntArray:

@@ -20,6 +20,10 @@ same order, so the results are bit-identical (tests/swarmcity/test_bit_identity.
   numpy's element-wise semantics (``np.maximum``/``np.minimum`` NaN rules, ``x**2`` as
   ``x*x``); the caller sums the pairs with ``f.sum(axis=1)`` as the reference does.
 
+- ``footprint_union``: the sorted unique flat fine cells of the footprints of some drones (the
+  cells of ``swarm._footprints`` + ``swarm._union_cells``: centres within R_f by the same float
+  operations, inside the grid), per epoch for F_k and the age metric.
+
 Applicability of ``motion_pm`` (checked by the caller): model PM, battery model ``time``.
 Arrays: positions/velocities (N, 2) float64 C-contiguous, cells (N, 2) int64.
 """
@@ -35,7 +39,14 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
-__all__ = ["AVAILABLE", "EXACT_POWERS", "due_decisions", "motion_pm", "pair_forces"]
+__all__ = [
+    "AVAILABLE",
+    "EXACT_POWERS",
+    "due_decisions",
+    "footprint_union",
+    "motion_pm",
+    "pair_forces",
+]
 
 #: Exponents mu_c that ``pair_forces`` reproduces bit for bit (others: the numpy path).
 EXACT_POWERS = (2.0, 1.0, 0.5)
@@ -277,6 +288,57 @@ try:  # pragma: no cover - exercised when numba is present
                 sgn = 1.0 if (vx * px + vy * py) >= 0 else -1.0
                 f_out[a, b, 0] = mag * (-nx + sgn * px)
                 f_out[a, b, 1] = mag * (-ny + sgn * py)
+
+    @numba.njit(cache=True, nogil=True)
+    def footprint_union(
+        pts: FloatArray,
+        who: BoolArray,
+        x0: float,
+        y0: float,
+        dl: float,
+        nx: int,
+        ny: int,
+        r_cells: int,
+        r2: float,
+    ) -> IntArray:
+        """Sorted unique flat indices (ix * ny + iy) of the fine cells whose centres lie within
+        sqrt(r2) of the points ``pts`` (N, 2) of the drones in ``who`` (N,) bool.
+
+        Per point the stencil is the (2 r_cells + 1)^2 cells around floor((p - origin) / dl);
+        a cell is kept when (x0 + (i + 0.5) dl - px)^2 + (y0 + (j + 0.5) dl - py)^2 <= r2 (the
+        float operations of ``swarm._footprints``) and it lies inside the (nx, ny) grid.
+        """
+        n = pts.shape[0]
+        w = 2 * r_cells + 1
+        buf = np.empty(n * w * w, dtype=np.int64)
+        k = 0
+        for a in range(n):
+            if not who[a]:
+                continue
+            px = pts[a, 0]
+            py = pts[a, 1]
+            bi = int(np.floor((px - x0) / dl))
+            bj = int(np.floor((py - y0) / dl))
+            for di in range(-r_cells, r_cells + 1):
+                ci = bi + di
+                if ci < 0 or ci >= nx:
+                    continue
+                ddx = (x0 + (float(ci) + 0.5) * dl) - px
+                for dj in range(-r_cells, r_cells + 1):
+                    cj = bj + dj
+                    if cj < 0 or cj >= ny:
+                        continue
+                    ddy = (y0 + (float(cj) + 0.5) * dl) - py
+                    if ddx * ddx + ddy * ddy <= r2:
+                        buf[k] = ci * ny + cj
+                        k += 1
+        cells = np.sort(buf[:k])
+        m = 0
+        for i in range(k):
+            if i == 0 or cells[i] != cells[i - 1]:
+                cells[m] = cells[i]
+                m += 1
+        return cells[:m].copy()
 
     AVAILABLE = True
 except ImportError:  # pragma: no cover - exercised when numba is absent

@@ -693,10 +693,17 @@ def quantise(values: Any, dtype: str) -> tuple[NDArray[Any], float, float, int]:
     levels = nan_code - 1
     if v.size and v.flags.c_contiguous:
         # fast path: min and max propagate NaN, so finite extremes mean every value is finite
-        # (no mask pass); a signed-zero extreme takes the reference path below
+        # (no mask pass). A zero extreme could be -0.0 or +0.0 (the sign is logged in the
+        # offset): a zero minimum is unambiguous when no value has its sign bit set (then
+        # every value is >= +0.0); other signed-zero extremes take the reference path below.
         flat = v.reshape(-1)
         lo, hi = float(flat.min()), float(flat.max())
-        if math.isfinite(lo) and math.isfinite(hi) and lo != 0.0 and hi != 0.0:
+        if (
+            math.isfinite(lo)
+            and math.isfinite(hi)
+            and hi != 0.0
+            and (lo != 0.0 or not np.signbit(flat).any())
+        ):
             scale = (hi - lo) / levels if hi > lo else 1.0
             # the operations of the reference path, in place in one buffer
             c = np.subtract(v, lo)
