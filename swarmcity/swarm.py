@@ -901,15 +901,13 @@ class Swarm:
         conf = np.zeros(self.n_drones, dtype=bool)
         f_a = np.zeros((0, 2))
         if rows.size >= 2:
-            q, ok, _ = kn.neighbours(
-                self.t_s, rows, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
-            )
-            sub = np.ix_(np.arange(rows.size), rows)
             if FAST_PATHS and _ticks.AVAILABLE and p.avoidance.mu_c in _ticks.EXACT_POWERS:
-                f_a, conflict = self._pair_forces(
-                    est[rows], q[sub], kn.nb_v[np.ix_(rows, rows)], ok[sub], active[rows]
-                )
+                f_a, conflict = self._pair_forces(rows, est, active)
             else:
+                q, ok, _ = kn.neighbours(
+                    self.t_s, rows, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
+                )
+                sub = np.ix_(np.arange(rows.size), rows)
                 f_a, fc = avoidance_force(
                     est[rows],
                     self.vel_m_s[rows],
@@ -938,29 +936,30 @@ class Swarm:
         return rows, f_a
 
     def _pair_forces(
-        self,
-        est_r: FloatArray,
-        q_r: FloatArray,
-        vb_r: FloatArray,
-        ok_r: BoolArray,
-        active_r: BoolArray,
+        self, rows: IntArray, est: FloatArray, active: BoolArray
     ) -> tuple[FloatArray, BoolArray]:
-        """``avoidance_force`` for the rows R of ``_avoid`` in the fused kernel (bit-identical):
-        (F_A (R, 2), conflict (R, R)). est_r (R, 2); q_r, vb_r (R, R, 2); ok_r (R, R)."""
+        """``avoidance_force`` among the agents ``rows`` (R,) with the neighbour tables of
+        ``Knowledge.neighbours``, in the fused kernel (bit-identical): (F_A (R, 2), conflict
+        (R, R)). est (N, 2) position estimates, active (N,) agents that avoid."""
         p = self.params
         ap = p.avoidance
+        kn = self.knowledge
         v_n = p.motion.speed_m_s
-        n = len(est_r)
+        n = len(rows)
         f = np.empty((n, n, 2))
         conflict = np.empty((n, n), dtype=bool)
-        rows = self._avoid_rows
-        _ticks.pair_forces(
-            np.ascontiguousarray(est_r),
-            np.ascontiguousarray(self.vel_m_s[rows]),
-            np.ascontiguousarray(q_r, dtype=np.float64),
-            np.ascontiguousarray(vb_r, dtype=np.float64),
-            np.ascontiguousarray(ok_r, dtype=bool),
-            np.ascontiguousarray(active_r, dtype=bool),
+        _ticks.rows_forces(
+            np.ascontiguousarray(rows, dtype=np.int64),
+            np.ascontiguousarray(est, dtype=np.float64),
+            np.ascontiguousarray(self.vel_m_s, dtype=np.float64),
+            np.ascontiguousarray(active, dtype=bool),
+            kn.nb_xy,
+            kn.nb_v,
+            kn.nb_t,
+            kn.nb_mode,
+            float(self.t_s),
+            float(p.knowledge.t_stale_s),
+            float(p.knowledge.extrapolate_max_s),
             bool(ap.enabled),
             float(resolution_radius_m(ap, v_n, self.epoch_s)),
             float(ap.r_s_m),

@@ -46,6 +46,7 @@ __all__ = [
     "footprint_union",
     "motion_pm",
     "pair_forces",
+    "rows_forces",
 ]
 
 #: Exponents mu_c that ``pair_forces`` reproduces bit for bit (others: the numpy path).
@@ -54,6 +55,7 @@ EXACT_POWERS = (2.0, 1.0, 0.5)
 _SURVEY = 0
 _RETURN = 1
 _QUEUED = 2
+_LANDED = 3
 _LOST = 5
 
 try:  # pragma: no cover - exercised when numba is present
@@ -288,6 +290,62 @@ try:  # pragma: no cover - exercised when numba is present
                 sgn = 1.0 if (vx * px + vy * py) >= 0 else -1.0
                 f_out[a, b, 0] = mag * (-nx + sgn * px)
                 f_out[a, b, 1] = mag * (-ny + sgn * py)
+
+    @numba.njit(cache=True, nogil=True)
+    def rows_forces(
+        rows: IntArray,
+        est: FloatArray,
+        vel: FloatArray,
+        active: BoolArray,
+        nb_xy: FloatArray,
+        nb_v: FloatArray,
+        nb_t: FloatArray,
+        nb_mode: NDArray[np.int8],
+        t_s: float,
+        t_stale: float,
+        extrap: float,
+        enabled: bool,
+        r_r: float,
+        r_s: float,
+        r_s2: float,
+        horizon: float,
+        v_alpha: float,
+        rho0: float,
+        mu: float,
+        f_out: FloatArray,
+        conflict: BoolArray,
+    ) -> None:
+        """:func:`pair_forces` among the agents ``rows`` (R,), reading the neighbour tables
+        (N, N[, 2]) as ``Knowledge.neighbours`` does (q = x + v min(t - t_k, extrap), non-finite
+        -> 0; usable: fresh, airborne, not self); est, vel (N, 2), active (N,)."""
+        nr = rows.shape[0]
+        p = np.empty((nr, 2))
+        v = np.empty((nr, 2))
+        act = np.empty(nr, dtype=np.bool_)
+        q = np.empty((nr, nr, 2))
+        vb = np.empty((nr, nr, 2))
+        known = np.empty((nr, nr), dtype=np.bool_)
+        for ia in range(nr):
+            a = rows[ia]
+            p[ia, 0] = est[a, 0]
+            p[ia, 1] = est[a, 1]
+            v[ia, 0] = vel[a, 0]
+            v[ia, 1] = vel[a, 1]
+            act[ia] = active[a]
+            for ib in range(nr):
+                b = rows[ib]
+                age = t_s - nb_t[a, b]
+                m = _np_min(age, extrap)
+                for c in range(2):
+                    x = nb_xy[a, b, c] + nb_v[a, b, c] * m
+                    q[ia, ib, c] = x if np.isfinite(x) else 0.0
+                    vb[ia, ib, c] = nb_v[a, b, c]
+                md = nb_mode[a, b]
+                known[ia, ib] = age <= t_stale and md != _LANDED and md != _LOST and a != b
+        pair_forces(
+            p, v, q, vb, known, act, enabled, r_r, r_s, r_s2, horizon, v_alpha, rho0, mu,
+            f_out, conflict,
+        )  # fmt: skip
 
     @numba.njit(cache=True, nogil=True)
     def footprint_union(
