@@ -441,13 +441,34 @@ class Swarm:
         if surv.sum() < 1:
             return
         est = self.est_xy_m
+        r_r = resolution_radius_m(ap, p.motion.speed_m_s, self.epoch_s)
+        if (
+            FAST_PATHS
+            and _ticks.AVAILABLE
+            and _ticks.exchange_idle(
+                np.ascontiguousarray(delivered, dtype=bool),
+                np.ascontiguousarray(surv),
+                np.ascontiguousarray(self.goal_cell, dtype=np.int64),
+                np.ascontiguousarray(self._exch.coincide_since_s, dtype=np.float64),
+                kn.nb_next,
+                kn.nb_xy,
+                kn.nb_v,
+                kn.nb_t,
+                kn.nb_mode,
+                np.ascontiguousarray(est, dtype=np.float64),
+                float(self.t_s),
+                float(p.knowledge.t_stale_s),
+                float(p.knowledge.extrapolate_max_s),
+                float(r_r),
+            )
+        ):
+            return  # the exact skip below, fused (no neighbour arrays built)
         all_ = np.arange(n)
         q, ok, nxt = kn.neighbours(
             self.t_s, all_, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
         )
         # coincident goals, from this epoch's messages (rules 1-2)
         old = self.goal_cell.copy()
-        r_r = resolution_radius_m(ap, p.motion.speed_m_s, self.epoch_s)
         if FAST_PATHS:
             # Exact skip: with no delivered coincident goal and no running T_c timer the
             # coincident-goal rules change nothing; with no SURVEY agent having a usable

@@ -43,6 +43,7 @@ __all__ = [
     "AVAILABLE",
     "EXACT_POWERS",
     "due_decisions",
+    "exchange_idle",
     "footprint_union",
     "motion_pm",
     "pair_forces",
@@ -346,6 +347,55 @@ try:  # pragma: no cover - exercised when numba is present
             p, v, q, vb, known, act, enabled, r_r, r_s, r_s2, horizon, v_alpha, rho0, mu,
             f_out, conflict,
         )  # fmt: skip
+
+    @numba.njit(cache=True, nogil=True)
+    def exchange_idle(
+        delivered: BoolArray,
+        surv: BoolArray,
+        goal: IntArray,
+        coincide_since: FloatArray,
+        nb_next: IntArray,
+        nb_xy: FloatArray,
+        nb_v: FloatArray,
+        nb_t: FloatArray,
+        nb_mode: NDArray[np.int8],
+        est: FloatArray,
+        t_s: float,
+        t_stale: float,
+        extrap: float,
+        r_r: float,
+    ) -> bool:
+        """Whether the goal exchange of this epoch provably changes nothing (spec §8.3): no
+        delivered coincident goal to a SURVEY agent (delivered[b, a], nb_next[a, b] == goal[a],
+        b != a), no running T_c timer (coincide_since all NaN), and no SURVEY agent with a
+        usable neighbour (``Knowledge.neighbours``) within R_r of its estimate."""
+        n = est.shape[0]
+        for a in range(n):
+            for b in range(n):
+                if not np.isnan(coincide_since[a, b]):
+                    return False
+        for a in range(n):
+            if not surv[a]:
+                continue
+            for b in range(n):
+                if b == a:
+                    continue
+                if delivered[b, a] and nb_next[a, b, 0] == goal[a, 0] and (
+                    nb_next[a, b, 1] == goal[a, 1]
+                ):
+                    return False
+                age = t_s - nb_t[a, b]
+                md = nb_mode[a, b]
+                if not (age <= t_stale and md != _LANDED and md != _LOST):
+                    continue
+                m = _np_min(age, extrap)
+                qx = nb_xy[a, b, 0] + nb_v[a, b, 0] * m
+                qy = nb_xy[a, b, 1] + nb_v[a, b, 1] * m
+                dx = (qx if np.isfinite(qx) else 0.0) - est[a, 0]
+                dy = (qy if np.isfinite(qy) else 0.0) - est[a, 1]
+                if np.sqrt(dx * dx + dy * dy) <= r_r:
+                    return False
+        return True
 
     @numba.njit(cache=True, nogil=True)
     def footprint_union(
