@@ -416,6 +416,23 @@ class Swarm:
         v_n = p.motion.speed_m_s
         r_r = resolution_radius_m(p.avoidance, v_n, self.epoch_s)
         ext = p.knowledge.extrapolate_max_s
+        if FAST_PATHS and _ticks.AVAILABLE:  # the same test in the fused kernel
+            rows_mask = np.empty(n, dtype=bool)
+            _ticks.avoid_gate(
+                kn.nb_xy,
+                kn.nb_v,
+                kn.nb_t,
+                kn.nb_mode,
+                np.ascontiguousarray(est, dtype=np.float64),
+                float(self.t_s),
+                float(p.knowledge.t_stale_s),
+                float(r_r),
+                float(ext),
+                float(2.0 * p.control.speed_cap * v_n * self.epoch_s),
+                rows_mask,
+            )
+            self._avoid_rows = np.flatnonzero(rows_mask)
+            return
         usable = (self.t_s - kn.nb_t <= p.knowledge.t_stale_s) & (kn.nb_mode != _LANDED)
         usable &= kn.nb_mode != _LOST
         np.fill_diagonal(usable, False)

@@ -42,6 +42,7 @@ IntArray = NDArray[np.int64]
 __all__ = [
     "AVAILABLE",
     "EXACT_POWERS",
+    "avoid_gate",
     "due_decisions",
     "exchange_idle",
     "footprint_union",
@@ -347,6 +348,41 @@ try:  # pragma: no cover - exercised when numba is present
             p, v, q, vb, known, act, enabled, r_r, r_s, r_s2, horizon, v_alpha, rho0, mu,
             f_out, conflict,
         )  # fmt: skip
+
+    @numba.njit(cache=True, nogil=True)
+    def avoid_gate(
+        nb_xy: FloatArray,
+        nb_v: FloatArray,
+        nb_t: FloatArray,
+        nb_mode: NDArray[np.int8],
+        est: FloatArray,
+        t_s: float,
+        t_stale: float,
+        r_r: float,
+        ext: float,
+        move: float,
+        rows: BoolArray,
+    ) -> None:
+        """The agents of ``Swarm._avoid_gate`` into ``rows`` (N,): a or b of a usable pair
+        (fresh, b not LANDED/LOST, b != a) with |x_b - p̂_a| <= R_r + ext |v_b| + move + 1."""
+        n = est.shape[0]
+        for a in range(n):
+            rows[a] = False
+        for a in range(n):
+            for b in range(n):
+                if b == a:
+                    continue
+                md = nb_mode[a, b]
+                if not (t_s - nb_t[a, b] <= t_stale and md != _LANDED and md != _LOST):
+                    continue
+                dx = nb_xy[a, b, 0] - est[a, 0]
+                dy = nb_xy[a, b, 1] - est[a, 1]
+                vx = nb_v[a, b, 0]
+                vy = nb_v[a, b, 1]
+                reach = r_r + ext * np.sqrt(vx * vx + vy * vy) + move + 1.0
+                if np.sqrt(dx * dx + dy * dy) <= reach:
+                    rows[a] = True
+                    rows[b] = True
 
     @numba.njit(cache=True, nogil=True)
     def exchange_idle(
