@@ -104,6 +104,17 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     t.add_argument("--duration", type=float, metavar="S", help="length of each evaluation, s")
     t.add_argument("--seeds", type=int, default=4, metavar="M", help="tuning seeds M (spec: 4)")
     t.add_argument("--test-seeds", type=int, default=5, metavar="K", help="fresh held-out seeds")
+    t.add_argument(
+        "--select",
+        type=int,
+        default=5,
+        metavar="K",
+        help="re-score the K best distinct candidates and the defaults on fresh seeds (spec: 5;"
+        " 0: keep DE's best)",
+    )
+    t.add_argument(
+        "--select-seeds", type=int, default=20, metavar="S", help="selection seeds (spec: 20)"
+    )
     t.add_argument("--drones", type=int, metavar="N", help="number of drones")
     t.add_argument(
         "--genes", metavar="G1,G2", help="tune only these genes (w1..w6, d_r, n_s, kappa, ...)"

@@ -16,6 +16,9 @@
 * **Optimiser**: ``scipy.optimize.differential_evolution`` (best1bin, mutation (0.5, 1),
   recombination 0.7, Latin hypercube init with the defaults as one member, polish off, deferred
   updating, fixed seed), its ``workers=`` being the sweep's executor (local cores or Dask).
+* **Selection** (spec §12): the K best distinct members of the final population and the
+  defaults are re-scored on fresh selection seeds (201..); the best mean there wins, so a
+  candidate that was only lucky on the M tuning seeds is not kept.
 * **Result**: the best genes as a scenario TOML fragment (``[swarm.behaviours]``,
   ``[swarm.layers.*]`` tables) whose comment header gives the fitness of the defaults and of
   the tuned parameters on K fresh seeds (never used in tuning; their traffic is also recorded
@@ -60,6 +63,8 @@ __all__ = [
 #: Tuning seeds are TUNE_SEED_BASE + 1.., held-out seeds HELD_OUT_SEED_BASE + 1.. (results use 1..).
 TUNE_SEED_BASE = 100
 HELD_OUT_SEED_BASE = 1000
+#: Selection seeds (re-scoring the best candidates, spec §12 "Selection") are SELECT_SEED_BASE + 1..
+SELECT_SEED_BASE = 200
 
 
 # --- genes ------------------------------------------------------------------------------------
@@ -401,6 +406,8 @@ def tune(
     drones: int | None = None,
     seeds: int = 4,
     test_seeds: int = 5,
+    select: int = 5,
+    select_seeds: int = 20,
     maxiter: int = 30,
     popsize: int = 6,
     gene_names: Sequence[str] | None = None,
@@ -415,6 +422,12 @@ def tune(
     Tuning seeds are 101..100+M, held-out seeds 1001..1000+K (never seen in tuning); both are
     disjoint from the seeds of the results sweeps (1..100), so a tuned row in a results table is
     scored on traffic that tuning never saw.
+
+    Selection (spec §12): DE's best value on M seeds is partly luck, so the ``select`` best
+    distinct members of the final population, and the defaults, are re-scored on
+    ``select_seeds`` fresh seeds (201..); the best mean there is the result (the defaults when
+    nothing beats them). ``select=0`` keeps DE's best as it is. The selection flies the tuning
+    model PM (the spec re-scores with Bn; the results here are reported with PM).
     """
     from scipy.optimize import differential_evolution
 
@@ -440,6 +453,10 @@ def tune(
         raise ConfigError(scen, "run.task", "tune runs on replayed traffic: use a city task")
     if seeds < 1 or test_seeds < 1 or maxiter < 1 or popsize < 1:
         raise ConfigError("tune", "budget", "--seeds, --test-seeds, --maxiter, --popsize >= 1")
+    if select < 0 or select_seeds < 0 or (select > 0) != (select_seeds > 0):
+        raise ConfigError(
+            "tune", "selection", "--select and --select-seeds are both 0 or both >= 1"
+        )
     genes = genes_for_task(task, gene_names)
     stem = Path(scen).stem
     wd = Path(work_dir or f"out/tune-{stem}").resolve()
@@ -447,6 +464,7 @@ def tune(
     frag = Path(out or f"out/tuned-{stem}.toml")
     tune_seeds = list(range(TUNE_SEED_BASE + 1, TUNE_SEED_BASE + 1 + seeds))
     held_out = list(range(HELD_OUT_SEED_BASE + 1, HELD_OUT_SEED_BASE + 1 + test_seeds))
+    sel_seeds = list(range(SELECT_SEED_BASE + 1, SELECT_SEED_BASE + 1 + select_seeds))
     rec_base = [*base, "run.drones=0"]
 
     def say(msg: str) -> None:
@@ -455,9 +473,12 @@ def tune(
 
     say(
         f"{task}, {len(genes)} genes, {sc.run.drones} drones, {sc.run.duration_s:g} s per run, "
-        f"M = {seeds} tuning seeds, {test_seeds} held-out, {executor.workers} workers"
+        f"M = {seeds} tuning seeds, {select} best re-scored on {select_seeds} selection seeds, "
+        f"{test_seeds} held-out, {executor.workers} workers"
     )
-    replays = _record(executor, scen, rec_base, tune_seeds + held_out, wd / "traffic", cwd)
+    replays = _record(
+        executor, scen, rec_base, tune_seeds + sel_seeds + held_out, wd / "traffic", cwd
+    )
     obj = Objective(
         scen,
         tuple(base),
@@ -500,20 +521,53 @@ def tune(
         tol=0.0,
     )
     best = np.asarray(res.x, float)
+    selection: list[dict[str, Any]] = []
+    tuning_fit_best = float(-res.fun)
+    if select > 0:
+        cands = best_distinct(res.population, res.population_energies, select)
+        if not any(np.allclose(x, x0) for x, _ in cands):
+            cands.append((x0, math.nan))  # energy of the defaults: evaluated below
+        sel = replays[seeds : seeds + select_seeds]
+        jobs_s = [(obj, x, s, log) for x, _ in cands for s, log in sel]
+        fits_s = executor.map(_one, jobs_s)
+        n_eval[0] += len(jobs_s)
+        for i, (x, energy) in enumerate(cands):
+            f = fits_s[i * select_seeds : (i + 1) * select_seeds]
+            selection.append(
+                {
+                    "default": bool(np.allclose(x, x0)),
+                    "tuning_fitness": None if math.isnan(energy) else float(-energy),
+                    "selection_fitness": float(np.mean(f)),
+                    "x": [float(v) for v in x],
+                }
+            )
+        k = int(np.argmax([c["selection_fitness"] for c in selection]))
+        best = np.asarray(cands[k][0], float)
+        say(
+            "selection seeds: "
+            + ", ".join(
+                ("defaults " if c["default"] else "") + f"{c['selection_fitness']:.4f}"
+                for c in selection
+            )
+            + f" -> candidate {k + 1}"
+        )
     # the defaults on the tuning seeds, and defaults vs best on the held-out seeds, in parallel
-    held = replays[seeds:]
+    held = replays[seeds + select_seeds :]
     jobs = [(obj, x0, s, log) for s, log in replays[:seeds]]
     jobs += [(obj, x, s, log) for s, log in held for x in (x0, best)]  # pairs side by side
     fits = executor.map(_one, jobs)
     fit_default = float(np.mean(fits[:seeds]))
     test_def, test_tuned = fits[seeds::2], fits[seeds + 1 :: 2]
-    say(f"tuning seeds: defaults {fit_default:.4f}, best {-res.fun:.4f}")
+    if selection:
+        chosen = selection[int(np.argmax([c["selection_fitness"] for c in selection]))]
+        tuning_fit_best = chosen["tuning_fitness"] if not chosen["default"] else fit_default
+    say(f"tuning seeds: defaults {fit_default:.4f}, best {tuning_fit_best:.4f}")
     values = decode(best, genes, sc.swarm, task)
     result = TuneResult(
         genes=tuple(g.name for g in genes),
         best_x=tuple(best.tolist()),
         best_values=values,
-        tuning_fitness_best=float(-res.fun),
+        tuning_fitness_best=float(tuning_fit_best),
         tuning_fitness_default=float(fit_default),
         test_seeds=tuple(held_out),
         test_default=tuple(test_def),
@@ -527,6 +581,8 @@ def tune(
             "drones": sc.run.drones,
             "duration_s": sc.run.duration_s,
             "tuning_seeds": tune_seeds,
+            "selection_seeds": sel_seeds,
+            "selection": selection,
             "maxiter": maxiter,
             "popsize": popsize,
             "de_seed": de_seed,
@@ -539,6 +595,21 @@ def tune(
     frag.parent.mkdir(parents=True, exist_ok=True)
     frag.write_text(fragment_text(result))
     return result
+
+
+def best_distinct(
+    population: NDArray[np.float64], energies: NDArray[np.float64], k: int
+) -> list[tuple[NDArray[np.float64], float]]:
+    """The ``k`` lowest-energy distinct rows of a DE population (S, n): [(x (n,), energy)]."""
+    order = np.argsort(np.asarray(energies, float), kind="stable")
+    out: list[tuple[NDArray[np.float64], float]] = []
+    for i in order:
+        x = np.asarray(population[i], float)
+        if not any(np.allclose(x, y) for y, _ in out):
+            out.append((x, float(energies[i])))
+        if len(out) == k:
+            break
+    return out
 
 
 def _code_version() -> str:
@@ -580,6 +651,22 @@ def _ci(values: Sequence[float]) -> str:
     return f"{m:.4f} (95 % CI [{lo:.4f}, {hi:.4f}], n = {len(values)})"
 
 
+def _selection_lines(s: Mapping[str, Any]) -> list[str]:
+    sel = s.get("selection") or []
+    if not sel:
+        return []
+    k = int(np.argmax([c["selection_fitness"] for c in sel]))
+    parts = [
+        ("defaults " if c["default"] else f"#{i + 1} ") + f"{c['selection_fitness']:.4f}"
+        for i, c in enumerate(sel)
+    ]
+    return [
+        f"# selection: {len(sel)} candidates re-scored on seeds {s['selection_seeds']}: "
+        + ", ".join(parts),
+        f"#   kept {'the defaults' if sel[k]['default'] else f'candidate #{k + 1}'}",
+    ]
+
+
 def fragment_text(r: TuneResult) -> str:
     """The TOML fragment: a comment header with the scores, then the [swarm...] tables."""
     diff = [t - d for t, d in zip(r.test_tuned, r.test_default, strict=True)]
@@ -593,6 +680,7 @@ def fragment_text(r: TuneResult) -> str:
         f"# genes: {', '.join(r.genes)}; code {s.get('code', 'unknown')}",
         f"# fitness on the tuning seeds: defaults {r.tuning_fitness_default:.4f}, "
         f"tuned {r.tuning_fitness_best:.4f}",
+        *_selection_lines(s),
         f"# fitness on held-out seeds {list(r.test_seeds)} (never used in tuning):",
         f"#   defaults: {_ci(r.test_default)}",
         f"#   tuned:    {_ci(r.test_tuned)}",
@@ -632,6 +720,8 @@ def tune_main(args: argparse.Namespace) -> int:
             test_seeds=args.test_seeds,
             maxiter=args.maxiter,
             popsize=args.popsize,
+            select=args.select,
+            select_seeds=args.select_seeds,
             gene_names=genes,
             warmup_s=args.warmup,
             de_seed=args.de_seed,

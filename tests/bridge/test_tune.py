@@ -43,6 +43,15 @@ def test_defaults_round_trip_through_genes(task: str) -> None:
         assert v == pytest.approx(node, rel=1e-9, abs=1e-12), k
 
 
+def test_best_distinct_skips_duplicates_in_energy_order() -> None:
+    from bridge.tune import best_distinct
+
+    pop = np.array([[0.1, 0.2], [0.5, 0.5], [0.1, 0.2], [0.9, 0.0]])
+    got = best_distinct(pop, np.array([-0.3, -0.1, -0.3, -0.2]), 3)
+    assert [e for _, e in got] == [-0.3, -0.2, -0.1]
+    assert np.allclose(got[1][0], [0.9, 0.0])
+
+
 def test_gene_ranges_and_weight_normalisation() -> None:
     sw = SwarmParams()
     genes = genes_for_task("traffic")
@@ -72,17 +81,25 @@ def test_tiny_tune_end_to_end(tmp_path: Path) -> None:
             maxiter=1,
             popsize=1,
             gene_names=["w1", "kappa"],
+            select=2,
+            select_seeds=1,
             warmup_s=0.0,
             out=out,
             work_dir=tmp_path / "work",
             progress=False,
         )
     assert math.isfinite(r.tuning_fitness_best) and math.isfinite(r.tuning_fitness_default)
-    # the defaults are a member of the initial population: tuning never does worse on its seeds
-    assert r.tuning_fitness_best >= r.tuning_fitness_default - 1e-12
+    # selection: the 2 best distinct members plus the defaults, re-scored on seed 201; the kept
+    # parameters are the best there
+    sel = r.settings["selection"]
+    assert r.settings["selection_seeds"] == [201] and len(sel) in (2, 3)
+    assert sum(c["default"] for c in sel) == 1
+    kept = max(sel, key=lambda c: c["selection_fitness"])
+    assert np.allclose(kept["x"], r.best_x)
     assert len(r.test_default) == len(r.test_tuned) == 1 and r.test_seeds == (1001,)
     text = out.read_text()
     assert "held-out seeds [1001]" in text and "[swarm.behaviours]" in text
+    assert "re-scored on seeds [201]" in text
     sc = load_scenario(out)  # the fragment is a loadable scenario
     assert sc.swarm.behaviours.weights == pytest.approx(r.best_values["behaviours.weights"])
     assert sc.swarm.layers.traffic.kappa == pytest.approx(r.best_values["layers.traffic.kappa"])
