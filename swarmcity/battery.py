@@ -367,9 +367,11 @@ def battery_step(
     done |= arrive
 
     # landing: the head of a free pad's queue, within land_radius_m of the pad
-    inter = BatteryState(charge, target, queue_t, timer)
-    _, to_pad = queue_targets(mode, inter, p, b, params)
-    land = (mode == _QUEUED) & to_pad & ~done & (dist <= params.land_radius_m)
+    land = (mode == _QUEUED) & ~done & (dist <= params.land_radius_m)
+    if land.any():  # only then can the pad assignment matter (exact skip otherwise)
+        inter = BatteryState(charge, target, queue_t, timer)
+        _, to_pad = queue_targets(mode, inter, p, b, params)
+        land &= to_pad
     if land.any():  # at most one per base (the head), by construction of to_pad
         mode[land] = _LANDED
         timer[land] = params.exchange_s

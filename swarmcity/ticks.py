@@ -1,5 +1,5 @@
-"""Fused per-tick motion kernels (numba) for the common control tick (spec algorithm.md §3.1,
-§7.1, §7.3 model PM, §9 time endurance).
+"""Fused kernels (numba) of the control tick and of the epoch (spec algorithm.md §3.1, §7.1,
+§7.3 model PM, §8 avoidance, §9 time endurance, §5.3 footprints).
 
 The swarm's numpy path (``swarm.Swarm.step`` with ``FAST_PATHS = False`` or when these kernels
 do not apply) stays the reference; the kernels repeat its float operations one by one, in the
