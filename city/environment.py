@@ -1,7 +1,8 @@
 """Environment truth fields: temperature (°C), relative humidity (%) and NOx (µg/m³).
 
-Pure numpy. Static land-use fractions (centre, industrial, park, road cover) are smoothed on the
-fine grid once; the fields combine them with the scenario clock:
+Numpy, with a numba kernel for the point lookups. Static land-use fractions (centre,
+industrial, park, road cover) are smoothed on the fine grid once; the fields combine them
+with the scenario clock:
 
 * temperature = seasonal mean (coldest mid-January) + diurnal cycle (max 15:00) + land-use
   offsets (centre warmer, park cooler, industry and road cover warmer);
@@ -17,8 +18,10 @@ grid ``(nx, ny)`` on the fine geometry. The car part is the state after the late
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -63,48 +66,65 @@ def box_blur(a: FloatArray, r: int, passes: int = 3) -> FloatArray:
 _BLUR_NORM: dict[tuple[tuple[int, ...], int, int], FloatArray] = {}
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _bilinear_nb(
+    stack: FloatArray,
+    ox: float,
+    oy: float,
+    cell: float,
+    x_m: FloatArray,
+    y_m: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Bilinear lookups of a (nx, ny, F) stack at P points (x_m, y_m (P,), metres) into ``out``
+    (P, F), clamped to the cell centres; ``(ox, oy)`` origin, ``cell`` cell side, metres.
+
+    Point for point the floating-point operations of the former numpy expression, in the same
+    order (index, clip, floor, weights, four corner products summed left to right), so the
+    results are bit-identical; one call instead of ~30 small numpy operations.
+    """
+    nx, ny, nf = stack.shape
+    for n in range(x_m.shape[0]):
+        fx = min(max((x_m[n] - ox) / cell - 0.5, 0.0), nx - 1.0)
+        fy = min(max((y_m[n] - oy) / cell - 0.5, 0.0), ny - 1.0)
+        i0 = min(math.floor(fx), nx - 2) if nx > 1 else 0
+        j0 = min(math.floor(fy), ny - 2) if ny > 1 else 0
+        tx = fx - i0
+        ty = fy - j0
+        i1 = min(i0 + 1, nx - 1)
+        j1 = min(j0 + 1, ny - 1)
+        for f in range(nf):
+            out[n, f] = (
+                stack[i0, j0, f] * (1 - tx) * (1 - ty)
+                + stack[i1, j0, f] * tx * (1 - ty)
+                + stack[i0, j1, f] * (1 - tx) * ty
+                + stack[i1, j1, f] * tx * ty
+            )
+
+
 def bilinear(
     field_: FloatArray, geom: GridGeometry, x_m: FloatArray, y_m: FloatArray
 ) -> FloatArray:
     """Bilinear interpolation of a cell-centred (nx, ny) field at points (any shape), clamped."""
-    fx = (np.asarray(x_m, dtype=np.float64) - geom.origin_m[0]) / geom.cell_m - 0.5
-    fy = (np.asarray(y_m, dtype=np.float64) - geom.origin_m[1]) / geom.cell_m - 0.5
-    nx, ny = field_.shape
-    fx = np.clip(fx, 0.0, nx - 1.0)
-    fy = np.clip(fy, 0.0, ny - 1.0)
-    i0 = np.minimum(np.floor(fx).astype(np.int64), nx - 2) if nx > 1 else np.zeros_like(fx, int)
-    j0 = np.minimum(np.floor(fy).astype(np.int64), ny - 2) if ny > 1 else np.zeros_like(fy, int)
-    tx, ty = fx - i0, fy - j0
-    i1, j1 = np.minimum(i0 + 1, nx - 1), np.minimum(j0 + 1, ny - 1)
-    return (
-        field_[i0, j0] * (1 - tx) * (1 - ty)
-        + field_[i1, j0] * tx * (1 - ty)
-        + field_[i0, j1] * (1 - tx) * ty
-        + field_[i1, j1] * tx * ty
-    )
+    f = np.asarray(field_, dtype=np.float64)
+    v = _bilinear_stack(f[:, :, None], geom, x_m, y_m)[..., 0]
+    return v[()] if v.ndim == 0 else v
 
 
 def _bilinear_stack(
     stack: FloatArray, geom: GridGeometry, x_m: FloatArray, y_m: FloatArray
 ) -> FloatArray:
     """:func:`bilinear` of every field of a (nx, ny, F) stack at once: (..., F), the same
-    floating-point operations per field (one index computation, one gather per corner)."""
-    fx = (np.asarray(x_m, dtype=np.float64) - geom.origin_m[0]) / geom.cell_m - 0.5
-    fy = (np.asarray(y_m, dtype=np.float64) - geom.origin_m[1]) / geom.cell_m - 0.5
-    nx, ny = stack.shape[:2]
-    fx = np.clip(fx, 0.0, nx - 1.0)
-    fy = np.clip(fy, 0.0, ny - 1.0)
-    i0 = np.minimum(np.floor(fx).astype(np.int64), nx - 2) if nx > 1 else np.zeros_like(fx, int)
-    j0 = np.minimum(np.floor(fy).astype(np.int64), ny - 2) if ny > 1 else np.zeros_like(fy, int)
-    tx, ty = fx - i0, fy - j0
-    i1, j1 = np.minimum(i0 + 1, nx - 1), np.minimum(j0 + 1, ny - 1)
-    tx, ty = tx[..., None], ty[..., None]
-    return (
-        stack[i0, j0] * (1 - tx) * (1 - ty)
-        + stack[i1, j0] * tx * (1 - ty)
-        + stack[i0, j1] * (1 - tx) * ty
-        + stack[i1, j1] * tx * ty
-    )
+    floating-point operations per field (one index computation per point, :func:`_bilinear_nb`).
+    """
+    x = np.asarray(x_m, dtype=np.float64)
+    y = np.asarray(y_m, dtype=np.float64)
+    x, y = np.broadcast_arrays(x, y)
+    st = np.asarray(stack, dtype=np.float64)
+    out = np.empty((x.size, st.shape[2]))
+    ox, oy = geom.origin_m[0], geom.origin_m[1]
+    _bilinear_nb(st, float(ox), float(oy), float(geom.cell_m), x.ravel(), y.ravel(), out)
+    return out.reshape(*x.shape, st.shape[2])
 
 
 @dataclass(eq=False)

@@ -1066,39 +1066,58 @@ class Swarm:
             layers=p.layers,
         )
         ch = self._strategy.choose(self, ctx, u[:, 8])
-        est = self.est_xy_m
-        for r, a in enumerate(agents):
-            k = int(ch.idx[r])
+        # agents are unique (flatnonzero), so every row reads only its own agent's state and
+        # the per-agent values can be gathered once (the same values as the row-wise reads)
+        t_s = self.t_s
+        reason = "redecide" if redecide else "goal"
+        has_scores, has_values = ch.scores is not None, ch.values is not None
+        weights = list(p.behaviours.weights) if has_scores else None
+        task_l = self.task[agents].tolist()
+        prev_l = prev.tolist()
+        hp_l = has_prev.tolist()
+        goal_l = goal.tolist()
+        idx_l = ch.idx.tolist()
+        tie_l = ch.tie.tolist()
+        events = self._events
+        for r, a in enumerate(agents.tolist()):
+            vr = valid[r]
             rec: dict[str, Any] = {
-                "t_s": self.t_s,
+                "t_s": t_s,
                 "type": "decision",
-                "agent": int(a),
-                "task": int(self.task[a]),
-                "prev": self.prev_cell[a].tolist() if self.has_prev[a] else None,
-                "goal": goal[r].tolist(),
-                "candidates": cand[r][valid[r]].tolist(),
-                "chosen": k,
-                "tie": bool(ch.tie[r]),
-                "reason": "redecide" if redecide else "goal",
+                "agent": a,
+                "task": task_l[r],
+                "prev": prev_l[r] if hp_l[r] else None,
+                "goal": goal_l[r],
+                "candidates": cand[r][vr].tolist(),
+                "chosen": idx_l[r],
+                "tie": bool(tie_l[r]),
+                "reason": reason,
             }
-            if ch.scores is not None:
-                rec["scores"] = ch.scores[r][:, valid[r]].tolist()
-                rec["weights"] = list(p.behaviours.weights)
-            if ch.values is not None:
-                rec["values"] = ch.values[r][valid[r]].tolist()
-            self._events.append(rec)
-            if k < 0:
-                continue
-            old_dir = grid.cell_centre(self.goal_cell[a]) - self.leg_start_m[a]
-            self.prev_cell[a] = goal[r]
-            self.goal_cell[a] = cand[r, k]
-            self.has_prev[a] = True
-            self.leg_start_m[a] = est[a] if redecide else grid.cell_centre(goal[r])
-            new_dir = grid.cell_centre(cand[r, k]) - self.leg_start_m[a]
-            self._new_leg[a] = True
-            if np.any(old_dir != 0) and np.any(new_dir != 0):
-                dpsi = np.arctan2(new_dir[0], new_dir[1]) - np.arctan2(old_dir[0], old_dir[1])
-                self._dpsi[a] = abs((dpsi + np.pi) % (2 * np.pi) - np.pi)
+            if has_scores:
+                rec["scores"] = ch.scores[r][:, vr].tolist()
+                rec["weights"] = list(weights)
+            if has_values:
+                rec["values"] = ch.values[r][vr].tolist()
+            events.append(rec)
+        rows = np.flatnonzero(ch.idx >= 0)
+        if not rows.size:
+            return
+        aa = agents[rows]
+        ks = ch.idx[rows]
+        est = self.est_xy_m
+        # cell centres are elementwise, so the gathered rows equal the per-agent centres
+        old_dir = grid.cell_centre(self.goal_cell[aa]) - self.leg_start_m[aa]
+        self.prev_cell[aa] = goal[rows]
+        self.goal_cell[aa] = cand[rows, ks]
+        self.has_prev[aa] = True
+        self.leg_start_m[aa] = est[aa] if redecide else ctx.c_goal_m[rows]
+        new_dir = ctx.c_cand_m[rows, ks] - self.leg_start_m[aa]
+        self._new_leg[aa] = True
+        turn = np.any(old_dir != 0, axis=1) & np.any(new_dir != 0, axis=1)
+        for r in np.flatnonzero(turn).tolist():  # scalar arctan2 as before (no SIMD variant)
+            od, nd = old_dir[r], new_dir[r]
+            dpsi = np.arctan2(nd[0], nd[1]) - np.arctan2(od[0], od[1])
+            self._dpsi[aa[r]] = abs((dpsi + np.pi) % (2 * np.pi) - np.pi)
 
 
 _STENCIL_CACHE: dict[int, tuple[IntArray, IntArray]] = {}
