@@ -7,6 +7,7 @@ which makes all copies bit-identical (spec §6.5; tested). Neighbour tables stay
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -26,6 +27,43 @@ IntArray = NDArray[np.int64]
 __all__ = ["Knowledge", "suppress"]
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _suppress_nb(cand: FloatArray, hist: FloatArray, r2: float, acc: BoolArray) -> None:
+    """Greedy suppression of candidates (K, 2) against history points (H, 2), metres.
+
+    ``acc`` (K,) is set True for each accepted candidate; accepted ones join the points.
+    Per point d² = (x - p)_0² + (x - p)_1² (the operations of ``np.sum((x - p)**2, axis=1)``
+    on two columns) and the minimum as the builtin ``min`` takes it (first strictly smaller
+    value wins, NaN-aware exactly as the former numpy path), so the result is bit-identical.
+    """
+    h = hist.shape[0]
+    k = cand.shape[0]
+    pts = np.empty((h + k, 2))
+    for q in range(h):
+        pts[q, 0] = hist[q, 0]
+        pts[q, 1] = hist[q, 1]
+    n_pts = h
+    for i in range(k):
+        x0 = cand[i, 0]
+        x1 = cand[i, 1]
+        if n_pts:
+            d0 = x0 - pts[0, 0]
+            d1 = x1 - pts[0, 1]
+            m = d0 * d0 + d1 * d1
+            for q in range(1, n_pts):
+                d0 = x0 - pts[q, 0]
+                d1 = x1 - pts[q, 1]
+                v = d0 * d0 + d1 * d1
+                if v < m:
+                    m = v
+            if m < r2:
+                continue
+        acc[i] = True
+        pts[n_pts, 0] = x0
+        pts[n_pts, 1] = x1
+        n_pts += 1
+
+
 def suppress(
     t_s: float,
     cand_xy_m: FloatArray,
@@ -38,30 +76,15 @@ def suppress(
 
     A candidate at x is rejected if a source was added (history or an earlier accepted
     candidate of this call) within ``radius_m`` of x in the last ``window_s`` seconds.
+    Args: candidates (K, 2) and history (H, 2) in metres, history times (H,) in seconds.
     """
-    k = len(cand_xy_m)
-    acc = np.zeros(k, dtype=bool)
-    recent = hist_t_s > t_s - window_s
+    cand = np.asarray(cand_xy_m, dtype=np.float64).reshape(-1, 2)
+    acc = np.zeros(len(cand), dtype=bool)
+    if not len(cand):
+        return acc
+    recent = np.asarray(hist_t_s) > t_s - window_s
     hist = np.asarray(hist_xy_m, dtype=np.float64)[recent].reshape(-1, 2)
-    h = len(hist)
-    # the recent history, then the candidates accepted so far (rows 0..n_pts)
-    pts = np.empty((h + k, 2))
-    pts[:h] = hist
-    n_pts = h
-    r2 = radius_m * radius_m
-    for i in range(k):
-        x = cand_xy_m[i]
-        if n_pts:
-            # per point float(np.sum((x - p) ** 2)); min as the builtin takes it (NaN-aware)
-            d2 = np.sum((x - pts[:n_pts]) ** 2, axis=1)
-            m = d2.min()
-            if m != m:
-                m = min(d2.tolist())
-            if m < r2:
-                continue
-        acc[i] = True
-        pts[n_pts] = x
-        n_pts += 1
+    _suppress_nb(cand, np.ascontiguousarray(hist), radius_m * radius_m, acc)
     return acc
 
 

@@ -130,13 +130,32 @@ try:  # pragma: no cover - exercised when numba is present
 
     @numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
     def _add_row_to_means(a: FloatArray, i: int, k: int, means: FloatArray) -> None:
-        """Add row ``i`` of ``a`` to the k x k block sums in ``means`` (row-major order)."""
-        bi = i // k
-        for bj in range(a.shape[1] // k):
-            s = means[bi, bj]
+        """Add row ``i`` of ``a`` to the k x k block sums in ``means`` (row-major order).
+
+        Four blocks at a time with one accumulator each (independent add chains instead of
+        one chain of k adds per block); each block's additions keep their order, so the sums
+        are bit-identical to one block at a time.
+        """
+        mrow = means[i // k]
+        ai = a[i]
+        nb = a.shape[1] // k
+        bj = 0
+        while bj + 4 <= nb:
+            o = bj * k
+            s0, s1, s2, s3 = mrow[bj], mrow[bj + 1], mrow[bj + 2], mrow[bj + 3]
+            for t in range(k):
+                s0 += ai[o + t]
+                s1 += ai[o + k + t]
+                s2 += ai[o + 2 * k + t]
+                s3 += ai[o + 3 * k + t]
+            mrow[bj], mrow[bj + 1], mrow[bj + 2], mrow[bj + 3] = s0, s1, s2, s3
+            bj += 4
+        while bj < nb:
+            s = mrow[bj]
             for jj in range(bj * k, bj * k + k):
-                s += a[i, jj]
-            means[bi, bj] = s
+                s += ai[jj]
+            mrow[bj] = s
+            bj += 1
 
     @numba.njit(cache=True, nogil=True, boundscheck=False)
     def _ftcs_inplace_nb(
