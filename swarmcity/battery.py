@@ -189,10 +189,19 @@ def remaining_time_s(charge: FloatArray, params: BatteryParams) -> FloatArray:
     return np.asarray(charge, dtype=np.float64) * params.endurance_s
 
 
+def _norm_last(d: FloatArray) -> FloatArray:
+    """Euclidean norm over the last axis of a real array (..., 2) -> (...), metres.
+
+    The operations of ``np.linalg.norm(d, axis=-1)`` for real input (sqrt of the add-reduce
+    of d * d), without its argument handling (bit-identical, a few µs less per call).
+    """
+    return np.sqrt(np.add.reduce(d * d, axis=-1))
+
+
 def _base_distances(positions_m: FloatArray, bases_m: FloatArray) -> FloatArray:
     p = np.asarray(positions_m, dtype=np.float64)
     b = np.asarray(bases_m, dtype=np.float64)
-    return np.linalg.norm(p[:, None, :] - b[None, :, :], axis=-1)  # (N, B)
+    return _norm_last(p[:, None, :] - b[None, :, :])  # (N, B)
 
 
 def needs_return(
@@ -359,7 +368,7 @@ def battery_step(
 
     dist = np.full(n, np.inf)
     has = target >= 0
-    dist[has] = np.linalg.norm(p[has] - b[target[has]], axis=1)
+    dist[has] = _norm_last(p[has] - b[target[has]])
 
     arrive = (mode == _RETURN) & ~done & (dist <= params.queue_ring_m)
     mode[arrive] = _QUEUED

@@ -584,13 +584,14 @@ class Swarm:
         grid = self.world.grid
         kn = self.knowledge
         if len(det.drone):
+            sensing = self.sensing  # the modes do not change in this loop
             for kind, task in (
                 (0, self.params.layers.traffic),
                 (1, self.params.layers.pedestrians),
             ):
                 sel = det.kind == kind
                 for s in np.unique(det.drone[sel]):
-                    if not self.sensing[s]:
+                    if not sensing[s]:
                         continue
                     rows = sel & (det.drone == s)
                     xy = est[s] + det.rel_xy_m[rows]
