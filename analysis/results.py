@@ -70,8 +70,14 @@ def _cell(m: Mapping[str, Any] | None, digits: int = 3) -> str:
     return f"{m['mean']:.{digits}f}{ci}"
 
 
-def main_table(groups: Sequence[Mapping[str, Any]]) -> str:
-    """Markdown tables of the main sweep: one per task, one row per strategy."""
+def main_table(
+    groups: Sequence[Mapping[str, Any]], rows: Sequence[Mapping[str, Any]] | None = None
+) -> str:
+    """Markdown tables of the main sweep: one per task, one row per strategy.
+
+    With the per-run ``rows``, a tuned BB-SvA row is compared with the defaults seed by seed.
+    """
+    tuned = tuned_lines(rows) if rows else {}
     out: list[str] = []
     for task, (metric, label) in TASK_METRIC.items():
         rows = [g for g in groups if task_of(g["scenario"]) == task]
@@ -95,6 +101,8 @@ def main_table(groups: Sequence[Mapping[str, Any]]) -> str:
                     f" {_cell(g.get(TASK_BOUND[task]), 3).split(' [')[0]} |"
                 )
             out.append(line)
+        if task in tuned:
+            out.append("\n" + tuned[task])
         out.append(
             f"\nDissertation (Unity city, best configuration, 1 h, 10 drones): "
             f"**{DISSERTATION[task]:.2f}**. Seeds: {_seeds(seeds)}.\n"
@@ -131,31 +139,70 @@ def scaling_table(groups: Sequence[Mapping[str, Any]], metric: str = "eta_cars_m
     return "\n".join(lines)
 
 
-def paired_fractions(
-    rows: Sequence[Mapping[str, Any]], metric: str = "E_mean", nominal: str = "nominal"
-) -> dict[str, dict[str, Any]]:
-    """Per variant: the per-seed ratio metric(variant, seed) / metric(nominal, seed).
+def paired(
+    rows: Sequence[Mapping[str, Any]],
+    metric: str = "E_mean",
+    nominal: str = "nominal",
+    how: str = "ratio",
+) -> dict[tuple[str, str], dict[str, Any]]:
+    """Per (scenario, variant): metric(variant, seed) against metric(nominal, seed), per seed.
 
-    ``rows`` are a sweep's per-run rows (``results.json``). Returns {variant: {"n", "mean",
-    "ci95": [lo, hi], "seeds"}} over the seeds that both the variant and the nominal run completed.
+    ``rows`` are a sweep's per-run rows (``results.json``); runs pair up by scenario, strategy,
+    drone count and seed. ``how`` is ``"ratio"`` (variant / nominal) or ``"diff"`` (variant -
+    nominal). Returns {(scenario, variant): {"n", "mean", "ci95": [lo, hi], "seeds", "wins"}}
+    (``wins``: seeds where the variant scored higher) over the seeds both runs completed.
     """
     from analysis.compare import t_interval
 
     ok = [r for r in rows if r.get("status") == "ok" and r.get(metric) is not None]
-    base = {
-        (r["scenario"], r["strategy"], r["drones"], r["seed"]): float(r[metric])
-        for r in ok
-        if r["variant"] == nominal
-    }
-    ratios: dict[str, list[tuple[int, float]]] = {}
+
+    def key(r: Mapping[str, Any]) -> tuple[Any, ...]:
+        return (r["scenario"], r["strategy"], r["drones"], r["seed"])
+
+    base = {key(r): float(r[metric]) for r in ok if r["variant"] == nominal}
+    pairs: dict[tuple[str, str], list[tuple[int, float, float]]] = {}
     for r in ok:
-        b = base.get((r["scenario"], r["strategy"], r["drones"], r["seed"]))
-        if b:
-            ratios.setdefault(r["variant"], []).append((int(r["seed"]), float(r[metric]) / b))
+        b = base.get(key(r))
+        if b is None or (how == "ratio" and b == 0.0):
+            continue
+        v = float(r[metric])
+        pairs.setdefault((r["scenario"], r["variant"]), []).append((int(r["seed"]), v, b))
     out = {}
-    for v, pairs in ratios.items():
-        mean, _, lo, hi = t_interval([x for _, x in pairs])
-        out[v] = {"n": len(pairs), "mean": mean, "ci95": [lo, hi], "seeds": [s for s, _ in pairs]}
+    for k, ps in pairs.items():
+        vals = [v / b if how == "ratio" else v - b for _, v, b in ps]
+        mean, _, lo, hi = t_interval(vals)
+        out[k] = {
+            "n": len(ps),
+            "mean": mean,
+            "ci95": [lo, hi],
+            "seeds": [s for s, _, _ in ps],
+            "wins": sum(v > b for _, v, b in ps),
+        }
+    return out
+
+
+def paired_fractions(
+    rows: Sequence[Mapping[str, Any]], metric: str = "E_mean", nominal: str = "nominal"
+) -> dict[str, dict[str, Any]]:
+    """Per variant: the mean [95 % CI] of the per-seed ratio to the nominal run (one scenario)."""
+    return {v: m for (_, v), m in paired(rows, metric, nominal, "ratio").items()}
+
+
+def tuned_lines(rows: Sequence[Mapping[str, Any]]) -> dict[str, str]:
+    """Per task: a sentence with the paired per-seed difference bbsva-tuned - bbsva."""
+    out: dict[str, str] = {}
+    bb = [r for r in rows if r.get("strategy") == "bbsva"]
+    for task, (metric, _) in TASK_METRIC.items():
+        sel = [r for r in bb if task_of(r["scenario"]) == task]
+        d = paired(sel, metric, "default", "diff")
+        m = next((v for (_, var), v in d.items() if var == "tuned"), None)
+        if m is None or m["n"] < 1:
+            continue
+        ci = f" [{m['ci95'][0]:+.3f}, {m['ci95'][1]:+.3f}]" if m["n"] >= 2 else ""
+        out[task] = (
+            f"bbsva-tuned − bbsva, paired per seed: **{m['mean']:+.3f}**{ci}; the tuned "
+            f"parameters scored higher on {m['wins']} of {m['n']} seeds."
+        )
     return out
 
 
@@ -295,6 +342,8 @@ def write_results_doc(
     img_dir = out_md.parent / out_md.stem
     img_dir.mkdir(parents=True, exist_ok=True)
     main = load_summary(main_dir)
+    main_rows_path = Path(main_dir) / "results.json"
+    main_rows = json.loads(main_rows_path.read_text()) if main_rows_path.exists() else None
     parts = [
         "# SwarmCity results\n",
         "Produced by one command (see the end of this page) from the logs of the results sweeps;"
@@ -303,7 +352,7 @@ def write_results_doc(
         "simulated once per (task, seed) and replayed to every strategy, so all strategies saw "
         "the same cars.\n",
         "## Strategies, 10 drones, 1 hour\n",
-        main_table(main),
+        main_table(main, main_rows),
         f"![strategies]({img_dir.name}/strategies.png)\n",
     ]
     _bar_plot(main, img_dir / "strategies.png")

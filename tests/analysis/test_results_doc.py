@@ -32,6 +32,7 @@ def test_results_page_quotes_the_summaries(tmp_path: Path) -> None:
     main = tmp_path / "main"
     main.mkdir()
     (main / "summary.json").write_text(json.dumps(summarise_rows(rows)))
+    (main / "results.json").write_text(json.dumps(rows))
     rob = tmp_path / "rob"
     rob.mkdir()
     rrows = [
@@ -46,6 +47,8 @@ def test_results_page_quotes_the_summaries(tmp_path: Path) -> None:
     # the tuned variant gets its own row, right after the defaults
     tuned = text.index("| bbsva-tuned | 3 | 0.350")
     assert text.index("| bbsva | 3") < tuned < text.index("| random")
+    # paired per seed: 0.35 - (0.26, 0.27, 0.28) = 0.09, 0.08, 0.07
+    assert "paired per seed: **+0.080** [" in text and "higher on 3 of 3 seeds" in text
     assert "**0.28**" in text
     assert "| 80 % of messages lost | 2 | 0.400 [" in text and "| 0.80 |" in text
     assert (tmp_path / "results" / "strategies.png").stat().st_size > 10_000
