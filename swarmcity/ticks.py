@@ -416,8 +416,10 @@ try:  # pragma: no cover - exercised when numba is present
             for b in range(n):
                 if b == a:
                     continue
-                if delivered[b, a] and nb_next[a, b, 0] == goal[a, 0] and (
-                    nb_next[a, b, 1] == goal[a, 1]
+                if (
+                    delivered[b, a]
+                    and nb_next[a, b, 0] == goal[a, 0]
+                    and (nb_next[a, b, 1] == goal[a, 1])
                 ):
                     return False
                 age = t_s - nb_t[a, b]

@@ -227,10 +227,7 @@ class LiveSumo:
                 if reuse:
                     self._spawn_cars(len(reuse), t, origins=np.asarray(reuse))
                 self._spawn_cars(need - len(reuse), t, origins=None)
-            if (
-                self.pedestrians
-                and round(t / self.step_s) % max(1, round(1.0 / self.step_s)) == 0
-            ):
+            if self.pedestrians and round(t / self.step_s) % max(1, round(1.0 / self.step_s)) == 0:
                 need = self.demand.pedestrian_target(t) - ls.person.getIDCount()
                 self._spawn_walkers(need, t)
         except SimulationError:
