@@ -68,6 +68,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     r.add_argument("--main", type=Path, default=Path("out/results/main"), help="main sweep dir")
     r.add_argument("--scaling", type=Path, default=Path("out/results/scaling"))
     r.add_argument("--robustness", type=Path, default=Path("out/results/robustness"))
+    r.add_argument(
+        "--bench",
+        type=Path,
+        default=Path("docs/results/data/bench_scale.json"),
+        help="figures of benchmarks/bench_scale.py --json (skipped if missing)",
+    )
     r.add_argument("--notes", type=Path, default=None, help="Markdown file appended as notes")
     r.add_argument("--out", type=Path, default=Path("docs/results.md"))
     r.set_defaults(func=_results)
@@ -228,6 +234,8 @@ def _results(args: argparse.Namespace) -> int:
     from analysis.results import write_results_doc
 
     notes = args.notes.read_text() if args.notes is not None else ""
-    out = write_results_doc(args.main, args.out, args.scaling, args.robustness, notes)
+    out = write_results_doc(
+        args.main, args.out, args.scaling, args.robustness, notes, bench_json=args.bench
+    )
     print(f"wrote {out}")
     return 0

@@ -206,6 +206,21 @@ def tuned_lines(rows: Sequence[Mapping[str, Any]]) -> dict[str, str]:
     return out
 
 
+def scale_table(bench: Mapping[str, Any]) -> str:
+    """Markdown table of ``bench_scale.py --json``: s per simulated hour and µs per drone-step."""
+    lines = [
+        f"Runs of {bench['duration_s']:g} s of replayed traffic with a thin log, start-up removed;"
+        " a drone-step is one drone for one 0.1 s control tick.\n",
+        "| configuration | s per simulated hour | µs per drone-step |",
+        "|---|---|---|",
+    ]
+    for r in bench["rows"]:
+        lines.append(
+            f"| {r['configuration']} | {r['s_per_sim_h']:.1f} | {r['us_per_drone_step']:.1f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def robustness_table(
     groups: Sequence[Mapping[str, Any]],
     metric: str = "E_mean",
@@ -336,6 +351,7 @@ def write_results_doc(
     scaling_dir: str | Path | None = None,
     robustness_dir: str | Path | None = None,
     notes: str = "",
+    bench_json: str | Path | None = None,
 ) -> Path:
     """Write ``out_md`` and its PNGs (beside it, in ``<stem>/``) from the sweeps' summaries."""
     out_md = Path(out_md)
@@ -386,6 +402,11 @@ def write_results_doc(
         ]
         if rb_rows:
             parts.append(f"![robustness]({img_dir.name}/robustness.png)\n")
+    if bench_json is not None and Path(bench_json).exists():
+        parts += [
+            "## Speed at scale (benchmarks/bench_scale.py)\n",
+            scale_table(json.loads(Path(bench_json).read_text())),
+        ]
     if notes:
         parts += ["## Notes\n", notes]
     parts += [
@@ -394,6 +415,7 @@ def write_results_doc(
         "swarmcity sweep scenarios/results/main.toml\n"
         "swarmcity sweep scenarios/results/scaling.toml\n"
         "swarmcity sweep scenarios/results/robustness.toml\n"
+        "python benchmarks/bench_scale.py --json docs/results/data/bench_scale.json\n"
         "swarmcity results --notes docs/results-notes.md --out docs/results.md\n"
         "```\n",
     ]

@@ -41,7 +41,11 @@ def test_results_page_quotes_the_summaries(tmp_path: Path) -> None:
         for seed in (1, 2)
     ]
     (rob / "summary.json").write_text(json.dumps(summarise_rows(rrows)))
-    out = write_results_doc(main, tmp_path / "results.md", None, rob)
+    bench = tmp_path / "bench.json"
+    row = {"configuration": "800 m city, 10 drones, shared map", "drones": 10}
+    row |= {"s_per_sim_h": 26.04, "us_per_drone_step": 72.34}
+    bench.write_text(json.dumps({"duration_s": 600.0, "rows": [row]}))
+    out = write_results_doc(main, tmp_path / "results.md", None, rob, bench_json=bench)
     text = out.read_text()
     assert "| bbsva | 3 | 0.270 [" in text and "| random | 3 | 0.100 [" in text
     # the tuned variant gets its own row, right after the defaults
@@ -50,6 +54,7 @@ def test_results_page_quotes_the_summaries(tmp_path: Path) -> None:
     # paired per seed: 0.35 - (0.26, 0.27, 0.28) = 0.09, 0.08, 0.07
     assert "paired per seed: **+0.080** [" in text and "higher on 3 of 3 seeds" in text
     assert "**0.28**" in text
+    assert "| 800 m city, 10 drones, shared map | 26.0 | 72.3 |" in text
     assert "| 80 % of messages lost | 2 | 0.400 [" in text and "| 0.80 |" in text
     assert (tmp_path / "results" / "strategies.png").stat().st_size > 10_000
 
