@@ -233,10 +233,10 @@ def robustness_table(
     """
     nominal = next((g for g in groups if g["variant"] == "nominal"), None)
     base = nominal[metric]["mean"] if nominal and nominal[metric]["mean"] else None
-    paired = paired_fractions(rows, metric) if rows else {}
+    fractions = paired_fractions(rows, metric) if rows else {}
     lines = [
         "| condition | runs | E, mean [95 % CI] | fraction of fault-free"
-        + (", paired per seed [95 % CI] |" if paired else " |"),
+        + (", paired per seed [95 % CI] |" if fractions else " |"),
         "|---|---|---|---|",
     ]
     for key in VARIANT_LABELS:
@@ -244,8 +244,8 @@ def robustness_table(
         if g is None:
             continue
         m = g[metric]["mean"]
-        if key in paired:
-            frac = _cell(paired[key], 2)
+        if key in fractions:
+            frac = _cell(fractions[key], 2)
         else:
             frac = f"{m / base:.2f}" if base and m is not None else "–"
         lines.append(f"| {VARIANT_LABELS[key]} | {g['n_runs']} | {_cell(g.get(metric))} | {frac} |")
