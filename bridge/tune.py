@@ -453,10 +453,12 @@ def tune(
         raise ConfigError(scen, "run.task", "tune runs on replayed traffic: use a city task")
     if seeds < 1 or test_seeds < 1 or maxiter < 1 or popsize < 1:
         raise ConfigError("tune", "budget", "--seeds, --test-seeds, --maxiter, --popsize >= 1")
-    if select < 0 or select_seeds < 0 or (select > 0) != (select_seeds > 0):
+    if select < 0 or select_seeds < 0 or (select > 0 and select_seeds == 0):
         raise ConfigError(
-            "tune", "selection", "--select and --select-seeds are both 0 or both >= 1"
+            "tune", "selection", "--select K >= 0 and, when K >= 1, --select-seeds S >= 1"
         )
+    if select == 0:
+        select_seeds = 0  # no selection: no selection seeds to record
     genes = genes_for_task(task, gene_names)
     stem = Path(scen).stem
     wd = Path(work_dir or f"out/tune-{stem}").resolve()
@@ -522,6 +524,7 @@ def tune(
     )
     best = np.asarray(res.x, float)
     selection: list[dict[str, Any]] = []
+    k = -1  # index of the kept candidate in ``selection``
     tuning_fit_best = float(-res.fun)
     if select > 0:
         cands = best_distinct(res.population, res.population_energies, select)
@@ -559,7 +562,7 @@ def tune(
     fit_default = float(np.mean(fits[:seeds]))
     test_def, test_tuned = fits[seeds::2], fits[seeds + 1 :: 2]
     if selection:
-        chosen = selection[int(np.argmax([c["selection_fitness"] for c in selection]))]
+        chosen = selection[k]
         tuning_fit_best = chosen["tuning_fitness"] if not chosen["default"] else fit_default
     say(f"tuning seeds: defaults {fit_default:.4f}, best {tuning_fit_best:.4f}")
     values = decode(best, genes, sc.swarm, task)

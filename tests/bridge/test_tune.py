@@ -110,3 +110,15 @@ def test_tiny_tune_end_to_end(tmp_path: Path) -> None:
     )
     assert merged.run.task == "traffic"
     assert not list((tmp_path / "work" / "eval").glob("*.mcap")), "evaluation logs not removed"
+
+
+def test_selection_without_seeds_is_a_config_error(tmp_path: Path) -> None:
+    with LocalExecutor(1) as ex, pytest.raises(ConfigError, match="select-seeds"):
+        tune(
+            str(REPO / "scenarios" / "traffic.toml"),
+            executor=ex,
+            select=2,
+            select_seeds=0,
+            work_dir=tmp_path,
+            progress=False,
+        )
