@@ -132,6 +132,17 @@ try:  # pragma: no cover - exercised when numba is present
         return min(max(v, 0), hi)
 
     @numba.njit(cache=True, nogil=True)
+    def _inside(ci: int, cj: int, ni: int, nj: int, valid_cells: BoolArray) -> bool:
+        """Whether search cell (ci, cj) lies in the (ni, nj) grid and is a valid cell."""
+        return (
+            ci >= 0
+            and ci < ni
+            and cj >= 0
+            and cj < nj
+            and valid_cells[_clip(ci, ni - 1), _clip(cj, nj - 1)]
+        )
+
+    @numba.njit(cache=True, nogil=True)
     def score_fuse(
         owner: IntArray,
         task: IntArray,
@@ -267,13 +278,7 @@ try:  # pragma: no cover - exercised when numba is present
                 for kk in range(n_ff):
                     ci = goal[d, 0] + ff[kk, 0]
                     cj = goal[d, 1] + ff[kk, 1]
-                    inside = (
-                        ci >= 0
-                        and ci < ni
-                        and cj >= 0
-                        and cj < nj
-                        and valid_cells[_clip(ci, ni - 1), _clip(cj, nj - 1)]
-                    )
+                    inside = _inside(ci, cj, ni, nj, valid_cells)
                     cci = _clip(ci, ni - 1)
                     ccj = _clip(cj, nj - 1)
                     if tk == 0:
@@ -293,13 +298,7 @@ try:  # pragma: no cover - exercised when numba is present
                     for kk in range(n_ff):
                         ci = goal[d, 0] + ff[kk, 0]
                         cj = goal[d, 1] + ff[kk, 1]
-                        inside = (
-                            ci >= 0
-                            and ci < ni
-                            and cj >= 0
-                            and cj < nj
-                            and valid_cells[_clip(ci, ni - 1), _clip(cj, nj - 1)]
-                        )
+                        inside = _inside(ci, cj, ni, nj, valid_cells)
                         if not inside:
                             tf[kk] = -math.inf
                             continue
