@@ -57,6 +57,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
+import orjson
 from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive
 from foxglove_schemas_protobuf.CylinderPrimitive_pb2 import CylinderPrimitive
@@ -151,13 +152,18 @@ def match_topics(patterns: str | Sequence[str] | None, topics: Sequence[str]) ->
 # --- JSON helpers -----------------------------------------------------------------------------
 
 
-#: The encoder of every JSON message; ``json.dumps`` with these options builds the same
-#: encoder on each call (same bytes, one object fewer per message).
-_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
-
-
 def _dumps(obj: Any) -> bytes:
-    return _ENCODER.encode(obj).encode()
+    """Compact UTF-8 JSON of ``obj`` (dicts, lists, str, int, float, bool, None, numpy scalars).
+
+    orjson writes every float as its shortest round-trip form (``json.loads`` gives back the
+    same float64), like ``float.__repr__``, at about a tenth of the cost of the ``json``
+    module; the exponent is spelt ``1e-5`` rather than ``1e-05``. JSON has no NaN: float
+    arrays go through :func:`_floats`, which writes non-finite values as null.
+    """
+    try:
+        return orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY)
+    except orjson.JSONEncodeError as exc:  # pragma: no cover - a bug in a to_json()
+        raise ValueError(f"cannot encode a log message as JSON: {exc}") from exc
 
 
 def _floats(a: Any) -> list[Any]:
