@@ -359,26 +359,26 @@ class CoSimulation:
     def _write_decision(self, ev: dict[str, Any], t_s: float, agent: int) -> None:
         if not self.log.settings.decisions:
             return
-        cand = np.asarray(ev.get("candidates", []), dtype=np.int64).reshape(-1, 2)
+        cand = ev.get("candidates", [])
         c = len(cand)
-        scores = np.asarray(ev.get("scores", np.zeros((6, c))), dtype=np.float64).reshape(-1, c)
-        prev = ev.get("prev")
+        scores = ev.get("scores")
         swarm = self.swarm
         assert swarm is not None
-        self.log.write_decision(
-            T.Decision(
-                t_s=t_s,
-                drone=agent,
-                task=self._task_names(swarm)[agent] if agent >= 0 else "",
-                prev_goal=tuple(prev) if prev is not None else None,
-                goal=tuple(ev.get("goal", (-1, -1))),
-                candidates=cand,
-                scores=scores,
-                weights=np.asarray(ev.get("weights", np.zeros(6)), dtype=np.float64),
-                value=np.asarray(ev.get("values", np.zeros(c)), dtype=np.float64),
-                chosen=int(ev.get("chosen", -1)),
-                tie=bool(ev.get("tie", False)),
-            )
+        self.log.write_decision_json(
+            t_s,
+            T.decision_json(
+                t_s,
+                agent,
+                self._task_names(swarm)[agent] if agent >= 0 else "",
+                ev.get("prev"),
+                list(ev.get("goal", (-1, -1))),
+                cand,
+                scores if scores is not None else [[0.0] * c for _ in range(6)],
+                [float(w) for w in ev.get("weights", [0.0] * 6)],
+                ev.get("values", [0.0] * c),
+                ev.get("chosen", -1),
+                ev.get("tie", False),
+            ),
         )
 
     def _task_names(self, swarm: Swarm) -> tuple[str, ...]:

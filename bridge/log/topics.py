@@ -1074,19 +1074,19 @@ class Decision(_Record):
     )
 
     def to_json(self) -> dict[str, Any]:
-        return {
-            "t_s": float(self.t_s),
-            "drone": int(self.drone),
-            "task": self.task,
-            "prev_goal": None if self.prev_goal is None else [int(v) for v in self.prev_goal],
-            "goal": [int(v) for v in self.goal],
-            "candidates": np.asarray(self.candidates, dtype=np.int64).reshape(-1, 2).tolist(),
-            "scores": _floats(np.asarray(self.scores, dtype=np.float64).reshape(6, -1)),
-            "weights": np.asarray(self.weights, dtype=np.float64).tolist(),
-            "value": _floats(self.value),
-            "chosen": int(self.chosen),
-            "tie": bool(self.tie),
-        }
+        return decision_json(
+            self.t_s,
+            self.drone,
+            self.task,
+            None if self.prev_goal is None else [int(v) for v in self.prev_goal],
+            [int(v) for v in self.goal],
+            np.asarray(self.candidates, dtype=np.int64).reshape(-1, 2).tolist(),
+            np.asarray(self.scores, dtype=np.float64).reshape(6, -1).tolist(),
+            np.asarray(self.weights, dtype=np.float64).tolist(),
+            np.asarray(self.value, dtype=np.float64).reshape(-1).tolist(),
+            self.chosen,
+            self.tie,
+        )
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> Decision:
@@ -1103,6 +1103,43 @@ class Decision(_Record):
             d["chosen"],
             d["tie"],
         )
+
+
+def _nan_to_none(v: list[float]) -> list[float | None]:
+    return [None if x != x else x for x in v] if any(x != x for x in v) else v
+
+
+def decision_json(
+    t_s: float,
+    drone: int,
+    task: str,
+    prev_goal: list[int] | None,
+    goal: list[int],
+    candidates: list[list[int]],
+    scores: list[list[float]],
+    weights: list[float],
+    value: list[float],
+    chosen: int,
+    tie: bool,
+) -> dict[str, Any]:
+    """The ``/decisions`` JSON object of :class:`Decision` from plain Python lists.
+
+    ``candidates`` (c, 2) cells, ``scores`` 6 rows of c floats, ``weights`` (6,), ``value``
+    (c,); NaN becomes null. The writer's per-decision path (no arrays on the way).
+    """
+    return {
+        "t_s": float(t_s),
+        "drone": int(drone),
+        "task": task,
+        "prev_goal": prev_goal,
+        "goal": goal,
+        "candidates": candidates,
+        "scores": [_nan_to_none(r) for r in scores],
+        "weights": weights,
+        "value": _nan_to_none(value),
+        "chosen": int(chosen),
+        "tie": bool(tie),
+    }
 
 
 @dataclass(frozen=True, eq=False)

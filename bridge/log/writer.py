@@ -421,6 +421,13 @@ class LogWriter:
         self._write_json(T.DECISIONS, d.t_s, d.encode())
         return True
 
+    def write_decision_json(self, t_s: float, record: dict[str, Any]) -> bool:
+        """``/decisions`` from a :func:`bridge.log.topics.decision_json` object."""
+        if not self.settings.decisions:
+            return False
+        self._write_json(T.DECISIONS, t_s, T._dumps(record))
+        return True
+
 
 def software_versions(extra: Mapping[str, str] | None = None) -> dict[str, str]:
     """Versions of python, numpy, mcap, protobuf, swarmcity (+ ``extra``, e.g. SUMO's)."""
