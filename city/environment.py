@@ -36,7 +36,16 @@ def box_blur(a: FloatArray, r: int, passes: int = 3) -> FloatArray:
     """Approximate Gaussian blur (std ~ r * sqrt(passes/3)) of a 2-D array by box passes.
 
     Edges are handled by renormalising with the blurred ones-mask (no darkening at borders).
+    The passes run in :func:`_box_passes_nb`, bit-identical to :func:`box_blur_numpy`.
     """
+    if r <= 0:
+        return a.astype(np.float64, copy=True)
+    num = _box_passes_nb(np.ascontiguousarray(a, dtype=np.float64), r, passes)
+    return num / _blur_norm(num.shape, r, passes)
+
+
+def box_blur_numpy(a: FloatArray, r: int, passes: int = 3) -> FloatArray:
+    """:func:`box_blur` in numpy (cumulative sums of the zero-padded array; the reference)."""
     if r <= 0:
         return a.astype(np.float64, copy=True)
 
@@ -47,19 +56,58 @@ def box_blur(a: FloatArray, r: int, passes: int = 3) -> FloatArray:
         return np.moveaxis(out, 0, axis)
 
     num = a.astype(np.float64)
-    key = (num.shape, r, passes)
-    den = _BLUR_NORM.get(key)
+    den = np.ones_like(num)
     for _ in range(passes):
         for ax in (0, 1):
             num = box(num, ax)
-    if den is None:  # the blurred ones-mask depends on the shape only: computed once
-        den = np.ones_like(num)
-        for _ in range(passes):
-            for ax in (0, 1):
-                den = box(den, ax)
+            den = box(den, ax)
+    return num / den
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _box_passes_nb(a: FloatArray, r: int, passes: int) -> FloatArray:
+    """``passes`` box sums of half-width ``r`` cells along axis 0 then axis 1 of (nx, ny) ``a``.
+
+    Per line, the running sum over the line padded with r + 1 zeros before and r after, then
+    differences 2r + 1 apart: the additions of ``np.cumsum`` over the padded line, in its
+    order, so the result equals the numpy passes bit for bit. Returns a new array.
+    """
+    nx, ny = a.shape
+    x = a.copy()
+    cs = np.zeros(max(nx, ny) + 2 * r + 1)
+    for _ in range(passes):
+        for j in range(ny):
+            c = 0.0
+            for m in range(nx):
+                c = c + x[m, j]
+                cs[r + 1 + m] = c
+            for k in range(nx + r + 1, nx + 2 * r + 1):
+                c = c + 0.0
+                cs[k] = c
+            for k in range(nx):
+                x[k, j] = cs[k + 2 * r + 1] - cs[k]
+        for i in range(nx):
+            c = 0.0
+            for m in range(ny):
+                c = c + x[i, m]
+                cs[r + 1 + m] = c
+            for k in range(ny + r + 1, ny + 2 * r + 1):
+                c = c + 0.0
+                cs[k] = c
+            for k in range(ny):
+                x[i, k] = cs[k + 2 * r + 1] - cs[k]
+    return x
+
+
+def _blur_norm(shape: tuple[int, ...], r: int, passes: int) -> FloatArray:
+    """The blurred ones-mask of :func:`box_blur` for ``shape`` (computed once per shape)."""
+    key = (tuple(shape), r, passes)
+    den = _BLUR_NORM.get(key)
+    if den is None:
+        den = _box_passes_nb(np.ones(shape), r, passes)
         den.flags.writeable = False
         _BLUR_NORM[key] = den
-    return num / den
+    return den
 
 
 #: Blurred ones-masks of :func:`box_blur` by (shape, r, passes) (same values on every call).
@@ -127,6 +175,18 @@ def _bilinear_stack(
     return out.reshape(*x.shape, st.shape[2])
 
 
+@dataclass(frozen=True)
+class _TimeParts:
+    """Scalar parts of the fields at one time ``t_s`` (see :meth:`Environment._time_parts`)."""
+
+    t_s: float
+    season_c: float  # seasonal mean temperature, °C
+    diurnal_k: float  # diurnal temperature swing, K
+    seasonal_rh_pct: float  # seasonal humidity term, %
+    traffic: float  # traffic factor of the NOx background
+    work: float  # industrial activity factor
+
+
 @dataclass(eq=False)
 class Environment:
     """Temperature, humidity and NOx over the city.
@@ -155,6 +215,7 @@ class Environment:
     _lu_stack: FloatArray | None = field(init=False, default=None, repr=False)
     _lu_key: tuple[int, ...] = field(init=False, default=(), repr=False)
     _car_at_fine: tuple[FloatArray, ...] | None = field(init=False, default=None, repr=False)
+    _tp: _TimeParts | None = field(init=False, default=None, repr=False)
 
     def __post_init__(self) -> None:
         r = round(self.config.smoothing_m / self.geometry.cell_m / 2.0)
@@ -169,14 +230,26 @@ class Environment:
         self._car = np.zeros(self._car_geom.shape)
 
     # --- time parts ------------------------------------------------------------------------
-    def _season_c(self, t_s: float) -> float:
-        doy = self.clock.day_of_year(t_s)
-        c = self.config
-        return c.annual_mean_c - c.seasonal_amplitude_k * np.cos(2 * np.pi * (doy - 15.0) / 365.25)
+    def _time_parts(self, t_s: float) -> _TimeParts:
+        """The scalar, time-only parts of the fields at ``t_s``, computed once per time.
 
-    def _diurnal_k(self, t_s: float) -> float:
+        Every field and every sample at the same ``t_s`` uses the same values (the calendar
+        lookups and cosines are the costly part of a 10-point sample).
+        """
+        if self._tp is not None and self._tp.t_s == t_s:
+            return self._tp
+        c = self.config
+        doy = self.clock.day_of_year(t_s)
         h = self.clock.hour(t_s)
-        return self.config.diurnal_amplitude_k * np.cos(2 * np.pi * (h - 15.0) / 24.0)
+        weekend = self.clock.weekend(t_s)
+        year_phase = np.cos(2 * np.pi * (doy - 15.0) / 365.25)
+        season_c = c.annual_mean_c - c.seasonal_amplitude_k * year_phase
+        diurnal_k = c.diurnal_amplitude_k * np.cos(2 * np.pi * (h - 15.0) / 24.0)
+        seasonal_rh_pct = 10.0 * year_phase
+        traffic = 0.6 + 0.4 * max(_bump(h, 8.0, 2.0), _bump(h, 18.0, 2.0))
+        work = 0.3 if weekend else 0.4 + 0.6 * (1.0 if 7.0 <= h < 19.0 else 0.0)
+        self._tp = _TimeParts(t_s, season_c, diurnal_k, seasonal_rh_pct, traffic, work)
+        return self._tp
 
     def _warming_k(self, c: FloatArray, i: FloatArray, p: FloatArray, r: FloatArray) -> FloatArray:
         cfg = self.config
@@ -196,35 +269,32 @@ class Environment:
     def temperature(self, x_m: FloatArray, y_m: FloatArray, t_s: float) -> FloatArray:
         """Air temperature, °C, at points (same shape as ``x_m``) and time ``t_s``."""
         c, i, p, r = self._landuse(x_m, y_m)
-        return self._season_c(t_s) + self._diurnal_k(t_s) + self._warming_k(c, i, p, r)
+        tp = self._time_parts(t_s)
+        return tp.season_c + tp.diurnal_k + self._warming_k(c, i, p, r)
 
     def humidity(self, x_m: FloatArray, y_m: FloatArray, t_s: float) -> FloatArray:
         """Relative humidity, %, in [2, 100], at points and time ``t_s``."""
         c, i, p, r = self._landuse(x_m, y_m)
-        return self._humidity(t_s, c, i, p, r)
+        return self._humidity(self._time_parts(t_s), self._warming_k(c, i, p, r), p)
 
-    def _humidity(
-        self, t_s: float, c: FloatArray, i: FloatArray, p: FloatArray, r: FloatArray
-    ) -> FloatArray:
+    def _humidity(self, tp: _TimeParts, warming_k: FloatArray, p: FloatArray) -> FloatArray:
+        """Relative humidity, %, from the time parts, the warming (°C) and the park fraction."""
         cfg = self.config
-        doy = self.clock.day_of_year(t_s)
-        seasonal = 10.0 * np.cos(2 * np.pi * (doy - 15.0) / 365.25)
-        warm = self._diurnal_k(t_s) + self._warming_k(c, i, p, r)
+        warm = tp.diurnal_k + warming_k
         rh = (
-            cfg.humidity_mean_pct + seasonal - cfg.humidity_per_k * warm + cfg.park_humidity_pct * p
+            cfg.humidity_mean_pct
+            + tp.seasonal_rh_pct
+            - cfg.humidity_per_k * warm
+            + cfg.park_humidity_pct * p
         )
         return np.clip(rh, 2.0, 100.0)
 
-    def _static_nox(self, t_s: float, c: FloatArray, i: FloatArray) -> FloatArray:
+    def _static_nox(self, tp: _TimeParts, c: FloatArray, i: FloatArray) -> FloatArray:
         cfg = self.config
-        h = self.clock.hour(t_s)
-        weekend = self.clock.weekend(t_s)
-        traffic = 0.6 + 0.4 * max(_bump(h, 8.0, 2.0), _bump(h, 18.0, 2.0))
-        work = 0.3 if weekend else 0.4 + 0.6 * (1.0 if 7.0 <= h < 19.0 else 0.0)
         return (
-            cfg.background_nox_ug_m3 * traffic
-            + cfg.industrial_nox_ug_m3 * work * i
-            + (cfg.centre_nox_ug_m3 * traffic * c)
+            cfg.background_nox_ug_m3 * tp.traffic
+            + cfg.industrial_nox_ug_m3 * tp.work * i
+            + (cfg.centre_nox_ug_m3 * tp.traffic * c)
         )
 
     def _car_field(self, t_s: float) -> FloatArray:
@@ -242,7 +312,7 @@ class Environment:
         """NOx concentration, µg/m³, at points and time ``t_s`` (car part: latest state)."""
         c, i, _p, _r = self._landuse(x_m, y_m)
         car = bilinear(self._car_field(t_s), self._car_geom, x_m, y_m)
-        return self._static_nox(t_s, c, i) + car
+        return self._static_nox(self._time_parts(t_s), c, i) + car
 
     def sample(
         self, x_m: FloatArray, y_m: FloatArray, t_s: float
@@ -250,9 +320,11 @@ class Environment:
         """(temperature °C, relative humidity %, NOx µg/m³) at points, with one land-use lookup
         (what a drone's environmental probes read; same values as the three methods)."""
         c, i, p, r = self._landuse(x_m, y_m)
-        temp = self._season_c(t_s) + self._diurnal_k(t_s) + self._warming_k(c, i, p, r)
+        tp = self._time_parts(t_s)
+        w = self._warming_k(c, i, p, r)
+        temp = tp.season_c + tp.diurnal_k + w
         car = bilinear(self._car_field(t_s), self._car_geom, x_m, y_m)
-        return temp, self._humidity(t_s, c, i, p, r), self._static_nox(t_s, c, i) + car
+        return temp, self._humidity(tp, w, p), self._static_nox(tp, c, i) + car
 
     def add_emissions(self, xy_m: FloatArray, nox_mg_s: FloatArray, dt_s: float) -> None:
         """Decay the car NOx by ``dt_s`` and add ``nox_mg_s`` (n,) emitted at ``xy_m`` (n, 2)."""
@@ -304,13 +376,14 @@ class Environment:
     def grid(self, name: str, t_s: float) -> FloatArray:
         """Field ``name`` ('temperature', 'humidity', 'pollution') on the fine grid (nx, ny)."""
         c, i, p, r = self.centre, self.industrial, self.park, self.road
+        tp = self._time_parts(t_s)
         if name == "temperature":
-            return self._season_c(t_s) + self._diurnal_k(t_s) + self._warming_k(c, i, p, r)
+            return tp.season_c + tp.diurnal_k + self._warming_k(c, i, p, r)
         if name == "humidity":
-            return self._humidity(t_s, c, i, p, r)
+            return self._humidity(tp, self._warming_k(c, i, p, r), p)
         if name == "pollution":
             car = self._car_on_fine(self._car_field(t_s))
-            return self._static_nox(t_s, c, i) + car
+            return self._static_nox(tp, c, i) + car
         raise KeyError(
             f"unknown environment field {name!r}; expected temperature, humidity, pollution"
         )

@@ -182,3 +182,22 @@ def test_bring_your_own_city(tmp_path: Path) -> None:
     idx = c.geometry.index_of(c.bases_m)
     assert not (c.rasters.road.data | c.rasters.ped.data)[idx[:, 0], idx[:, 1]].any()
     assert c.demand.car_edge_weight.max() == 2.0
+
+
+@pytest.mark.parametrize(
+    ("shape", "r"), [((100, 100), 2), ((37, 61), 3), ((5, 9), 1), ((64, 40), 6)]
+)
+def test_box_blur_kernel_equals_numpy_reference(shape: tuple[int, int], r: int) -> None:
+    """The numba box passes give the numpy cumulative-sum blur bit for bit (sparse fields
+    spanning ten orders of magnitude, like the car NOx grid), and keep its properties."""
+    from city.environment import box_blur, box_blur_numpy
+
+    rng = np.random.default_rng(r)
+    for _ in range(4):
+        a = rng.random(shape) * (rng.random(shape) < 0.3) * 10 ** rng.uniform(-5, 5)
+        got, want = box_blur(a, r), box_blur_numpy(a, r)
+        assert got.shape == shape
+        np.testing.assert_array_equal(got, want)
+        assert np.array_equal(np.signbit(got), np.signbit(want))
+    flat = np.full(shape, 3.5)
+    np.testing.assert_allclose(box_blur(flat, r), flat, rtol=1e-12)  # renormalised edges
