@@ -51,6 +51,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from swarmcity import fastbattery as _fb
 from swarmcity.config import param
 from swarmcity.modes import LANDED as _LANDED
 from swarmcity.modes import LOST as _LOST
@@ -325,9 +326,18 @@ def battery_step(
     takeoff_s = 0, which is one transition).
 
     ``fast``: exact fast path for the common tick where every agent is in SURVEY or LOST and
-    none starts a return: only the drain (the later stages cannot change anything). ``False``
-    always runs the full logic (tests compare both).
+    none starts a return: only the drain (the later stages cannot change anything); with
+    numba, every tick runs the fused kernel :func:`swarmcity.fastbattery.battery_tick` (same
+    float operations, see :func:`_battery_step_kernel`). ``False`` always runs the full numpy
+    logic (the reference; tests compare both).
     """
+    if fast and _fb.AVAILABLE:
+        up = _battery_step_kernel(
+            mode, state, positions_m, speed_m_s, dpsi_rad, t_s, dt_s, bases_m,
+            v_nominal_m_s, params, base_load,
+        )  # fmt: skip
+        if up is not None:
+            return up
     mode = np.asarray(mode, dtype=np.int8).copy()
     b = np.asarray(bases_m, dtype=np.float64)
     p = np.asarray(positions_m, dtype=np.float64)
@@ -422,3 +432,112 @@ def _rows(load: IntArray | None, rows: BoolArray) -> IntArray | None:
         return None
     arr = np.asarray(load)
     return arr[rows] if arr.ndim == 2 else arr
+
+
+_EMPTY = np.zeros(0)
+_NO_LOAD = np.zeros((1, 1))
+
+
+def _battery_step_kernel(
+    mode: NDArray[np.int8],
+    state: BatteryState,
+    positions_m: FloatArray,
+    speed_m_s: FloatArray,
+    dpsi_rad: FloatArray,
+    t_s: float,
+    dt_s: float,
+    bases_m: FloatArray,
+    v_nominal_m_s: float,
+    params: BatteryParams,
+    base_load: IntArray | None,
+) -> BatteryUpdate | None:
+    """:func:`battery_step` by the numba kernel, or None where it does not apply.
+
+    Applies to N ≥ 1 agents, B ≥ 1 bases, state arrays of the dtypes of
+    :func:`initial_battery` (float64, target int64) and a ``least_eta`` load of shape (B,) or
+    (N, B); otherwise the numpy path runs (it also raises the reference's errors). The scalars
+    are formed by the same Python expressions as in :func:`drain` / :func:`needs_return`.
+    """
+    m = np.asarray(mode, dtype=np.int8)
+    b = np.asarray(bases_m, dtype=np.float64)
+    p = np.asarray(positions_m, dtype=np.float64)
+    n = m.shape[0]
+    nb = b.shape[0]
+    st = state
+    if (
+        n == 0
+        or nb == 0
+        or m.ndim != 1
+        or b.shape != (nb, 2)
+        or p.shape != (n, 2)
+        or st.charge.dtype != np.float64
+        or st.target_base.dtype != np.int64
+        or st.queue_t_s.dtype != np.float64
+        or st.timer_s.dtype != np.float64
+        or st.charge.shape != (n,)
+        or st.target_base.shape != (n,)
+        or st.queue_t_s.shape != (n,)
+        or st.timer_s.shape != (n,)
+    ):
+        return None
+    model_a = params.model != "time"
+    if model_a:
+        speed = np.asarray(speed_m_s, dtype=np.float64)
+        dpsi = np.asarray(dpsi_rad, dtype=np.float64)
+        if speed.shape != (n,) or dpsi.shape != (n,):
+            return None
+        e_max = params.alpha_ed_per_m * v_nominal_m_s * params.endurance_s
+        use = 0.0
+    else:
+        speed = dpsi = _EMPTY
+        e_max = 0.0
+        use = dt_s / params.endurance_s
+    load = _NO_LOAD
+    least = params.base_choice != "nearest" and base_load is not None
+    per_row = False
+    if least:
+        load = np.asarray(base_load, dtype=np.float64)
+        if load.shape == (nb,):
+            load = load.reshape(1, nb)
+        elif load.shape == (n, nb):
+            per_row = True
+        else:
+            return None
+    consts = np.array(
+        [
+            use,
+            dt_s,
+            v_nominal_m_s,
+            params.alpha_ed_per_m,
+            params.alpha_dpsi,
+            e_max,
+            params.endurance_s,
+            params.reserve_s,
+            1.0 + params.margin,
+            params.exchange_s,
+            params.queue_ring_m,
+            params.land_radius_m,
+            params.takeoff_s,
+            t_s,
+            0.0,
+        ]
+    )
+    flags = np.array([model_a, least, per_row], dtype=np.int64)
+    new_mode = np.empty(n, dtype=np.int8)
+    fout = np.empty((3, n))
+    iout = np.empty((2, n), dtype=np.int64)
+    bout = np.empty((5, n), dtype=bool)
+    _fb.battery_tick(
+        m, st.charge, st.target_base, st.queue_t_s, st.timer_s, p, speed, dpsi, b, load,
+        consts, flags, new_mode, fout, iout, bout,
+    )  # fmt: skip
+    return BatteryUpdate(
+        mode=new_mode,
+        state=BatteryState(fout[0], iout[0], fout[1], fout[2]),
+        started_return=bout[0],
+        queued=bout[1],
+        landed=bout[2],
+        resumed=bout[3],
+        resumed_base=iout[1],
+        lost=bout[4],
+    )
