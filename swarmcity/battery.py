@@ -436,6 +436,8 @@ def _rows(load: IntArray | None, rows: BoolArray) -> IntArray | None:
 
 _EMPTY = np.zeros(0)
 _NO_LOAD = np.zeros((1, 1))
+_F64 = np.dtype(np.float64)
+_I64 = np.dtype(np.int64)
 
 
 def _battery_step_kernel(
@@ -470,10 +472,10 @@ def _battery_step_kernel(
         or m.ndim != 1
         or b.shape != (nb, 2)
         or p.shape != (n, 2)
-        or st.charge.dtype != np.float64
-        or st.target_base.dtype != np.int64
-        or st.queue_t_s.dtype != np.float64
-        or st.timer_s.dtype != np.float64
+        or st.charge.dtype != _F64
+        or st.target_base.dtype != _I64
+        or st.queue_t_s.dtype != _F64
+        or st.timer_s.dtype != _F64
         or st.charge.shape != (n,)
         or st.target_base.shape != (n,)
         or st.queue_t_s.shape != (n,)
@@ -519,17 +521,18 @@ def _battery_step_kernel(
             params.land_radius_m,
             params.takeoff_s,
             t_s,
-            0.0,
+            1.0 if model_a else 0.0,
+            1.0 if least else 0.0,
+            1.0 if per_row else 0.0,
         ]
     )
-    flags = np.array([model_a, least, per_row], dtype=np.int64)
     new_mode = np.empty(n, dtype=np.int8)
     fout = np.empty((3, n))
     iout = np.empty((2, n), dtype=np.int64)
     bout = np.empty((5, n), dtype=bool)
     _fb.battery_tick(
         m, st.charge, st.target_base, st.queue_t_s, st.timer_s, p, speed, dpsi, b, load,
-        consts, flags, new_mode, fout, iout, bout,
+        consts, new_mode, fout, iout, bout,
     )  # fmt: skip
     return BatteryUpdate(
         mode=new_mode,

@@ -84,7 +84,6 @@ try:  # pragma: no cover - exercised when numba is present
         bases: FloatArray,
         load: FloatArray,
         consts: FloatArray,
-        flags: IntArray,
         mode: NDArray[np.int8],
         fout: FloatArray,
         iout: IntArray,
@@ -98,9 +97,9 @@ try:  # pragma: no cover - exercised when numba is present
             speed, dpsi: (N,) |v|, m/s, and |Δψ|, rad (read for model_a only).
             bases: (B, 2) pads, m.
             load: (R, B) float64 ``least_eta`` load, R = N (row per agent) or 1 (shared).
-            consts: (15,) float64 [dt_s/T_end, dt_s, V_n, α_Ed, α_Δψ, E_max, T_end, t_res,
-                1 + m, exchange_s, ring_m, land_radius_m, takeoff_s, t_s, unused].
-            flags: (3,) int64 [model_a, least_eta (with a load), load has a row per agent].
+            consts: (17,) float64 [dt_s/T_end, dt_s, V_n, α_Ed, α_Δψ, E_max, T_end, t_res,
+                1 + m, exchange_s, ring_m, land_radius_m, takeoff_s, t_s, then flags 1.0 / 0.0:
+                model_a, least_eta (with a load), the load has a row per agent].
             mode: (N,) int8 new modes (output).
             fout: (3, N) float64 output rows charge, queue_t_s, timer_s.
             iout: (2, N) int64 output rows target_base, resumed_base.
@@ -122,9 +121,9 @@ try:  # pragma: no cover - exercised when numba is present
         land_r = consts[11]
         takeoff_s = consts[12]
         t_s = consts[13]
-        model_a = flags[0] != 0
-        least_eta = flags[1] != 0
-        per_row = flags[2] != 0
+        model_a = consts[14] != 0.0
+        least_eta = consts[15] != 0.0
+        per_row = consts[16] != 0.0
         dist = np.empty(n)
         any_land = False
         # drain, depletion, trigger + base choice, ring arrival; landing candidates

@@ -228,6 +228,7 @@ class Swarm:
         self._in_conflict = np.zeros(n, dtype=bool)
         self._avoid_rows = np.arange(n)  # agents the tick's avoidance runs on (see _avoid_gate)
         self._dpsi = np.zeros(n)  # heading change of this tick's new legs, rad (model_a energy)
+        self._no_speed = np.zeros(n)  # read-only |v| for the time model's drain (unused there)
         self.t_s = 0.0
         self._tick = 0
         self._events: list[dict[str, Any]] = []
@@ -849,7 +850,11 @@ class Swarm:
         p = self.params
         bp = p.battery
         est = self.est_xy_m
-        speed = np.hypot(self.vel_m_s[:, 0], self.vel_m_s[:, 1])
+        if bp.model == "time":  # the time model draws no speed-dependent energy
+            speed = self._no_speed
+        else:
+            vel = self.vel_m_s
+            speed = np.hypot(vel[:, 0], vel[:, 1])
         load = None
         if bp.base_choice == "least_eta":
             load = self.knowledge.base_load(
@@ -871,7 +876,7 @@ class Swarm:
         )
         self._dpsi = np.zeros(self.n_drones)
         old = self.mode
-        changed = np.flatnonzero(up.mode != old)
+        changed = (up.mode != old).nonzero()[0]  # np.flatnonzero of a 1-D mask
         if changed.size:
             exchanged = (old == _LANDED) & (up.mode != _LANDED) & ~up.lost
             base_of = np.where(up.resumed, up.resumed_base, up.state.target_base)
