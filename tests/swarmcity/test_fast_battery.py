@@ -12,7 +12,7 @@ from swarmcity import fastbattery
 from swarmcity.battery import BatteryParams, BatteryState, BatteryUpdate, battery_step
 from swarmcity.modes import Mode
 
-pytestmark = pytest.mark.skipif(not fastbattery.AVAILABLE, reason="numba not installed")
+needs_numba = pytest.mark.skipif(not fastbattery.AVAILABLE, reason="numba not installed")
 
 FIELDS = ("mode", "started_return", "queued", "landed", "resumed", "resumed_base", "lost")
 STATE_FIELDS = ("charge", "target_base", "queue_t_s", "timer_s")
@@ -101,6 +101,7 @@ def _random_case(rng: np.random.Generator, k: int) -> tuple[tuple, dict[str, int
     return args, {"n": n}
 
 
+@needs_numba
 def test_kernel_equals_reference_on_random_states() -> None:
     rng = np.random.default_rng(12345)
     seen = dict.fromkeys(("started_return", "queued", "landed", "resumed", "lost"), 0)
@@ -122,6 +123,7 @@ def test_kernel_equals_reference_on_random_states() -> None:
     assert takeoff_done > 10
 
 
+@needs_numba
 def test_kernel_landing_fifo_ties_and_busy_pad() -> None:
     """Two QUEUED heads on one pad: the FIFO order (time, then index) decides; busy pad waits."""
     p = BatteryParams()
@@ -137,6 +139,7 @@ def test_kernel_landing_fifo_ties_and_busy_pad() -> None:
         assert ref.landed.sum() == (1 if mode3 != Mode.SURVEY else 2)
 
 
+@needs_numba
 def test_kernel_base_ties_pick_the_lowest_index() -> None:
     p = BatteryParams(base_choice="least_eta")
     bases = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 0.0]])
@@ -150,6 +153,7 @@ def test_kernel_base_ties_pick_the_lowest_index() -> None:
         assert ref.started_return.all()
 
 
+@needs_numba
 def test_kernel_falls_back_outside_its_domain() -> None:
     """No bases, int32 targets or a misshaped load: the numpy path runs instead."""
     p = BatteryParams(base_choice="least_eta")
