@@ -128,6 +128,7 @@ class Detections:
 FAST_PATHS = True
 
 _MODE_NAMES = {int(m): m.name for m in Mode}
+_MOORE_C = np.ascontiguousarray(MOORE, dtype=np.int64)  # (8, 2) for the fused kernels
 _AIR_ACTIVE = (Mode.SURVEY, Mode.RETURN, Mode.QUEUED)  # modes that fly, avoid and sense
 
 
@@ -261,6 +262,9 @@ class Swarm:
         self._zero_force = np.zeros((n, 2))
         ox, oy = (float(v) for v in grid.coarse.origin_m)
         self._tick_consts = (ox, oy, float(grid.cell_m), float(p.behaviours.r_dec_m))
+        cx, cy = (float(v) for v in grid.coarse.origin_m)
+        self._coarse_consts = (cx, cy, float(grid.coarse.cell_m))  # GridGeometry.centre_of
+        self._valid_cells = np.ascontiguousarray(grid.valid, dtype=bool)
         self._fast_tick_ok = (
             _ticks.AVAILABLE
             and not self._waypoints
@@ -1031,17 +1035,37 @@ class Swarm:
         grid = self.world.grid
         kn = self.knowledge
         redecide = centre is not None
+        agents = np.asarray(agents, dtype=np.int64)
         goal = self.goal_cell[agents] if centre is None else np.asarray(centre, np.int64)
-        cand = goal[:, None, :] + MOORE[None, :, :]
-        ni, nj = grid.shape
-        inb = (cand[..., 0] >= 0) & (cand[..., 0] < ni) & (cand[..., 1] >= 0) & (cand[..., 1] < nj)
-        valid = inb & grid.valid[np.clip(cand[..., 0], 0, ni - 1), np.clip(cand[..., 1], 0, nj - 1)]
-        if exclude is not None:
-            valid &= np.any(cand != np.asarray(exclude)[:, None, :], axis=-1)
-        u = np.stack([self._rng_dec[a].random(9) for a in agents])
-        q, ok, nxt = kn.neighbours(
-            self.t_s, agents, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
-        )
+        fast = FAST_PATHS and _ticks.AVAILABLE
+        if fast:
+            if centre is not None:  # own C-contiguous copy: the commit kernel writes goal_cell
+                goal = np.array(goal, dtype=np.int64, order="C")
+            cand, valid, c_goal, c_cand, q, ok, nxt = self._decide_inputs(agents, goal, exclude)
+            u = np.empty((len(agents), 9))
+            rng_dec = self._rng_dec
+            for r, a in enumerate(agents.tolist()):  # the same 9 draws per agent, in order
+                rng_dec[a].random(out=u[r])
+        else:
+            cand = goal[:, None, :] + MOORE[None, :, :]
+            ni, nj = grid.shape
+            inb = (
+                (cand[..., 0] >= 0)
+                & (cand[..., 0] < ni)
+                & (cand[..., 1] >= 0)
+                & (cand[..., 1] < nj)
+            )
+            valid = (
+                inb & grid.valid[np.clip(cand[..., 0], 0, ni - 1), np.clip(cand[..., 1], 0, nj - 1)]
+            )
+            if exclude is not None:
+                valid &= np.any(cand != np.asarray(exclude)[:, None, :], axis=-1)
+            c_goal = grid.cell_centre(goal)
+            c_cand = grid.cell_centre(cand)
+            u = np.stack([self._rng_dec[a].random(9) for a in agents])
+            q, ok, nxt = kn.neighbours(
+                self.t_s, agents, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
+            )
         prev = self.prev_cell[agents]
         has_prev = self.has_prev[agents]
         ctx = DecisionContext(
@@ -1053,8 +1077,8 @@ class Swarm:
             has_prev=np.zeros_like(has_prev) if redecide else has_prev,
             cand=cand,
             valid=valid,
-            c_goal_m=grid.cell_centre(goal),
-            c_cand_m=grid.cell_centre(cand),
+            c_goal_m=c_goal,
+            c_cand_m=c_cand,
             nbr_q_m=q,
             nbr_ok=ok,
             nbr_next=nxt,
@@ -1067,39 +1091,10 @@ class Swarm:
             layers=p.layers,
         )
         ch = self._strategy.choose(self, ctx, u[:, 8])
-        # agents are unique (flatnonzero), so every row reads only its own agent's state and
-        # the per-agent values can be gathered once (the same values as the row-wise reads)
-        t_s = self.t_s
-        reason = "redecide" if redecide else "goal"
-        has_scores, has_values = ch.scores is not None, ch.values is not None
-        weights = list(p.behaviours.weights) if has_scores else None
-        task_l = self.task[agents].tolist()
-        prev_l = prev.tolist()
-        hp_l = has_prev.tolist()
-        goal_l = goal.tolist()
-        idx_l = ch.idx.tolist()
-        tie_l = ch.tie.tolist()
-        events = self._events
-        for r, a in enumerate(agents.tolist()):
-            vr = valid[r]
-            rec: dict[str, Any] = {
-                "t_s": t_s,
-                "type": "decision",
-                "agent": a,
-                "task": task_l[r],
-                "prev": prev_l[r] if hp_l[r] else None,
-                "goal": goal_l[r],
-                "candidates": cand[r][vr].tolist(),
-                "chosen": idx_l[r],
-                "tie": bool(tie_l[r]),
-                "reason": reason,
-            }
-            if has_scores:
-                rec["scores"] = ch.scores[r][:, vr].tolist()
-                rec["weights"] = list(weights)
-            if has_values:
-                rec["values"] = ch.values[r][vr].tolist()
-            events.append(rec)
+        self._decision_records(agents, ctx, ch, has_prev, redecide)
+        if fast:
+            self._commit_fast(agents, ch.idx, ctx, redecide)
+            return
         rows = np.flatnonzero(ch.idx >= 0)
         if not rows.size:
             return
@@ -1119,6 +1114,125 @@ class Swarm:
             od, nd = old_dir[r], new_dir[r]
             dpsi = np.arctan2(nd[0], nd[1]) - np.arctan2(od[0], od[1])
             self._dpsi[aa[r]] = abs((dpsi + np.pi) % (2 * np.pi) - np.pi)
+
+    def _decide_inputs(
+        self, agents: IntArray, goal: IntArray, exclude: IntArray | None
+    ) -> tuple[IntArray, BoolArray, FloatArray, FloatArray, FloatArray, BoolArray, IntArray]:
+        """Candidates and neighbour tables of a decision round in the fused kernels
+        (swarmcity.ticks; the same values as the numpy path of ``_decide``).
+
+        agents (D,), goal (D, 2) centre cells, exclude (D, 2) or None. Returns cand (D, 8, 2),
+        valid (D, 8), c_goal (D, 2) m, c_cand (D, 8, 2) m, q (D, N, 2) m, ok (D, N),
+        nxt (D, N, 2).
+        """
+        d = len(agents)
+        n = self.n_drones
+        kn = self.knowledge
+        kp = self.params.knowledge
+        cand = np.empty((d, 8, 2), dtype=np.int64)
+        valid = np.empty((d, 8), dtype=bool)
+        c_goal = np.empty((d, 2))
+        c_cand = np.empty((d, 8, 2))
+        ox, oy, cell = self._coarse_consts
+        goal_c = np.ascontiguousarray(goal, dtype=np.int64)  # (a copy: see _decide)
+        if exclude is None:
+            excl, has_excl = goal_c, False
+        else:
+            excl = np.ascontiguousarray(np.asarray(exclude).reshape(d, 2), dtype=np.int64)
+            has_excl = True
+        _ticks.decide_prep(
+            goal_c, excl, has_excl, self._valid_cells, _MOORE_C, ox, oy, cell,
+            cand, valid, c_goal, c_cand,
+        )  # fmt: skip
+        q = np.empty((d, n, 2))
+        ok = np.empty((d, n), dtype=bool)
+        nxt = np.empty((d, n, 2), dtype=np.int64)
+        _ticks.neighbours(
+            kn.nb_xy, kn.nb_v, kn.nb_t, kn.nb_mode, kn.nb_next, agents, float(self.t_s),
+            float(kp.t_stale_s), float(kp.extrapolate_max_s), q, ok, nxt,
+        )  # fmt: skip
+        return cand, valid, c_goal, c_cand, q, ok, nxt
+
+    def _commit_fast(
+        self, agents: IntArray, idx: IntArray, ctx: DecisionContext, redecide: bool
+    ) -> None:
+        """Post-choice state updates of ``_decide`` in the fused kernel (the same values)."""
+        d = len(agents)
+        old_dir = np.empty((d, 2))
+        new_dir = np.empty((d, 2))
+        turn = np.empty(d, dtype=bool)
+        ox, oy, cell = self._coarse_consts
+        vs = self._vs
+        n_set = _ticks.decide_commit(
+            agents, np.ascontiguousarray(idx, dtype=np.int64), ctx.goal, ctx.cand, ctx.c_goal_m,
+            ctx.c_cand_m, vs.pos_m, self._err_m, redecide, ox, oy, cell, self.goal_cell,
+            self.prev_cell, self.has_prev, self.leg_start_m, self._new_leg, old_dir, new_dir,
+            turn,
+        )  # fmt: skip
+        if not n_set:
+            return
+        for r in np.flatnonzero(turn).tolist():  # scalar arctan2 as before (no SIMD variant)
+            od, nd = old_dir[r], new_dir[r]
+            dpsi = np.arctan2(nd[0], nd[1]) - np.arctan2(od[0], od[1])
+            self._dpsi[agents[r]] = abs((dpsi + np.pi) % (2 * np.pi) - np.pi)
+
+    def _decision_records(
+        self,
+        agents: IntArray,
+        ctx: DecisionContext,
+        ch: Any,
+        has_prev: BoolArray,
+        redecide: bool,
+    ) -> None:
+        """Append the "decision" event of every row of a round (format: module docstring);
+        has_prev (D,) the agents' has_prev before the round.
+
+        Each array is converted to lists once; a row's valid candidates are picked from its
+        lists (the same values as ``cand[r][valid[r]].tolist()`` and the like).
+        """
+        # agents are unique (flatnonzero), so every row reads only its own agent's state and
+        # the per-agent values can be gathered once (the same values as the row-wise reads)
+        t_s = self.t_s
+        reason = "redecide" if redecide else "goal"
+        has_scores, has_values = ch.scores is not None, ch.values is not None
+        weights = list(self.params.behaviours.weights) if has_scores else None
+        task_l = ctx.task.tolist()
+        prev_l = ctx.prev.tolist()
+        hp_l = has_prev.tolist()
+        goal_l = ctx.goal.tolist()
+        idx_l = ch.idx.tolist()
+        tie_l = ch.tie.tolist()
+        valid_l = ctx.valid.tolist()
+        cand_l = ctx.cand.tolist()
+        scores_l = ch.scores.tolist() if has_scores else None
+        values_l = ch.values.tolist() if has_values else None
+        events = self._events
+        for r, a in enumerate(agents.tolist()):
+            vr = valid_l[r]
+            full = all(vr)
+            cr = cand_l[r]
+            rec: dict[str, Any] = {
+                "t_s": t_s,
+                "type": "decision",
+                "agent": a,
+                "task": task_l[r],
+                "prev": prev_l[r] if hp_l[r] else None,
+                "goal": goal_l[r],
+                "candidates": cr if full else [c for c, v in zip(cr, vr, strict=True) if v],
+                "chosen": idx_l[r],
+                "tie": bool(tie_l[r]),
+                "reason": reason,
+            }
+            if has_scores:
+                sr = scores_l[r]
+                rec["scores"] = (
+                    sr if full else [[x for x, v in zip(b, vr, strict=True) if v] for b in sr]
+                )
+                rec["weights"] = list(weights)
+            if has_values:
+                vl = values_l[r]
+                rec["values"] = vl if full else [x for x, v in zip(vl, vr, strict=True) if v]
+            events.append(rec)
 
 
 _STENCIL_CACHE: dict[int, tuple[IntArray, IntArray]] = {}

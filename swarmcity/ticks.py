@@ -43,10 +43,13 @@ __all__ = [
     "AVAILABLE",
     "EXACT_POWERS",
     "avoid_gate",
+    "decide_commit",
+    "decide_prep",
     "due_decisions",
     "exchange_idle",
     "footprint_union",
     "motion_pm",
+    "neighbours",
     "pair_forces",
     "rows_forces",
 ]
@@ -485,6 +488,142 @@ try:  # pragma: no cover - exercised when numba is present
                 cells[m] = cells[i]
                 m += 1
         return cells[:m].copy()
+
+    @numba.njit(cache=True, nogil=True)
+    def decide_prep(
+        goal: IntArray,
+        exclude: IntArray,
+        has_exclude: bool,
+        valid_cells: BoolArray,
+        moore: IntArray,
+        ox: float,
+        oy: float,
+        cell: float,
+        cand: IntArray,
+        valid: BoolArray,
+        c_goal: FloatArray,
+        c_cand: FloatArray,
+    ) -> None:
+        """Candidates of a decision round (``Swarm._decide``, spec §3.1) into the buffers.
+
+        goal (D, 2) centre cells; exclude (D, 2) a cell each row may not take (used when
+        ``has_exclude``); valid_cells (NI, NJ); moore (8, 2) offsets. Writes cand (D, 8, 2) =
+        goal + moore, valid (D, 8) (inside the grid, a valid cell, not the excluded one),
+        c_goal (D, 2) and c_cand (D, 8, 2) cell centres origin + (idx + 0.5) cell, m (the
+        float operations of ``GridGeometry.centre_of``).
+        """
+        ni = valid_cells.shape[0]
+        nj = valid_cells.shape[1]
+        for r in range(goal.shape[0]):
+            g0 = goal[r, 0]
+            g1 = goal[r, 1]
+            c_goal[r, 0] = ox + (float(g0) + 0.5) * cell
+            c_goal[r, 1] = oy + (float(g1) + 0.5) * cell
+            for c in range(moore.shape[0]):
+                i = g0 + moore[c, 0]
+                j = g1 + moore[c, 1]
+                cand[r, c, 0] = i
+                cand[r, c, 1] = j
+                c_cand[r, c, 0] = ox + (float(i) + 0.5) * cell
+                c_cand[r, c, 1] = oy + (float(j) + 0.5) * cell
+                ok = i >= 0 and i < ni and j >= 0 and j < nj and valid_cells[i, j]
+                if ok and has_exclude and i == exclude[r, 0] and j == exclude[r, 1]:
+                    ok = False
+                valid[r, c] = ok
+
+    @numba.njit(cache=True, nogil=True)
+    def neighbours(
+        nb_xy: FloatArray,
+        nb_v: FloatArray,
+        nb_t: FloatArray,
+        nb_mode: NDArray[np.int8],
+        nb_next: IntArray,
+        agents: IntArray,
+        t_s: float,
+        t_stale: float,
+        extrap: float,
+        q: FloatArray,
+        ok: BoolArray,
+        nxt: IntArray,
+    ) -> None:
+        """``Knowledge.neighbours`` into buffers: q (D, N, 2) = x + v min(t - t_b, extrap) (0
+        where not finite), ok (D, N) fresh, airborne and not self, nxt (D, N, 2) next cells."""
+        n = nb_t.shape[1]
+        for r in range(agents.shape[0]):
+            a = agents[r]
+            for b in range(n):
+                age = t_s - nb_t[a, b]
+                m = _np_min(age, extrap)
+                qx = nb_xy[a, b, 0] + nb_v[a, b, 0] * m
+                qy = nb_xy[a, b, 1] + nb_v[a, b, 1] * m
+                q[r, b, 0] = qx if np.isfinite(qx) else 0.0
+                q[r, b, 1] = qy if np.isfinite(qy) else 0.0
+                md = nb_mode[a, b]
+                ok[r, b] = age <= t_stale and md != _LANDED and md != _LOST and b != a
+                nxt[r, b, 0] = nb_next[a, b, 0]
+                nxt[r, b, 1] = nb_next[a, b, 1]
+
+    @numba.njit(cache=True, nogil=True)
+    def decide_commit(
+        agents: IntArray,
+        idx: IntArray,
+        goal: IntArray,
+        cand: IntArray,
+        c_goal: FloatArray,
+        c_cand: FloatArray,
+        pos: FloatArray,
+        err: FloatArray,
+        redecide: bool,
+        ox: float,
+        oy: float,
+        cell: float,
+        goal_cell: IntArray,
+        prev_cell: IntArray,
+        has_prev: BoolArray,
+        leg_start: FloatArray,
+        new_leg: BoolArray,
+        old_dir: FloatArray,
+        new_dir: FloatArray,
+        turn: BoolArray,
+    ) -> int:
+        """The state updates after a decision round (``Swarm._decide``), in place.
+
+        For each row r with idx[r] >= 0 (agents unique): old_dir = c(goal_cell) - leg start;
+        g- = goal[r]; g = cand[r, idx]; has_prev; the leg starts at p̂ = pos + err (redecide)
+        or at c_goal[r]; new_dir = c_cand[r, idx] - leg start; new leg. ``turn`` (D,) marks
+        the rows with both directions non-zero (the caller computes their heading change).
+        Returns the number of rows updated.
+        """
+        count = 0
+        for r in range(agents.shape[0]):
+            turn[r] = False
+            k = idx[r]
+            if k < 0:
+                continue
+            count += 1
+            a = agents[r]
+            ox_d = (ox + (float(goal_cell[a, 0]) + 0.5) * cell) - leg_start[a, 0]
+            oy_d = (oy + (float(goal_cell[a, 1]) + 0.5) * cell) - leg_start[a, 1]
+            prev_cell[a, 0] = goal[r, 0]
+            prev_cell[a, 1] = goal[r, 1]
+            goal_cell[a, 0] = cand[r, k, 0]
+            goal_cell[a, 1] = cand[r, k, 1]
+            has_prev[a] = True
+            if redecide:
+                leg_start[a, 0] = pos[a, 0] + err[a, 0]
+                leg_start[a, 1] = pos[a, 1] + err[a, 1]
+            else:
+                leg_start[a, 0] = c_goal[r, 0]
+                leg_start[a, 1] = c_goal[r, 1]
+            nx_d = c_cand[r, k, 0] - leg_start[a, 0]
+            ny_d = c_cand[r, k, 1] - leg_start[a, 1]
+            new_leg[a] = True
+            old_dir[r, 0] = ox_d
+            old_dir[r, 1] = oy_d
+            new_dir[r, 0] = nx_d
+            new_dir[r, 1] = ny_d
+            turn[r] = (ox_d != 0 or oy_d != 0) and (nx_d != 0 or ny_d != 0)
+        return count
 
     AVAILABLE = True
 except ImportError:  # pragma: no cover - exercised when numba is absent
