@@ -24,6 +24,97 @@ from swarmcity.grid import SearchGrid
 from swarmcity.params import LayerParams, RoadTaskParams
 from swarmcity.pheromone import FtcsOperator, block_means, face_diffusion
 
+try:  # pragma: no cover - exercised when numba is present
+    import numba
+
+    @numba.njit(cache=True, nogil=True)
+    def _split_blocks_nb(
+        fk: IntArray,
+        prev: IntArray,
+        entry: bool,
+        ny: int,
+        k: int,
+        n_blocks_j: int,
+        n_blocks: int,
+        h: IntArray,
+        touched: IntArray,
+        bi: IntArray,
+        bj: IntArray,
+    ) -> tuple[int, int, int]:
+        """One merge pass of the sorted unique flat cells ``fk`` (F_k) and ``prev`` (F_{k-1}):
+        h = fk & prev and touched = fk & ~prev (``entry``) or fk, both sorted (the cells of
+        :func:`_split_sorted`), and the distinct search-cell blocks (bi, bj) of the touched
+        cells (those of :func:`_blocks_of`, in order of first appearance). Writes the buffers
+        (each at least len(fk) long); returns (len h, len touched, number of blocks).
+        """
+        mark = np.zeros(n_blocks, dtype=np.bool_)
+        n_prev = prev.shape[0]
+        j = 0
+        nh = 0
+        nt = 0
+        nb = 0
+        for i in range(fk.shape[0]):
+            c = fk[i]
+            while j < n_prev and prev[j] < c:
+                j += 1
+            inside = j < n_prev and prev[j] == c
+            if inside:
+                h[nh] = c
+                nh += 1
+                if entry:
+                    continue
+            touched[nt] = c
+            nt += 1
+            b = (c // ny) // k * n_blocks_j + (c % ny) // k
+            if not mark[b]:
+                mark[b] = True
+                bi[nb] = b // n_blocks_j
+                bj[nb] = b % n_blocks_j
+                nb += 1
+        return nh, nt, nb
+
+    @numba.njit(cache=True, nogil=True)
+    def _take_zero_nb(flat: FloatArray, idx: IntArray, saved: FloatArray) -> None:
+        """saved = flat[idx]; flat[idx] = 0 (idx unique)."""
+        for i in range(idx.shape[0]):
+            saved[i] = flat[idx[i]]
+            flat[idx[i]] = 0.0
+
+    @numba.njit(cache=True, nogil=True)
+    def _put_nb(flat: FloatArray, idx: IntArray, vals: FloatArray) -> None:
+        """flat[idx] = vals."""
+        for i in range(idx.shape[0]):
+            flat[idx[i]] = vals[i]
+
+    @numba.njit(cache=True, nogil=True)
+    def _consume_nb(flat: FloatArray, idx: IntArray, zero: bool, factor: float) -> None:
+        """flat[idx] = 0 (``zero``) or flat[idx] *= factor (idx unique)."""
+        for i in range(idx.shape[0]):
+            if zero:
+                flat[idx[i]] = 0.0
+            else:
+                flat[idx[i]] *= factor
+
+    @numba.njit(cache=True, nogil=True)
+    def _add_sources_nb(s2: FloatArray, cells: IntArray, stencil: IntArray, v: float) -> None:
+        """s2[c + o] += v for each cell c of ``cells`` (K, 2), then each offset o of
+        ``stencil`` (9, 2), inside the grid: the order of ``np.add.at`` in :func:`add_sources`."""
+        nx = s2.shape[0]
+        ny = s2.shape[1]
+        for r in range(cells.shape[0]):
+            for o in range(stencil.shape[0]):
+                i = cells[r, 0] + stencil[o, 0]
+                j = cells[r, 1] + stencil[o, 1]
+                if i >= 0 and i < nx and j >= 0 and j < ny:
+                    s2[i, j] += v
+
+    _NUMBA = True
+except ImportError:  # pragma: no cover - exercised when numba is absent
+    _NUMBA = False
+
+#: Use the numba bookkeeping kernels of :func:`epoch_update` (same values; False: numpy).
+FAST_BOOKKEEPING = True
+
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
@@ -193,6 +284,9 @@ def add_sources(s2: FloatArray, cells: IntArray, s_obj_per_s: float = 1.0) -> No
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     if cells.size == 0:
         return
+    if FAST_BOOKKEEPING and _NUMBA:
+        _add_sources_nb(s2, np.ascontiguousarray(cells), _STENCIL, s_obj_per_s / 9.0)
+        return
     allc = (cells[:, None, :] + _STENCIL[None, :, :]).reshape(-1, 2)
     nx, ny = s2.shape
     ok = (allc[:, 0] >= 0) & (allc[:, 0] < nx) & (allc[:, 1] >= 0) & (allc[:, 1] < ny)
@@ -253,7 +347,23 @@ def epoch_update(
     ny = layers.shape[1]
     k = layers.k
     fac = float(np.exp(-layers.k_delta_1_s * epoch_s))
-    for m in range(m_own):
+    if FAST_BOOKKEEPING and _NUMBA:
+        _owner_updates_nb(layers, cur, ny, k, fac)
+    else:
+        _owner_updates_np(layers, cur, ny, k, fac)
+    for name, s2 in layers.s2.items():
+        lam = layers.lambda_s.get(name, 0.0)
+        if lam > 0:
+            s2 *= np.exp(-lam * epoch_s)
+        if sources and name in sources:
+            for m, cells in enumerate(sources[name]):
+                add_sources(s2[m], cells)
+    layers.f_idx = cur
+
+
+def _owner_updates_np(layers: LayerSet, cur: list[IntArray], ny: int, k: int, fac: float) -> None:
+    """Steps 1-2 of :func:`epoch_update` for every owner (numpy bookkeeping)."""
+    for m in range(len(cur)):
         prev, fk = layers.f_idx[m], cur[m]
         h, entered = _split_sorted(fk, prev)  # F_{k-1} & F_k, F_k & ~F_{k-1} (sorted)
         touched = entered if layers.consumption == "entry" else fk
@@ -281,11 +391,47 @@ def epoch_update(
             else:
                 pf[touched] *= fac
             block_means(phi, k, means, blocks[0], blocks[1])
-    for name, s2 in layers.s2.items():
-        lam = layers.lambda_s.get(name, 0.0)
-        if lam > 0:
-            s2 *= np.exp(-lam * epoch_s)
-        if sources and name in sources:
-            for m, cells in enumerate(sources[name]):
-                add_sources(s2[m], cells)
-    layers.f_idx = cur
+
+
+def _owner_updates_nb(layers: LayerSet, cur: list[IntArray], ny: int, k: int, fac: float) -> None:
+    """Steps 1-2 of :func:`epoch_update` for every owner with the numba bookkeeping kernels:
+    the same cells, values and block-mean summation order as :func:`_owner_updates_np`."""
+    entry = layers.consumption == "entry"
+    nbj = ny // k
+    n_blocks = (layers.shape[0] // k) * nbj
+    for m in range(len(cur)):
+        prev = np.ascontiguousarray(layers.f_idx[m], dtype=np.int64)
+        fk = np.ascontiguousarray(cur[m], dtype=np.int64)
+        n = fk.shape[0]
+        h_buf = np.empty(n, dtype=np.int64)
+        t_buf = np.empty(n, dtype=np.int64)
+        bi_buf = np.empty(n, dtype=np.int64)
+        bj_buf = np.empty(n, dtype=np.int64)
+        nh, nt, nb = _split_blocks_nb(
+            fk, prev, entry, ny, k, nbj, n_blocks, h_buf, t_buf, bi_buf, bj_buf
+        )
+        h, touched = h_buf[:nh], t_buf[:nt]
+        bi, bj = bi_buf[:nb], bj_buf[:nb]
+        saved = np.empty(nh)
+        for d in layers.defs:
+            phi = layers.phi[d.name][m]
+            src = layers.s2[d.s2_name][m] if d.s2_name is not None else d.source
+            assert src is not None
+            flat = src.reshape(-1)
+            _take_zero_nb(flat, h, saved)  # S^eff = S (1 - H)
+            means = layers.coarse[d.name][m]
+            d.op.advance(phi, src, k, means)
+            _put_nb(flat, h, saved)
+            if not nt:
+                continue
+            pf = phi.reshape(-1)
+            if entry:
+                if d.delta >= 1.0:
+                    _consume_nb(pf, touched, True, 0.0)
+                elif d.delta > 0.0:
+                    _consume_nb(pf, touched, False, 1.0 - d.delta)
+                else:
+                    continue
+            else:
+                _consume_nb(pf, touched, False, fac)
+            block_means(phi, k, means, bi, bj)

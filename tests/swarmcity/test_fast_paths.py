@@ -46,9 +46,16 @@ def test_fast_paths_equal_full_path(monkeypatch: pytest.MonkeyPatch) -> None:
             np.testing.assert_array_equal(x, y)
 
 
-def test_sparse_epoch_update_equals_dense_masks() -> None:
-    """Sparse epoch_update == the dense mask algebra of spec §5.3; incremental means exact."""
+@pytest.mark.parametrize("fast_bookkeeping", [True, False])
+def test_sparse_epoch_update_equals_dense_masks(
+    fast_bookkeeping: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Sparse epoch_update == the dense mask algebra of spec §5.3; incremental means exact
+    (numba bookkeeping kernels and the numpy fallback)."""
+    from swarmcity import layers as layers_mod
     from swarmcity.grid import GridGeometry, SearchGrid
+
+    monkeypatch.setattr(layers_mod, "FAST_BOOKKEEPING", fast_bookkeeping)
 
     g = SearchGrid.build(np.ones((32, 24), bool), GridGeometry((0.0, 0.0), 2.0, (32, 24)), 8.0)
     road = np.zeros(g.fine.shape, bool)
@@ -79,6 +86,42 @@ def test_sparse_epoch_update_equals_dense_masks() -> None:
         sparse.refresh_coarse()  # incremental means == recomputed means, bit for bit
         np.testing.assert_array_equal(kept, sparse.coarse[name])
         np.testing.assert_allclose(kept[0], g.block_mean(sparse.phi[name][0]), rtol=1e-12)
+
+
+@pytest.mark.parametrize("consumption", ["entry", "continuous"])
+def test_epoch_update_kernels_equal_numpy(
+    consumption: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The numba bookkeeping of epoch_update (split, blocks, S^eff, consumption, sources) ==
+    the numpy path bit for bit: partial consumption, forgetting, duplicate and edge sources."""
+    import dataclasses
+
+    from swarmcity import layers as layers_mod
+    from swarmcity.grid import GridGeometry, SearchGrid
+
+    g = SearchGrid.build(np.ones((32, 24), bool), GridGeometry((0.0, 0.0), 2.0, (32, 24)), 8.0)
+    road = np.zeros(g.fine.shape, bool)
+    road[:, 8:12] = True
+    a0 = np.random.default_rng(1).uniform(0, 50, g.fine.shape)
+    lp = LayerParams()
+    lp = dataclasses.replace(
+        lp,
+        consumption=consumption,
+        traffic=dataclasses.replace(lp.traffic, delta_l1=0.3, delta_l2=0.0, lambda_s_1_s=0.05),
+        environment=dataclasses.replace(lp.environment, delta_p=0.7),
+    )
+    out = []
+    for fast in (True, False):
+        monkeypatch.setattr(layers_mod, "FAST_BOOKKEEPING", fast)
+        rng = np.random.default_rng(0)
+        lay = build_layers(g, road, road, ["traffic", "environment"], lp, 0.5, 2, a0)
+        for _ in range(25):
+            f = [np.flatnonzero(rng.random(g.fine.shape) < 0.1) for _ in range(2)]
+            cells = np.concatenate([rng.integers(0, 24, (4, 2)), [[0, 0], [31, 23], [0, 0]]])
+            epoch_update(lay, f, {"traffic/S2": [cells, np.zeros((0, 2), np.int64)]})
+        out.append([*lay.phi.values(), *lay.s2.values(), *lay.coarse.values()])
+    for x, y in zip(*out, strict=True):
+        np.testing.assert_array_equal(x, y)
 
 
 @pytest.mark.parametrize("n_s", [1, 2, 4])
