@@ -24,7 +24,7 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
-__all__ = ["Knowledge", "suppress"]
+__all__ = ["Knowledge", "suppress", "suppress_recent_nb"]
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
@@ -62,6 +62,32 @@ def _suppress_nb(cand: FloatArray, hist: FloatArray, r2: float, acc: BoolArray) 
         pts[n_pts, 0] = x0
         pts[n_pts, 1] = x1
         n_pts += 1
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def suppress_recent_nb(
+    cand: FloatArray,
+    hist_t: FloatArray,
+    hist_xy: FloatArray,
+    t_min_s: float,
+    r2: float,
+    acc: BoolArray,
+) -> None:
+    """:func:`suppress` into ``acc`` (K,) bool (False on entry): candidates (K, 2) against the
+    history points (H, 2) whose times (H,) are > ``t_min_s`` = t - window, radius² ``r2``; the
+    float operations of :func:`_suppress_nb` on the recent points, in their order."""
+    h = 0
+    for q in range(hist_t.shape[0]):
+        if hist_t[q] > t_min_s:
+            h += 1
+    hist = np.empty((h, 2))
+    h = 0
+    for q in range(hist_t.shape[0]):
+        if hist_t[q] > t_min_s:
+            hist[h, 0] = hist_xy[q, 0]
+            hist[h, 1] = hist_xy[q, 1]
+            h += 1
+    _suppress_nb(cand, hist, r2, acc)
 
 
 def suppress(

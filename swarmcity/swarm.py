@@ -63,7 +63,7 @@ from swarmcity.control import (
     pid_reset,
 )
 from swarmcity.grid import MOORE, SearchGrid
-from swarmcity.knowledge import Knowledge, suppress
+from swarmcity.knowledge import Knowledge, suppress, suppress_recent_nb
 from swarmcity.layers import TASKS, build_layers, epoch_update
 from swarmcity.models import PointMass, VehicleModel, VehicleState, hold, make_vehicle
 from swarmcity.modes import LANDED as _LANDED
@@ -587,7 +587,9 @@ class Swarm:
         out: list[list[IntArray]] = [[np.zeros((0, 2), np.int64)] * n for _ in range(2)]
         grid = self.world.grid
         kn = self.knowledge
-        if len(det.drone):
+        if len(det.drone) and FAST_PATHS:
+            self._suppress_fast(det, est)
+        elif len(det.drone):
             sensing = self.sensing  # the modes do not change in this loop
             for kind, task in (
                 (0, self.params.layers.traffic),
@@ -624,6 +626,58 @@ class Swarm:
                 cells = grid.fine.index_of(xy)
                 out[kind][s] = cells[grid.fine.contains_index(cells)]
         return out
+
+    def _suppress_fast(self, det: Detections, est: FloatArray) -> None:
+        """The suppression part of ``_accept_sources`` (same values, same order): each kind's
+        detections grouped by sender with one stable sort (the rows of each sender in their
+        order), the window and the suppression in one kernel, no new history arrays when
+        nothing is accepted."""
+        kn = self.knowledge
+        t_s = self.t_s
+        sensing = self.sensing.tolist()  # the modes do not change in this loop
+        kinds = det.kind
+        drone = det.drone
+        rel = det.rel_xy_m
+        for kind, task in ((0, self.params.layers.traffic), (1, self.params.layers.pedestrians)):
+            idx = np.flatnonzero(kinds == kind)
+            if not idx.size:
+                continue
+            d_k = drone[idx]
+            order = np.argsort(d_k, kind="stable")
+            idx = idx[order]
+            d_sorted = d_k[order].tolist()
+            cuts = [0, *(np.flatnonzero(np.diff(d_k[order])) + 1).tolist(), len(d_sorted)]
+            window = task.dt_cars_s
+            t_min = t_s - window
+            r2 = task.r_cars_m * task.r_cars_m
+            for g in range(len(cuts) - 1):
+                lo, hi = cuts[g], cuts[g + 1]
+                s = d_sorted[lo]
+                if not sensing[s]:
+                    continue
+                xy = est[s] + rel[idx[lo:hi]]
+                h_t, h_xy = kn.sup_t[s][kind], kn.sup_xy[s][kind]
+                if len(h_t) and not h_t[0] > t_min:
+                    # drop the entries that have left the window (times only grow, so
+                    # suppress would never look at them again)
+                    live = h_t > t_min
+                    h_t, h_xy = h_t[live], h_xy[live]
+                    kn.sup_t[s][kind], kn.sup_xy[s][kind] = h_t, h_xy
+                acc = np.zeros(hi - lo, dtype=bool)
+                suppress_recent_nb(
+                    np.ascontiguousarray(xy, dtype=np.float64),
+                    np.ascontiguousarray(h_t, dtype=np.float64),
+                    np.ascontiguousarray(h_xy, dtype=np.float64).reshape(-1, 2),
+                    t_min,
+                    r2,
+                    acc,
+                )
+                if not acc.any():
+                    continue
+                xy = xy[acc]
+                kn.sup_t[s][kind] = np.concatenate([h_t, np.full(len(xy), t_s)])
+                kn.sup_xy[s][kind] = np.concatenate([h_xy, xy])
+                self._pending[s][kind].extend(map(tuple, xy.tolist()))
 
     # --- control tick (spec §10) ---
     def step(self) -> None:
