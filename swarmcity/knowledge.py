@@ -90,6 +90,46 @@ def suppress_recent_nb(
     _suppress_nb(cand, hist, r2, acc)
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _receive_nb(
+    t_s: float,
+    delivered: BoolArray,
+    xy_m: FloatArray,
+    v_m_s: FloatArray,
+    next_cell: IntArray,
+    exch_cell: IntArray,
+    mode: NDArray[np.int8],
+    base: IntArray,
+    has_base: bool,
+    nb_t: FloatArray,
+    nb_xy: FloatArray,
+    nb_v: FloatArray,
+    nb_next: IntArray,
+    nb_exch: IntArray,
+    nb_mode: NDArray[np.int8],
+    nb_base: IntArray,
+) -> None:
+    """The table writes of :meth:`Knowledge.receive` pair by pair: for every delivered
+    message (delivered[s, r]) the row [r, s] of each table takes the sender's values."""
+    n = delivered.shape[0]
+    for r in range(n):
+        for s in range(n):
+            if not delivered[s, r]:
+                continue
+            nb_t[r, s] = t_s
+            nb_xy[r, s, 0] = xy_m[s, 0]
+            nb_xy[r, s, 1] = xy_m[s, 1]
+            nb_v[r, s, 0] = v_m_s[s, 0]
+            nb_v[r, s, 1] = v_m_s[s, 1]
+            nb_next[r, s, 0] = next_cell[s, 0]
+            nb_next[r, s, 1] = next_cell[s, 1]
+            nb_exch[r, s, 0] = exch_cell[s, 0]
+            nb_exch[r, s, 1] = exch_cell[s, 1]
+            nb_mode[r, s] = mode[s]
+            if has_base:
+                nb_base[r, s] = base[s]
+
+
 def suppress(
     t_s: float,
     cand_xy_m: FloatArray,
@@ -112,6 +152,30 @@ def suppress(
     hist = np.asarray(hist_xy_m, dtype=np.float64)[recent].reshape(-1, 2)
     _suppress_nb(cand, np.ascontiguousarray(hist), radius_m * radius_m, acc)
     return acc
+
+
+_NO_BASE = np.zeros(0, dtype=np.int64)  # placeholder base (N,) when receive gets none
+
+
+def _receive_ok(
+    delivered: BoolArray,
+    xy_m: FloatArray,
+    v_m_s: FloatArray,
+    next_cell: IntArray,
+    exch_cell: IntArray,
+    mode: NDArray[np.int8],
+    base: IntArray | None,
+) -> bool:
+    """Whether the message arrays have the dtypes of the tables (the kernel's exact case)."""
+    return (
+        delivered.dtype == np.bool_
+        and xy_m.dtype == np.float64
+        and v_m_s.dtype == np.float64
+        and next_cell.dtype == np.int64
+        and exch_cell.dtype == np.int64
+        and mode.dtype == np.int8
+        and (base is None or base.dtype == np.int64)
+    )
 
 
 class Knowledge:
@@ -144,6 +208,8 @@ class Knowledge:
             [np.zeros((0, 2)), np.zeros((0, 2))] for _ in range(n)
         ]
         self.coarse: dict[str, FloatArray] = layers.coarse  # kept by layers.epoch_update
+        #: store messages with the pair-by-pair kernel (same tables; False: numpy)
+        self.fast_receive = True
 
     def receiver_of(self, owner: int) -> int:
         """An agent whose deliveries define owner ``owner``'s map (agent 0 for the shared map)."""
@@ -169,6 +235,16 @@ class Knowledge:
             next_cell, exch_cell: (N, 2) int next_cell / exchanged_next_cell (-1 invalid).
             mode: (N,) int8 modes; base: (N,) int target base (-1 none; spec §6.2).
         """
+        if self.fast_receive and _receive_ok(
+            delivered, xy_m, v_m_s, next_cell, exch_cell, mode, base
+        ):
+            _receive_nb(
+                float(t_s), delivered, xy_m, v_m_s, next_cell, exch_cell, mode,
+                _NO_BASE if base is None else base, base is not None,
+                self.nb_t, self.nb_xy, self.nb_v, self.nb_next, self.nb_exch, self.nb_mode,
+                self.nb_base,
+            )  # fmt: skip
+            return
         rec = delivered.T  # [receiver, sender]
         self.nb_t[rec] = t_s
         r, s = np.nonzero(rec)

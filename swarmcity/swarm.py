@@ -459,7 +459,7 @@ class Swarm:
         grid = self.world.grid
         n = self.n_drones
         surv = self.mode == _SURVEY
-        if surv.sum() < 1:
+        if not surv.any():  # (no SURVEY agent: surv.sum() < 1)
             return
         est = self.est_xy_m
         r_r = resolution_radius_m(ap, p.motion.speed_m_s, self.epoch_s)
@@ -1018,8 +1018,10 @@ class Swarm:
                     active[rows],
                 )
                 conflict = fc.conflict
-            conf[rows] = conflict.any(axis=1)
-            for r in np.flatnonzero(conf[rows] & ~self._in_conflict[rows]):
+            busy = conflict.any(axis=1)
+            conf[rows] = busy
+            onset = np.flatnonzero(busy & ~self._in_conflict[rows]) if busy.any() else ()
+            for r in onset:
                 self._events.append(
                     {
                         "t_s": self.t_s,

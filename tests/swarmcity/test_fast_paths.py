@@ -175,3 +175,32 @@ def test_np_sum_is_numpy_pairwise() -> None:
     for n in [*range(0, 140), 255, 256, 257, 1000, 1025]:
         a = rng.random(n) * rng.choice([1.0, 1e-8, 1e8], n)
         assert fastscore.np_sum(a) == np.add.reduce(a)
+
+
+def test_receive_kernel_equals_numpy() -> None:
+    """Knowledge.receive's pair-by-pair kernel == the numpy fancy-index writes."""
+    from swarmcity.grid import GridGeometry, SearchGrid
+    from swarmcity.knowledge import Knowledge
+
+    g = SearchGrid.build(np.ones((32, 24), bool), GridGeometry((0.0, 0.0), 2.0, (32, 24)), 8.0)
+    lay = build_layers(g, np.zeros((32, 24), bool), np.zeros((32, 24), bool), ["environment"],
+                       LayerParams(), 0.5, 1, np.zeros((32, 24)))  # fmt: skip
+    n = 7
+    kns = [Knowledge(n, True, lay, g), Knowledge(n, True, lay, g)]
+    kns[1].fast_receive = False
+    rng = np.random.default_rng(3)
+    for k in range(20):
+        args = (
+            0.5 * k,
+            rng.random((n, n)) < 0.6,
+            rng.normal(0, 50, (n, 2)),
+            rng.normal(0, 5, (n, 2)),
+            rng.integers(-1, 4, (n, 2)),
+            rng.integers(-1, 4, (n, 2)),
+            rng.integers(0, 6, n).astype(np.int8),
+        )
+        base = rng.integers(-1, 3, n) if k % 2 else None
+        for kn in kns:
+            kn.receive(*args, base)
+    for name in ("nb_t", "nb_xy", "nb_v", "nb_next", "nb_exch", "nb_mode", "nb_base"):
+        np.testing.assert_array_equal(getattr(kns[0], name), getattr(kns[1], name))
