@@ -186,3 +186,25 @@ def test_position_error_ar1_statistics() -> None:
     white = position_error_step(e, FaultParams(sigma_pos_m=3.0), 0.5, rng)
     assert abs(np.mean(white * e) / 9.0) < 0.04
     assert not position_error_step(e, FaultParams(), 0.5, rng).any()
+
+
+@pytest.mark.parametrize("fn", ["quantise_position", "quantise_velocity"])
+def test_quantise_kernel_equals_numpy(fn: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The numba quantisation == encode + decode bit for bit (ties, saturation, -0.0, NaN)."""
+    from swarmcity import radio
+
+    rng = np.random.default_rng(0)
+    x = np.concatenate(
+        [np.arange(-40, 40) * 0.005, rng.normal(0, 900, 2000), [1e9, -1e9, 0.0, -0.0, 0.125, -0.01]]
+    ).reshape(-1, 2)
+    bad = x.copy()
+    bad[3, 1] = np.nan
+    for arr in (x, bad, x[:, ::-1]):
+        with np.errstate(invalid="ignore"):  # NaN -> int64 in the numpy reference
+            got = getattr(radio, fn)(arr)
+        monkeypatch.setattr(radio, "FAST_QUANTISE", False)
+        with np.errstate(invalid="ignore"):
+            ref = getattr(radio, fn)(arr)
+        monkeypatch.setattr(radio, "FAST_QUANTISE", True)
+        np.testing.assert_array_equal(got, ref)
+        assert np.array_equal(np.signbit(got), np.signbit(ref))
