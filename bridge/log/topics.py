@@ -56,6 +56,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
+import numba
 import numpy as np
 import orjson
 from foxglove_schemas_protobuf.Color_pb2 import Color
@@ -703,20 +704,13 @@ def quantise(values: Any, dtype: str) -> tuple[NDArray[Any], float, float, int]:
         # offset): a zero minimum is unambiguous when no value has its sign bit set (then
         # every value is >= +0.0); other signed-zero extremes take the reference path below.
         flat = v.reshape(-1)
-        lo, hi = float(flat.min()), float(flat.max())
-        if (
-            math.isfinite(lo)
-            and math.isfinite(hi)
-            and hi != 0.0
-            and (lo != 0.0 or not np.signbit(flat).any())
-        ):
+        lo, hi, signed = _extremes_nb(flat)
+        if math.isfinite(lo) and math.isfinite(hi) and hi != 0.0 and (lo != 0.0 or not signed):
             scale = (hi - lo) / levels if hi > lo else 1.0
-            # the operations of the reference path, in place in one buffer
-            c = np.subtract(v, lo)
-            np.divide(c, scale, out=c)
-            np.rint(c, out=c)
-            np.clip(c, 0, levels, out=c)
-            return c.astype(np_dtype), scale, lo, nan_code
+            # the operations of the reference path, element by element in one pass
+            codes = np.empty(v.shape, dtype=np_dtype)
+            _codes_nb(flat, lo, scale, float(levels), codes.reshape(-1))
+            return codes, scale, lo, nan_code
     finite = np.isfinite(v)
     all_finite = bool(finite.all())
     lo = hi = 0.0
@@ -728,6 +722,32 @@ def quantise(values: Any, dtype: str) -> tuple[NDArray[Any], float, float, int]:
     if not all_finite:
         codes[~finite] = nan_code
     return codes, scale, lo, nan_code
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _extremes_nb(flat: FloatArray) -> tuple[float, float, bool]:
+    """(min, max, any sign bit set) of a non-empty float array in one pass; min and max are
+    NaN if any value is NaN (as ``ndarray.min`` / ``max``)."""
+    lo = hi = flat[0]
+    signed = False
+    for x in flat:
+        if x != x:
+            return math.nan, math.nan, True
+        if x < lo:
+            lo = x
+        if x > hi:
+            hi = x
+        if np.signbit(x):
+            signed = True
+    return lo, hi, signed
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _codes_nb(flat: FloatArray, lo: float, scale: float, levels: float, out: NDArray[Any]) -> None:
+    """``clip(rint((flat - lo) / scale), 0, levels)`` cast into ``out`` (finite input)."""
+    for n in range(flat.shape[0]):
+        c = np.rint((flat[n] - lo) / scale)
+        out[n] = min(max(c, 0.0), levels)
 
 
 def dequantise(codes: NDArray[Any], scale: float, offset: float, nan_code: int) -> FloatArray:

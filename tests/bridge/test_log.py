@@ -393,3 +393,34 @@ def test_scene_builder_matches_scene_update() -> None:
         st = _state(rng, k * 0.5)
         st = T.SwarmState(**{**st.__dict__, "mode": rng.integers(0, 6, N)})
         assert b.build(st) == T.scene_update(st, ((1.0, 2.0),))
+
+
+@pytest.mark.parametrize("dtype", ["uint8", "uint16"])
+def test_quantise_one_pass_equals_reference_path(dtype: str) -> None:
+    """The one-pass kernel (C-contiguous input) gives the codes, scale and offset of the
+    reference numpy path (taken for non-contiguous input), incl. signed zeros, NaN, inf,
+    constant and negative fields."""
+    rng = np.random.default_rng(7)
+    cases = [
+        rng.random((40, 30)) * 1e3,
+        rng.normal(size=(40, 30)),
+        np.where(rng.random((40, 30)) < 0.9, 0.0, rng.random((40, 30))),
+        np.full((40, 30), 2.5),
+        np.full((40, 30), -0.0),
+        np.zeros((40, 30)),
+    ]
+    with_zero = rng.random((40, 30))
+    with_zero[3, 4] = -0.0
+    with_zero[5, 6] = 0.0
+    nan = rng.random((40, 30))
+    nan[1, 2] = np.nan
+    inf = rng.random((40, 30))
+    inf[2, 3] = np.inf
+    cases += [with_zero, nan, inf]
+    for a in cases:
+        fast = T.quantise(np.ascontiguousarray(a), dtype)
+        ref = T.quantise(np.asfortranarray(a), dtype)  # not C-contiguous: the reference path
+        assert fast[0].dtype == ref[0].dtype
+        np.testing.assert_array_equal(fast[0], ref[0])
+        assert fast[1:] == ref[1:]
+        assert np.signbit(fast[2]) == np.signbit(ref[2])
