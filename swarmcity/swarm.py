@@ -485,6 +485,9 @@ class Swarm:
             )
         ):
             return  # the exact skip below, fused (no neighbour arrays built)
+        if FAST_PATHS and _ticks.AVAILABLE:
+            self._exchange_fast(delivered, surv, est, r_r)
+            return
         all_ = np.arange(n)
         q, ok, nxt = kn.neighbours(
             self.t_s, all_, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
@@ -549,6 +552,75 @@ class Swarm:
             prev_goal = self.goal_cell[a].copy()
             self._set_goal_from_p(int(a), cap.goal[a], est[a])
             self._emit_exchange(int(a), "capture", int(cap.partner[a]), prev_goal, cap.goal[a])
+
+    def _exchange_fast(
+        self, delivered: BoolArray, surv: BoolArray, est: FloatArray, r_r: float
+    ) -> None:
+        """The non-idle goal exchange of ``_goal_exchange`` in the fused kernels
+        (swarmcity.ticks ``coincident_rules``, ``capture_rules``): the same goals, lists,
+        timers, decisions and events as ``resolve_coincident`` + ``avoidance_force`` +
+        ``capture_goals`` (spec §8.3). delivered (N, N) ``[sender, receiver]``, surv (N,),
+        est (N, 2) m, r_r = R_r, m."""
+        p = self.params
+        ap = p.avoidance
+        kp = p.knowledge
+        kn = self.knowledge
+        grid = self.world.grid
+        n = self.n_drones
+        q = np.empty((n, n, 2))
+        ok = np.empty((n, n), dtype=bool)
+        nxt = np.empty((n, n, 2), dtype=np.int64)
+        _ticks.neighbours(
+            kn.nb_xy, kn.nb_v, kn.nb_t, kn.nb_mode, kn.nb_next, np.arange(n), float(self.t_s),
+            float(kp.t_stale_s), float(kp.extrapolate_max_s), q, ok, nxt,
+        )  # fmt: skip
+        ex = self._exch
+        old = self.goal_cell.copy()
+        co_goal = np.empty((n, 2), dtype=np.int64)
+        took = np.empty(n, dtype=bool)
+        first = np.empty(n, dtype=np.int64)
+        redecide = np.empty(n, dtype=bool)
+        listed = np.empty((n, n), dtype=bool)
+        since = np.empty((n, n))
+        _ticks.coincident_rules(
+            old, nxt, kn.nb_exch, np.ascontiguousarray(delivered, dtype=bool),
+            np.ascontiguousarray(ex.exchanged, dtype=bool),
+            np.ascontiguousarray(ex.coincide_since_s, dtype=np.float64), surv, float(self.t_s),
+            float(ap.t_c_s - 1e-9), co_goal, took, first, redecide, listed, since,
+        )  # fmt: skip
+        self._exch = ExchangeState(listed, since, ex.exchanged_next_cell)
+        for a in np.flatnonzero(took).tolist():
+            self._set_goal_from_p(a, co_goal[a], est[a])
+            self._emit_exchange(a, "take", int(first[a]), old[a], co_goal[a])
+        red = np.flatnonzero(redecide & surv)
+        if red.size:
+            self._decide(red, centre=grid.cell_of(est[red]), exclude=self.goal_cell[red].copy())
+            for a in red:
+                self._emit_exchange(int(a), "redecide", -1, old[a], self.goal_cell[a])
+        # capture (rules 1-4), with this epoch's forecast
+        goal = np.ascontiguousarray(self.goal_cell, dtype=np.int64)
+        captured = np.empty(n, dtype=bool)
+        partner = np.empty(n, dtype=np.int64)
+        cap_goal = np.empty((n, 2), dtype=np.int64)
+        listed2 = listed.copy()
+        exch_cell = np.array(ex.exchanged_next_cell, dtype=np.int64, order="C")
+        ox, oy, cell = self._coarse_consts
+        v_n = p.motion.speed_m_s
+        n_cap = _ticks.capture_rules(
+            np.ascontiguousarray(est, dtype=np.float64),
+            np.ascontiguousarray(self.vel_m_s, dtype=np.float64), q, kn.nb_v, ok, goal,
+            nxt, surv & ~took & ~redecide, ox, oy, cell,
+            float(ap.capture_factor * p.sensing.footprint_radius_m), float(v_n), float(r_r),
+            float(ap.r_s_m), float(ap.r_s_m**2), float(horizon_s(ap, v_n, grid.cell_m)),
+            captured, partner, cap_goal, listed2, exch_cell,
+        )  # fmt: skip
+        self._exch = ExchangeState(listed2, since, exch_cell)
+        if not n_cap:
+            return
+        for a in np.flatnonzero(captured).tolist():
+            prev_goal = self.goal_cell[a].copy()
+            self._set_goal_from_p(a, cap_goal[a], est[a])
+            self._emit_exchange(a, "capture", int(partner[a]), prev_goal, cap_goal[a])
 
     def _set_goal_from_p(self, a: int, goal: IntArray, p_hat: FloatArray) -> None:
         """New goal for agent a with the new leg starting at p̂ (spec §8.3).

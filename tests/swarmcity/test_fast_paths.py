@@ -204,3 +204,90 @@ def test_receive_kernel_equals_numpy() -> None:
             kn.receive(*args, base)
     for name in ("nb_t", "nb_xy", "nb_v", "nb_next", "nb_exch", "nb_mode", "nb_base"):
         np.testing.assert_array_equal(getattr(kns[0], name), getattr(kns[1], name))
+
+
+def test_exchange_kernels_equal_numpy() -> None:
+    """ticks.coincident_rules == avoidance.resolve_coincident and ticks.capture_rules ==
+    avoidance_force + capture_goals, on random crowded states (takes, redecisions, captures)."""
+    from swarmcity import ticks
+    from swarmcity.avoidance import (
+        AvoidanceParams,
+        ExchangeState,
+        avoidance_force,
+        capture_goals,
+        horizon_s,
+        resolution_radius_m,
+        resolve_coincident,
+    )
+    from swarmcity.grid import GridGeometry
+
+    if not ticks.AVAILABLE:
+        pytest.skip("numba not installed")
+    ap = AvoidanceParams()
+    v_n, epoch_s, cell, r_f = 5.0, 0.5, 8.0, 10.0
+    coarse = GridGeometry((-4.0, 2.0), cell, (6, 5))
+    r_r = resolution_radius_m(ap, v_n, epoch_s)
+    h = horizon_s(ap, v_n, cell)
+    rng = np.random.default_rng(11)
+    n_take = n_red = n_cap = 0
+    for it in range(400):
+        n = int(rng.integers(2, 9))
+        goal = rng.integers(-1, 4, (n, 2))
+        nxt = np.where(
+            rng.random((n, n, 1)) < 0.5, goal[:, None, :], rng.integers(-1, 4, (n, n, 2))
+        )
+        nb_exch = rng.integers(-1, 4, (n, n, 2))
+        delivered = rng.random((n, n)) < 0.7
+        exchanged = rng.random((n, n)) < 0.2
+        since = np.where(rng.random((n, n)) < 0.3, rng.choice([0.0, 0.5, 1.5, 2.0], (n, n)), np.nan)
+        active = rng.random(n) < 0.8
+        t_s = 2.0
+        ex = ExchangeState(exchanged, since, rng.integers(-1, 4, (n, 2)))
+        co = resolve_coincident(goal, nxt, nb_exch, delivered.T, ex, active, t_s, ap)
+        buf = (np.empty((n, 2), np.int64), np.empty(n, bool), np.empty(n, np.int64),
+               np.empty(n, bool), np.empty((n, n), bool), np.empty((n, n)))  # fmt: skip
+        ticks.coincident_rules(goal, nxt, nb_exch, delivered, exchanged, since, active, t_s,
+                               ap.t_c_s - 1e-9, *buf)  # fmt: skip
+        g2, took, first, red, listed, since2 = buf
+        np.testing.assert_array_equal(g2, co.goal)
+        np.testing.assert_array_equal(took, co.took)
+        np.testing.assert_array_equal(red, co.redecide)
+        np.testing.assert_array_equal(listed, co.state.exchanged)
+        np.testing.assert_array_equal(since2, co.state.coincide_since_s)
+        np.testing.assert_array_equal(
+            first[took], np.argmax(co.state.exchanged & ~exchanged, 1)[took]
+        )
+        assert (first[~took] == -1).all()
+        n_take += int(took.sum())
+        n_red += int(red.sum())
+        # capture on a crowded state
+        est = rng.uniform(0.0, 40.0, (n, 2))
+        if it % 4 == 0:
+            est[1] = est[0] + rng.normal(0.0, 3.0, 2)
+        vel = rng.normal(0.0, 4.0, (n, 2))
+        q = est[None, :, :] + rng.normal(0.0, 1.0, (n, n, 2))
+        nb_v = vel[None, :, :] + rng.normal(0.0, 1.0, (n, n, 2))
+        ok = rng.random((n, n)) < 0.9
+        cell_a = coarse.index_of(est)
+        goal = cell_a + rng.integers(-1, 2, (n, 2))
+        nxt = cell_a[None, :, :] + rng.integers(-1, 2, (n, n, 2))
+        active = rng.random(n) < 0.9
+        _, fc = avoidance_force(est, vel, q, nb_v, ok, v_n, epoch_s, cell, ap, active)
+        ref = capture_goals(est, goal, q, nxt, ok, fc, ex, active, coarse, r_f, v_n, ap)
+        captured = np.empty(n, bool)
+        partner = np.empty(n, np.int64)
+        new_goal = np.empty((n, 2), np.int64)
+        listed = exchanged.copy()
+        exch_cell = ex.exchanged_next_cell.copy()
+        cnt = ticks.capture_rules(
+            est, vel, q, nb_v, ok, goal, nxt, active, -4.0, 2.0, cell, ap.capture_factor * r_f,
+            v_n, r_r, ap.r_s_m, ap.r_s_m**2, h, captured, partner, new_goal, listed, exch_cell,
+        )  # fmt: skip
+        assert cnt == int(ref.captured.sum())
+        np.testing.assert_array_equal(captured, ref.captured)
+        np.testing.assert_array_equal(partner, ref.partner)
+        np.testing.assert_array_equal(new_goal, ref.goal)
+        np.testing.assert_array_equal(listed, ref.state.exchanged)
+        np.testing.assert_array_equal(exch_cell, ref.state.exchanged_next_cell)
+        n_cap += cnt
+    assert n_take > 20 and n_red > 20 and n_cap > 20, (n_take, n_red, n_cap)
