@@ -1369,6 +1369,10 @@ class Swarm:
 
 
 _STENCIL_CACHE: dict[int, tuple[IntArray, IntArray]] = {}
+#: (id(fine), R_f) -> (fine, the scalar arguments of ticks.footprint_union)
+_FOOTPRINT_CONSTS: dict[
+    tuple[int, float], tuple[Any, tuple[float, float, float, int, int, int, float]]
+] = {}
 
 
 def _footprints(fine: Any, points_m: FloatArray, radius_m: float) -> tuple[IntArray, BoolArray]:
@@ -1406,18 +1410,18 @@ def footprint_union(fine: Any, points_m: FloatArray, radius_m: float, who: BoolA
     if not (FAST_PATHS and _ticks.AVAILABLE):
         flat, keep = _footprints(fine, points_m, radius_m)
         return _union_cells(flat, keep, who)
-    x0, y0 = (float(v) for v in fine.origin_m)
-    nx, ny = (int(v) for v in fine.shape)
+    key = (id(fine), radius_m)
+    hit = _FOOTPRINT_CONSTS.get(key)
+    if hit is None or hit[0] is not fine:
+        x0, y0 = (float(v) for v in fine.origin_m)
+        nx, ny = (int(v) for v in fine.shape)
+        r_cells = int(np.ceil(radius_m / fine.cell_m)) + 1
+        hit = (fine, (x0, y0, float(fine.cell_m), nx, ny, r_cells, float(radius_m**2)))
+        _FOOTPRINT_CONSTS[key] = hit
     return _ticks.footprint_union(
         np.ascontiguousarray(points_m, dtype=np.float64).reshape(-1, 2),
         np.ascontiguousarray(who, dtype=bool),
-        x0,
-        y0,
-        float(fine.cell_m),
-        nx,
-        ny,
-        int(np.ceil(radius_m / fine.cell_m)) + 1,
-        float(radius_m**2),
+        *hit[1],
     )
 
 

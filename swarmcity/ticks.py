@@ -668,10 +668,18 @@ try:  # pragma: no cover - exercised when numba is present
         Per point the stencil is the (2 r_cells + 1)^2 cells around floor((p - origin) / dl);
         a cell is kept when (x0 + (i + 0.5) dl - px)^2 + (y0 + (j + 0.5) dl - py)^2 <= r2 (the
         float operations of ``swarm._footprints``) and it lies inside the (nx, ny) grid.
+
+        Per stencil row the kept cells are one interval of j (the centre offset in y is
+        non-decreasing in j, so the rounded distance test falls then rises): each row's
+        interval is found from both ends of the stencil, the intervals of all points are
+        sorted by (row, start) and merged row by row, which gives the cells in flat order
+        with no sort of the cells.
         """
         n = pts.shape[0]
         w = 2 * r_cells + 1
-        buf = np.empty(n * w * w, dtype=np.int64)
+        iv_row = np.empty(n * w, dtype=np.int64)
+        iv_lo = np.empty(n * w, dtype=np.int64)
+        iv_hi = np.empty(n * w, dtype=np.int64)
         k = 0
         for a in range(n):
             if not who[a]:
@@ -680,26 +688,61 @@ try:  # pragma: no cover - exercised when numba is present
             py = pts[a, 1]
             bi = int(np.floor((px - x0) / dl))
             bj = int(np.floor((py - y0) / dl))
+            j_lo = max(bj - r_cells, 0)
+            j_hi = min(bj + r_cells, ny - 1)
             for di in range(-r_cells, r_cells + 1):
                 ci = bi + di
                 if ci < 0 or ci >= nx:
                     continue
                 ddx = (x0 + (float(ci) + 0.5) * dl) - px
-                for dj in range(-r_cells, r_cells + 1):
-                    cj = bj + dj
-                    if cj < 0 or cj >= ny:
-                        continue
-                    ddy = (y0 + (float(cj) + 0.5) * dl) - py
-                    if ddx * ddx + ddy * ddy <= r2:
-                        buf[k] = ci * ny + cj
-                        k += 1
-        cells = np.sort(buf[:k])
+                dx2 = ddx * ddx
+                lo = j_lo
+                while lo <= j_hi:
+                    ddy = (y0 + (float(lo) + 0.5) * dl) - py
+                    if dx2 + ddy * ddy <= r2:
+                        break
+                    lo += 1
+                if lo > j_hi:
+                    continue
+                hi = j_hi
+                while hi > lo:
+                    ddy = (y0 + (float(hi) + 0.5) * dl) - py
+                    if dx2 + ddy * ddy <= r2:
+                        break
+                    hi -= 1
+                # insertion by (row, lo): the list is short (at most N (2 r_cells + 1))
+                m = k
+                while m > 0 and (iv_row[m - 1] > ci or (iv_row[m - 1] == ci and iv_lo[m - 1] > lo)):
+                    iv_row[m] = iv_row[m - 1]
+                    iv_lo[m] = iv_lo[m - 1]
+                    iv_hi[m] = iv_hi[m - 1]
+                    m -= 1
+                iv_row[m] = ci
+                iv_lo[m] = lo
+                iv_hi[m] = hi
+                k += 1
+        # merge overlapping / adjacent intervals of the same row, in place
         m = 0
+        total = 0
         for i in range(k):
-            if i == 0 or cells[i] != cells[i - 1]:
-                cells[m] = cells[i]
-                m += 1
-        return cells[:m].copy()
+            if m > 0 and iv_row[i] == iv_row[m - 1] and iv_lo[i] <= iv_hi[m - 1] + 1:
+                if iv_hi[i] > iv_hi[m - 1]:
+                    total += iv_hi[i] - iv_hi[m - 1]
+                    iv_hi[m - 1] = iv_hi[i]
+                continue
+            iv_row[m] = iv_row[i]
+            iv_lo[m] = iv_lo[i]
+            iv_hi[m] = iv_hi[i]
+            total += iv_hi[i] - iv_lo[i] + 1
+            m += 1
+        out = np.empty(total, dtype=np.int64)
+        c = 0
+        for i in range(m):
+            base = iv_row[i] * ny
+            for j in range(iv_lo[i], iv_hi[i] + 1):
+                out[c] = base + j
+                c += 1
+        return out
 
     @numba.njit(cache=True, nogil=True)
     def decide_prep(

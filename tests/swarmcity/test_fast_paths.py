@@ -206,6 +206,37 @@ def test_receive_kernel_equals_numpy() -> None:
         np.testing.assert_array_equal(getattr(kns[0], name), getattr(kns[1], name))
 
 
+def test_footprint_union_kernel_equals_numpy(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The per-row interval merge of ticks.footprint_union == _footprints + _union_cells:
+    overlapping discs, points on cell edges, discs cut by the grid border, drones off."""
+    from swarmcity import ticks
+    from swarmcity.grid import GridGeometry
+    from swarmcity.swarm import footprint_union
+
+    if not ticks.AVAILABLE:
+        pytest.skip("numba not installed")
+    fine = GridGeometry((-3.0, 5.0), 2.0, (60, 45))
+    rng = np.random.default_rng(7)
+    lo = np.array([-40.0, -30.0])
+    hi = np.array([-3.0 + 120.0 + 30.0, 5.0 + 90.0 + 30.0])
+    for it in range(600):
+        n = int(rng.integers(0, 12))
+        if it % 3 == 0:  # clustered
+            pts = rng.uniform(0.0, 100.0, 2) + rng.normal(0.0, 8.0, (n, 2))
+        elif it % 3 == 1:  # on cell edges and centres
+            pts = np.array([-3.0, 5.0]) + np.round(rng.random((n, 2)) * [120.0, 90.0]) / 2.0
+        else:
+            pts = lo + rng.random((n, 2)) * (hi - lo)
+        who = rng.random(n) < 0.8
+        r = [10.0, 2.0, 3.0, 9.999, 0.5, 7.0][it % 6]
+        monkeypatch.setattr(swarm_mod, "FAST_PATHS", False)
+        ref = footprint_union(fine, pts, r, who)
+        monkeypatch.setattr(swarm_mod, "FAST_PATHS", True)
+        got = footprint_union(fine, pts, r, who)
+        assert got.dtype == np.int64
+        np.testing.assert_array_equal(got, ref.astype(np.int64))
+
+
 def test_exchange_kernels_equal_numpy() -> None:
     """ticks.coincident_rules == avoidance.resolve_coincident and ticks.capture_rules ==
     avoidance_force + capture_goals, on random crowded states (takes, redecisions, captures)."""
