@@ -772,7 +772,7 @@ class Swarm:
         n = self.n_drones
         ox, oy, cell, r_dec = self._tick_consts
         mode = self.mode
-        n_due, n_surv = _ticks.due_decisions(
+        n_due, n_surv, n_ret, n_que, n_lost = _ticks.due_decisions(
             vs.pos_m, err, self.goal_cell, self.leg_start_m, self.has_prev, mode,
             ox, oy, cell, r_dec, self._due_buf,
         )  # fmt: skip
@@ -784,23 +784,22 @@ class Swarm:
         vref = self._zero_force
         active: BoolArray | None = None
         n_active = n_surv
-        if n_surv < n and not bool(np.all((mode == _SURVEY) | (mode == _LOST))):
+        if n_surv + n_lost < n:  # (not every agent in SURVEY or LOST; counts of the kernel)
             active = is_sensing(mode)  # the modes that fly, avoid and sense (_AIR_ACTIVE)
-            n_active = int(active.sum())
-            home = (mode == _RETURN) | (mode == _QUEUED)
-            if home.any():  # reference velocities of the full path (spec §9)
+            n_active = n_surv + n_ret + n_que  # (active.sum())
+            if n_ret + n_que:  # reference velocities of the full path (spec §9)
                 est = vs.pos_m + err
                 cp = p.control
                 v_n = p.motion.speed_m_s
                 vref = np.zeros((n, 2))
                 targets, _ = queue_targets(mode, self._bat, est, self.world.bases_xy_m, p.battery)
-                ret = mode == _RETURN
-                if ret.any():
+                if n_ret:
+                    ret = mode == _RETURN
                     vref[ret] = carrot_velocity(
                         est[ret], self.leg_start_m[ret], targets[ret], v_n, cp.alpha_t_per_m
                     )
-                que = mode == _QUEUED
-                if que.any():
+                if n_que:
+                    que = mode == _QUEUED
                     vref[que] = approach_velocity(est[que], targets[que], v_n, cp.slow_radius_m)
         has_force = self._no_force
         force = self._zero_force

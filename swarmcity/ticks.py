@@ -81,17 +81,27 @@ try:  # pragma: no cover - exercised when numba is present
         cell: float,
         r_dec: float,
         due: BoolArray,
-    ) -> tuple[int, int]:
+    ) -> tuple[int, int, int, int, int]:
         """Write the (N,) decision-due mask into ``due`` (spec §3.1; SURVEY agents only).
 
-        Returns (number due, number in SURVEY).
+        Returns (number due, and the numbers in SURVEY, RETURN, QUEUED, LOST).
         """
         n = pos.shape[0]
         count = 0
         n_surv = 0
+        n_ret = 0
+        n_que = 0
+        n_lost = 0
         for a in range(n):
             due[a] = False
-            if mode[a] != _SURVEY:
+            m = mode[a]
+            if m != _SURVEY:
+                if m == _RETURN:
+                    n_ret += 1
+                elif m == _QUEUED:
+                    n_que += 1
+                elif m == _LOST:
+                    n_lost += 1
                 continue
             n_surv += 1
             cx = ox + (float(goal[a, 0]) + 0.5) * cell
@@ -103,7 +113,7 @@ try:  # pragma: no cover - exercised when numba is present
             if near or passed:
                 due[a] = True
                 count += 1
-        return count, n_surv
+        return count, n_surv, n_ret, n_que, n_lost
 
     @numba.njit(cache=True, nogil=True)
     def _unit2(x: float, y: float) -> tuple[float, float]:
