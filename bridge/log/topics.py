@@ -704,8 +704,13 @@ def quantise(values: Any, dtype: str) -> tuple[NDArray[Any], float, float, int]:
         # offset): a zero minimum is unambiguous when no value has its sign bit set (then
         # every value is >= +0.0); other signed-zero extremes take the reference path below.
         flat = v.reshape(-1)
-        lo, hi, signed = _extremes_nb(flat)
-        if math.isfinite(lo) and math.isfinite(hi) and hi != 0.0 and (lo != 0.0 or not signed):
+        lo, hi = float(flat.min()), float(flat.max())
+        if (
+            math.isfinite(lo)
+            and math.isfinite(hi)
+            and hi != 0.0
+            and (lo != 0.0 or not np.signbit(flat).any())
+        ):
             scale = (hi - lo) / levels if hi > lo else 1.0
             # the operations of the reference path, element by element in one pass
             codes = np.empty(v.shape, dtype=np_dtype)
@@ -722,24 +727,6 @@ def quantise(values: Any, dtype: str) -> tuple[NDArray[Any], float, float, int]:
     if not all_finite:
         codes[~finite] = nan_code
     return codes, scale, lo, nan_code
-
-
-@numba.njit(cache=True, nogil=True, boundscheck=False)
-def _extremes_nb(flat: FloatArray) -> tuple[float, float, bool]:
-    """(min, max, any sign bit set) of a non-empty float array in one pass; min and max are
-    NaN if any value is NaN (as ``ndarray.min`` / ``max``)."""
-    lo = hi = flat[0]
-    signed = False
-    for x in flat:
-        if x != x:
-            return math.nan, math.nan, True
-        if x < lo:
-            lo = x
-        if x > hi:
-            hi = x
-        if np.signbit(x):
-            signed = True
-    return lo, hi, signed
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
