@@ -79,6 +79,8 @@ def main() -> None:
             check=True,
             capture_output=True,
         )
+        # Warm the numba cache (a fresh checkout compiles every kernel once, ~10 s): untimed.
+        run(["--duration", "30", "--seed", str(a.seed), "--out", str(d / "warm.mcap")])
         replay = [
             "--set",
             "run.traffic_source=replay",
