@@ -175,6 +175,29 @@ def _bilinear_stack(
     return out.reshape(*x.shape, st.shape[2])
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _point_fields_nb(lu: FloatArray, car: FloatArray, k: FloatArray, out: FloatArray) -> None:
+    """Temperature (°C), humidity (%) and NOx (µg/m³) at P points into ``out`` (3, P).
+
+    ``lu`` (P, 4) land-use fractions, ``car`` (P,) car NOx, ``k`` the constants of
+    :meth:`Environment.sample` (config factors and time parts, products of scalars formed as
+    in the numpy expressions). Point by point the operations of :meth:`Environment._warming_k`,
+    :meth:`Environment._humidity` (clip NaN-preserving, like ``np.clip``) and
+    :meth:`Environment._static_nox` in their order, so the values are bit-identical.
+    """
+    for n in range(lu.shape[0]):
+        c, i, p, r = lu[n, 0], lu[n, 1], lu[n, 2], lu[n, 3]
+        w = k[0] * c + k[1] * i + k[2] * p + k[3] * r
+        out[0, n] = k[4] + w
+        rh = k[6] - k[7] * (k[5] + w) + k[8] * p
+        if rh < 2.0:
+            rh = 2.0
+        elif rh > 100.0:
+            rh = 100.0
+        out[1, n] = rh
+        out[2, n] = k[9] + k[10] * i + k[11] * c + car[n]
+
+
 @dataclass(frozen=True)
 class _TimeParts:
     """Scalar parts of the fields at one time ``t_s`` (see :meth:`Environment._time_parts`)."""
@@ -256,14 +279,18 @@ class Environment:
         return cfg.centre_dt_k * c + cfg.industrial_dt_k * i + cfg.park_dt_k * p + cfg.road_dt_k * r
 
     # --- fields at points ------------------------------------------------------------------
-    def _landuse(self, x_m: FloatArray, y_m: FloatArray) -> tuple[FloatArray, ...]:
+    def _landuse_stack(self) -> FloatArray:
+        """(nx, ny, 4) stack of the land-use fractions (centre, industrial, park, road)."""
         fields = (self.centre, self.industrial, self.park, self.road)
         key = tuple(id(f) for f in fields)
         if self._lu_stack is None or key != self._lu_key:
-            # one (nx, ny, 4) stack of the land-use fractions: one gather per corner
+            # one stack: one gather per corner for all four fractions
             self._lu_stack = np.stack([np.asarray(f, dtype=np.float64) for f in fields], axis=-1)
             self._lu_key = key
-        v = _bilinear_stack(self._lu_stack, self.geometry, x_m, y_m)
+        return self._lu_stack
+
+    def _landuse(self, x_m: FloatArray, y_m: FloatArray) -> tuple[FloatArray, ...]:
+        v = _bilinear_stack(self._landuse_stack(), self.geometry, x_m, y_m)
         return v[..., 0], v[..., 1], v[..., 2], v[..., 3]
 
     def temperature(self, x_m: FloatArray, y_m: FloatArray, t_s: float) -> FloatArray:
@@ -319,8 +346,32 @@ class Environment:
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(temperature °C, relative humidity %, NOx µg/m³) at points, with one land-use lookup
         (what a drone's environmental probes read; same values as the three methods)."""
-        c, i, p, r = self._landuse(x_m, y_m)
         tp = self._time_parts(t_s)
+        x, y = np.asarray(x_m, dtype=np.float64), np.asarray(y_m, dtype=np.float64)
+        if x.ndim == 1 and x.shape == y.shape:  # the probes' case: one fused pass
+            lu = _bilinear_stack(self._landuse_stack(), self.geometry, x, y)
+            car = bilinear(self._car_field(t_s), self._car_geom, x, y)
+            cfg = self.config
+            consts = np.array(
+                [
+                    cfg.centre_dt_k,
+                    cfg.industrial_dt_k,
+                    cfg.park_dt_k,
+                    cfg.road_dt_k,
+                    tp.season_c + tp.diurnal_k,
+                    tp.diurnal_k,
+                    cfg.humidity_mean_pct + tp.seasonal_rh_pct,
+                    cfg.humidity_per_k,
+                    cfg.park_humidity_pct,
+                    cfg.background_nox_ug_m3 * tp.traffic,
+                    cfg.industrial_nox_ug_m3 * tp.work,
+                    cfg.centre_nox_ug_m3 * tp.traffic,
+                ]
+            )
+            out = np.empty((3, x.shape[0]))
+            _point_fields_nb(lu, np.ascontiguousarray(car).reshape(-1), consts, out)
+            return out[0], out[1], out[2]
+        c, i, p, r = self._landuse(x_m, y_m)
         w = self._warming_k(c, i, p, r)
         temp = tp.season_c + tp.diurnal_k + w
         car = bilinear(self._car_field(t_s), self._car_geom, x_m, y_m)
