@@ -901,6 +901,8 @@ class SceneBuilder:
         self._ids: list[int] | None = None
         self._modes: list[int] = []
         self._up = SceneUpdate()
+        self._stamps: list[Any] = []
+        self._drones: list[tuple[Any, ...]] = []
 
     def build(self, state: SwarmState) -> SceneUpdate:
         """The SceneUpdate of ``state`` (the same object, updated in place, on each call)."""
@@ -909,21 +911,33 @@ class SceneBuilder:
         if ids != self._ids:
             self._up = scene_update(state, self._bases, **self._kw)
             self._ids, self._modes = ids, modes
+            ents = self._up.entities
+            # references to the sub-messages written on every call (valid while _up lives)
+            self._stamps = [e.timestamp for e in ents]
+            self._drones = [
+                (
+                    e.spheres[0],
+                    e.cylinders[0],
+                    e.texts[0],
+                    e.spheres[0].pose.position,
+                    e.cylinders[0].pose.position,
+                    e.texts[0].pose.position,
+                )
+                for e in list(ents)[: len(ids)]
+            ]
             return self._up
         ns = log_time_ns(state.t_s)
         sec, nanos = ns // 1_000_000_000, ns % 1_000_000_000
+        for ts in self._stamps:
+            ts.seconds, ts.nanos = sec, nanos
         xy = _xy(state.xy_m).tolist()
-        ents = self._up.entities
-        for i, e in enumerate(ents):
-            e.timestamp.seconds, e.timestamp.nanos = sec, nanos
-            if i >= len(ids):
-                continue
+        old_modes = self._modes
+        for i, (sp, cy, tx, p1, p2, p3) in enumerate(self._drones):
             x, y = xy[i]
-            sp, cy, tx = e.spheres[0], e.cylinders[0], e.texts[0]
-            sp.pose.position.x = cy.pose.position.x = tx.pose.position.x = x
-            sp.pose.position.y = cy.pose.position.y = tx.pose.position.y = y
+            p1.x = p2.x = p3.x = x
+            p1.y = p2.y = p3.y = y
             mode = modes[i]
-            if mode != self._modes[i]:
+            if mode != old_modes[i]:
                 r, g, b, a = MODE_COLOURS[mode % len(MODE_COLOURS)]
                 sp.color.r, sp.color.g, sp.color.b, sp.color.a = r, g, b, a
                 cy.color.r, cy.color.g, cy.color.b = r, g, b
