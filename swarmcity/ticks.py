@@ -247,6 +247,25 @@ try:  # pragma: no cover - exercised when numba is present
             return x
         return np.sqrt(x)  # mu == 0.5
 
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def _closest_conflict(
+        rx: float, ry: float, vx: float, vy: float, r_s: float, r_s2: float, horizon: float
+    ) -> tuple[float, bool]:
+        """(|r|, |r| < R_s or t_col <= t_h) of ``avoidance._closest_approach`` for one pair:
+        offset r, relative velocity V, R_s, R_s**2 (the Python power), horizon t_h."""
+        dist = np.sqrt(rx * rx + ry * ry)
+        speed = np.sqrt(vx * vx + vy * vy)
+        moving = speed > 0
+        s = (rx * vx + ry * vy) / speed if moving else 0.0
+        closing = moving and s > 0
+        d_min = np.sqrt(_np_max(dist * dist - s * s, 0.0)) if closing else np.inf
+        m = _np_min(d_min, r_s)
+        pd_pc = np.sqrt(_np_max(r_s2 - m * m, 0.0))
+        t_col = (s - pd_pc) / speed if (closing and d_min < r_s) else np.inf
+        if dist < r_s:
+            t_col = 0.0
+        return dist, (dist < r_s or t_col <= horizon)
+
     @numba.njit(cache=True, nogil=True)
     def pair_forces(
         p: FloatArray,
@@ -280,19 +299,9 @@ try:  # pragma: no cover - exercised when numba is present
                 ry = q[a, b, 1] - p[a, 1]
                 vx = v[a, 0] - vb[a, b, 0]
                 vy = v[a, 1] - vb[a, b, 1]
-                dist = np.sqrt(rx * rx + ry * ry)
-                speed = np.sqrt(vx * vx + vy * vy)
-                moving = speed > 0
-                s = (rx * vx + ry * vy) / speed if moving else 0.0
-                closing = moving and s > 0
-                d_min = np.sqrt(_np_max(dist * dist - s * s, 0.0)) if closing else np.inf
-                m = _np_min(d_min, r_s)
-                pd_pc = np.sqrt(_np_max(r_s2 - m * m, 0.0))
-                t_col = (s - pd_pc) / speed if (closing and d_min < r_s) else np.inf
-                if dist < r_s:
-                    t_col = 0.0
+                dist, hit = _closest_conflict(rx, ry, vx, vy, r_s, r_s2, horizon)
                 mask = known[a, b] and active[a] and enabled and a != b
-                c = mask and dist <= r_r and (dist < r_s or t_col <= horizon)
+                c = mask and dist <= r_r and hit
                 conflict[a, b] = c
                 if not (c and dist > 0):
                     f_out[a, b, 0] = 0.0
@@ -524,25 +533,6 @@ try:  # pragma: no cover - exercised when numba is present
             if red:
                 for b in range(n):
                     since[a, b] = np.nan
-
-    @numba.njit(cache=True, nogil=True, inline="always")
-    def _closest_conflict(
-        rx: float, ry: float, vx: float, vy: float, r_s: float, r_s2: float, horizon: float
-    ) -> tuple[float, bool]:
-        """(|r|, |r| < R_s or t_col <= t_h) of ``avoidance._closest_approach`` for one pair:
-        offset r, relative velocity V, R_s, R_s**2 (the Python power), horizon t_h."""
-        dist = np.sqrt(rx * rx + ry * ry)
-        speed = np.sqrt(vx * vx + vy * vy)
-        moving = speed > 0
-        s = (rx * vx + ry * vy) / speed if moving else 0.0
-        closing = moving and s > 0
-        d_min = np.sqrt(_np_max(dist * dist - s * s, 0.0)) if closing else np.inf
-        m = _np_min(d_min, r_s)
-        pd_pc = np.sqrt(_np_max(r_s2 - m * m, 0.0))
-        t_col = (s - pd_pc) / speed if (closing and d_min < r_s) else np.inf
-        if dist < r_s:
-            t_col = 0.0
-        return dist, (dist < r_s or t_col <= horizon)
 
     @numba.njit(cache=True, nogil=True)
     def capture_rules(
