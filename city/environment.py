@@ -65,37 +65,38 @@ def box_blur_numpy(a: FloatArray, r: int, passes: int = 3) -> FloatArray:
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def _box_passes_nb(a: FloatArray, r: int, passes: int) -> FloatArray:
-    """``passes`` box sums of half-width ``r`` cells along axis 0 then axis 1 of (nx, ny) ``a``.
+def _box_line_nb(line: FloatArray, r: int, cs: FloatArray) -> None:
+    """One box sum of half-width ``r`` along a 1-D ``line`` (a row or a column), in place.
 
-    Per line, the running sum over the line padded with r + 1 zeros before and r after, then
+    The running sum over the line padded with r + 1 zeros before and r after, then
     differences 2r + 1 apart: the additions of ``np.cumsum`` over the padded line, in its
-    order, so the result equals the numpy passes bit for bit. Returns a new array.
+    order. ``cs`` (>= len + 2r + 1) is scratch whose first r + 1 entries are 0.
     """
+    n = line.shape[0]
+    c = 0.0
+    for m in range(n):
+        c = c + line[m]
+        cs[r + 1 + m] = c
+    for k in range(n + r + 1, n + 2 * r + 1):
+        c = c + 0.0
+        cs[k] = c
+    for k in range(n):
+        line[k] = cs[k + 2 * r + 1] - cs[k]
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _box_passes_nb(a: FloatArray, r: int, passes: int) -> FloatArray:
+    """``passes`` box sums of half-width ``r`` cells along axis 0 then axis 1 of (nx, ny) ``a``
+    (:func:`_box_line_nb` per column, then per row), equal to the numpy passes bit for bit.
+    Returns a new array."""
     nx, ny = a.shape
     x = a.copy()
     cs = np.zeros(max(nx, ny) + 2 * r + 1)
     for _ in range(passes):
         for j in range(ny):
-            c = 0.0
-            for m in range(nx):
-                c = c + x[m, j]
-                cs[r + 1 + m] = c
-            for k in range(nx + r + 1, nx + 2 * r + 1):
-                c = c + 0.0
-                cs[k] = c
-            for k in range(nx):
-                x[k, j] = cs[k + 2 * r + 1] - cs[k]
+            _box_line_nb(x[:, j], r, cs)
         for i in range(nx):
-            c = 0.0
-            for m in range(ny):
-                c = c + x[i, m]
-                cs[r + 1 + m] = c
-            for k in range(ny + r + 1, ny + 2 * r + 1):
-                c = c + 0.0
-                cs[k] = c
-            for k in range(ny):
-                x[i, k] = cs[k + 2 * r + 1] - cs[k]
+            _box_line_nb(x[i], r, cs)
     return x
 
 
