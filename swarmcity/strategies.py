@@ -28,7 +28,7 @@ from swarmcity import fastscore as _fastscore
 from swarmcity.behaviours import BEHAVIOURS, DecisionContext, score_all
 from swarmcity.decision import argmax_ties, fuse, normalise_weights
 from swarmcity.grid import MOORE
-from swarmcity.params import SwarmParams
+from swarmcity.params import BehaviourParams, LayerParams, SwarmParams
 
 if TYPE_CHECKING:
     from swarmcity.swarm import Swarm
@@ -163,6 +163,28 @@ def _default_behaviours() -> bool:
     return tuple(BEHAVIOURS.values()) == _DEFAULT_BEHAVIOURS and len(_DEFAULT_BEHAVIOURS) == 6
 
 
+#: The last (behaviour params, layer params, normalised weights (6,), kappa (3,)) of
+#: ``_fused_choice``: per-run constants, recomputed only when either params object changes.
+_FUSE_CONSTS: list[tuple[BehaviourParams, LayerParams, FloatArray, FloatArray]] = []
+
+
+def _fuse_consts(bp: BehaviourParams, lay: LayerParams) -> tuple[FloatArray, FloatArray]:
+    """(normalised weights (6,), kappa (3,) per task) of the fused kernel for ``bp``, ``lay``.
+
+    The arrays are built as before (``normalise_weights``, ``np.array``) and cached by the
+    identity of the (frozen) params objects; the kernel only reads them (they stay writeable:
+    a read-only array would be another numba signature).
+    """
+    if _FUSE_CONSTS:
+        c = _FUSE_CONSTS[0]
+        if c[0] is bp and c[1] is lay:
+            return c[2], c[3]
+    w = normalise_weights(np.asarray(bp.weights))
+    kappa = np.array([0.0, lay.traffic.kappa, lay.pedestrians.kappa])
+    _FUSE_CONSTS[:] = [(bp, lay, w, kappa)]
+    return w, kappa
+
+
 def _fused_choice(ctx: DecisionContext, u_tie: FloatArray) -> Choice:
     """BB-SvA choice by the fused numba kernel (swarmcity.fastscore), bit-identical."""
     d = len(ctx.agent)
@@ -171,9 +193,8 @@ def _fused_choice(ctx: DecisionContext, u_tie: FloatArray) -> Choice:
     values = np.empty((d, 8))
     idx = np.empty(d, dtype=np.int64)
     tie = np.empty(d, dtype=bool)
-    lay = ctx.layers
-    kappa = np.array([0.0, lay.traffic.kappa, lay.pedestrians.kappa])
     bp = ctx.params
+    w_norm, kappa = _fuse_consts(bp, ctx.layers)
     _fastscore.score_fuse(
         ctx.owner, ctx.task, ctx.goal, ctx.prev, ctx.has_prev, ctx.cand, ctx.valid,
         ctx.c_goal_m, ctx.c_cand_m, np.ascontiguousarray(ctx.nbr_q_m), ctx.nbr_ok,
@@ -182,7 +203,7 @@ def _fused_choice(ctx: DecisionContext, u_tie: FloatArray) -> Choice:
         co.get("traffic/L2", _DUMMY_MAP), co.get("pedestrians/L1", _DUMMY_MAP),
         co.get("pedestrians/L2", _DUMMY_MAP), kappa, ctx.d_inv_cell_m, ctx.valid_cells,
         ctx.ff_offsets, np.ascontiguousarray(ctx.u_random), float(bp.d_r_m), int(bp.n_s),
-        float(bp.d_b_m), normalise_weights(np.asarray(bp.weights)),
+        float(bp.d_b_m), w_norm,
         np.ascontiguousarray(u_tie, dtype=np.float64), scores, values, idx, tie,
     )  # fmt: skip
     return Choice(idx, scores, values, tie)
