@@ -258,6 +258,17 @@ class Swarm:
         n = self.n_drones
         grid = self.world.grid
         self._t_fail_min = float(np.min(self.t_fail_s)) if n else np.inf
+        # every PID row holds the reset value (0.0, not -0.0; has_prev False), so that the
+        # resets of held agents in _step_fast change nothing and are skipped (PM has no PID;
+        # only the full path's drive updates the state)
+        pid = self._pid
+        self._pid_clear = not (
+            pid.has_prev.any()
+            or pid.integral.any()
+            or pid.v_prev_m_s.any()
+            or np.signbit(pid.integral).any()
+            or np.signbit(pid.v_prev_m_s).any()
+        )
         self._due_buf = np.zeros(n, dtype=bool)
         self._no_force = np.zeros(n, dtype=bool)
         self._zero_force = np.zeros((n, 2))
@@ -777,17 +788,20 @@ class Swarm:
             ox, oy, cell, r_dec, self._due_buf,
         )  # fmt: skip
         p = self.params
-        if n_due:
-            due_mask = self._due_buf.copy()
+        if n_due:  # (clear_lists and flatnonzero keep no reference to the buffer)
+            due_mask = self._due_buf
             self._exch = clear_lists(self._exch, due_mask)
             self._decide(np.flatnonzero(due_mask))
         vref = self._zero_force
         active: BoolArray | None = None
         n_active = n_surv
+        # with RETURN but no QUEUED agents, the kernel flies the RETURN carrot towards the
+        # base centre itself (queue_targets' RETURN rows; the same float operations)
+        ret_carrot = n_que == 0
         if n_surv + n_lost < n:  # (not every agent in SURVEY or LOST; counts of the kernel)
             active = is_sensing(mode)  # the modes that fly, avoid and sense (_AIR_ACTIVE)
             n_active = n_surv + n_ret + n_que  # (active.sum())
-            if n_ret + n_que:  # reference velocities of the full path (spec §9)
+            if n_que:  # reference velocities of the full path (spec §9)
                 est = vs.pos_m + err
                 cp = p.control
                 v_n = p.motion.speed_m_s
@@ -798,9 +812,8 @@ class Swarm:
                     vref[ret] = carrot_velocity(
                         est[ret], self.leg_start_m[ret], targets[ret], v_n, cp.alpha_t_per_m
                     )
-                if n_que:
-                    que = mode == _QUEUED
-                    vref[que] = approach_velocity(est[que], targets[que], v_n, cp.slow_radius_m)
+                que = mode == _QUEUED
+                vref[que] = approach_velocity(est[que], targets[que], v_n, cp.slow_radius_m)
         has_force = self._no_force
         force = self._zero_force
         ap = p.avoidance
@@ -819,15 +832,16 @@ class Swarm:
         charge = np.empty(n)
         zc = self._zoh_consts
         flag = _ticks.motion_pm(
-            vs.pos_m, vs.vel_m_s, err, self.goal_cell, self.leg_start_m, mode,
-            vref, force, has_force, ox, oy, cell, zc[0], zc[1], zc[2], zc[3], zc[4], zc[5],
+            vs.pos_m, vs.vel_m_s, err, self.goal_cell, self.leg_start_m, mode, ret_carrot,
+            self._bat.target_base, vref, force, has_force, ox, oy, cell, zc[0], zc[1], zc[2],
+            zc[3], zc[4], zc[5],
             self._bat.charge, zc[6], self.world.bases_xy_m, zc[7], zc[8], zc[9],
             pos, vel, charge,
         )  # fmt: skip
         self._new_leg = np.zeros(n, dtype=bool)
         self._vs = VehicleState(pos, vel, vs.fifo, vs.t_turn_s, vs.dpsi_rad, vs.heading_rad)
-        if n_surv < n:  # LANDED / TAKEOFF / LOST agents are held (velocity 0, PID reset)
-            still = (mode != _SURVEY) if active is None else ~active
+        if n_surv < n and not self._pid_clear:  # LANDED / TAKEOFF / LOST: held (PID reset;
+            still = (mode != _SURVEY) if active is None else ~active  # a no-op when clear)
             if still.any():
                 self._pid = pid_reset(self._pid, still)
         self._tick += 1
@@ -895,6 +909,7 @@ class Swarm:
         still = ~active
         pos0 = self._vs.pos_m
         self._vs, self._pid = drive(self._model, self._vs, self._pid, v_cmd, dt, cp, new_leg)
+        self._pid_clear = False
         if still.any():  # LANDED / TAKEOFF / LOST are held in place, velocity 0
             pos = np.where(still[:, None], pos0, self._vs.pos_m)
             self._vs = dataclasses.replace(hold(self._vs, still), pos_m=pos)

@@ -9,7 +9,8 @@ same order, so the results are bit-identical (tests/swarmcity/test_bit_identity.
   along the leg), for SURVEY agents.
 - ``motion_pm``: carrot chasing (Eqs. 12.25-12.28) towards c(g) for SURVEY agents, the
   reference velocity computed by the caller (numpy, as in the full path) for RETURN / QUEUED
-  agents, plus the collision force F_A on the rows that have one, speed cap, the exact ZOH step
+  agents (or, when no agent is QUEUED, the RETURN carrot towards the base centre in the
+  kernel), plus the collision force F_A on the rows that have one, speed cap, the exact ZOH step
   of PM; LANDED / TAKEOFF / LOST agents held (V_cmd = 0, then position kept, velocity 0); then
   the time-model drain and the return trigger, into separate buffers (the caller commits the
   charge only when every agent is in SURVEY or LOST and none starts a return or is depleted;
@@ -122,6 +123,20 @@ try:  # pragma: no cover - exercised when numba is present
             return x / n, y / n
         return 0.0, 0.0
 
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def _carrot(
+        px: float, py: float, w1x: float, w1y: float, w2x: float, w2y: float, alpha_t: float,
+        v_n: float,
+    ) -> tuple[float, float]:  # fmt: skip
+        """control.carrot_velocity for one row (Eqs. 12.25-12.28), the same float operations."""
+        rax, ray = _unit2(w2x - px, w2y - py)  # Eq. 12.25
+        rwx, rwy = _unit2(w2x - w1x, w2y - w1y)
+        dot = rwx * rax + rwy * ray
+        rtx = rax - rwx * dot  # Eq. 12.27c
+        rty = ray - rwy * dot
+        ux, uy = _unit2(rax + alpha_t * rtx, ray + alpha_t * rty)
+        return v_n * ux, v_n * uy  # Eq. 12.28
+
     @numba.njit(cache=True, nogil=True)
     def motion_pm(
         pos: FloatArray,
@@ -130,6 +145,8 @@ try:  # pragma: no cover - exercised when numba is present
         goal: IntArray,
         leg: FloatArray,
         mode: NDArray[np.int8],
+        ret_carrot: bool,
+        target_base: IntArray,
         vref: FloatArray,
         force: FloatArray,
         has_force: BoolArray,
@@ -153,7 +170,9 @@ try:  # pragma: no cover - exercised when numba is present
         charge_out: FloatArray,
     ) -> int:
         """One PM control tick (see the module docstring); ``vref`` (N, 2) holds the reference
-        velocity of the RETURN / QUEUED agents (other rows are not read).
+        velocity of the RETURN / QUEUED agents (other rows are not read), except that with
+        ``ret_carrot`` the RETURN agents fly the carrot of their leg towards the centre of
+        base ``target_base[a]`` (N,) (NaN when -1: battery.queue_targets' RETURN targets).
 
         Returns 0 if the battery tick is the plain drain (charge_out committed by the caller),
         1 if some agent is depleted, starts a return or is in a battery mode (RETURN, QUEUED,
@@ -174,7 +193,14 @@ try:  # pragma: no cover - exercised when numba is present
                 vel_out[a, 1] = 0.0
                 charge_out[a] = charge[a]
                 continue
-            if home:
+            if m == _RETURN and ret_carrot:  # control.carrot_velocity towards the base
+                b = target_base[a]
+                w2x = bases[b, 0] if b >= 0 else math.nan
+                w2y = bases[b, 1] if b >= 0 else math.nan
+                px = pos[a, 0] + err[a, 0]
+                py = pos[a, 1] + err[a, 1]
+                vx, vy = _carrot(px, py, leg[a, 0], leg[a, 1], w2x, w2y, alpha_t, v_n)
+            elif home:
                 vx = vref[a, 0]
                 vy = vref[a, 1]
             else:
@@ -182,14 +208,7 @@ try:  # pragma: no cover - exercised when numba is present
                 py = pos[a, 1] + err[a, 1]
                 w2x = ox + (float(goal[a, 0]) + 0.5) * cell
                 w2y = oy + (float(goal[a, 1]) + 0.5) * cell
-                rax, ray = _unit2(w2x - px, w2y - py)  # Eq. 12.25
-                rwx, rwy = _unit2(w2x - leg[a, 0], w2y - leg[a, 1])
-                dot = rwx * rax + rwy * ray
-                rtx = rax - rwx * dot  # Eq. 12.27c
-                rty = ray - rwy * dot
-                ux, uy = _unit2(rax + alpha_t * rtx, ray + alpha_t * rty)
-                vx = v_n * ux  # Eq. 12.28
-                vy = v_n * uy
+                vx, vy = _carrot(px, py, leg[a, 0], leg[a, 1], w2x, w2y, alpha_t, v_n)
             if has_force[a]:
                 vx += force[a, 0]
                 vy += force[a, 1]

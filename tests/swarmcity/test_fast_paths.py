@@ -322,3 +322,54 @@ def test_exchange_kernels_equal_numpy() -> None:
         np.testing.assert_array_equal(exch_cell, ref.state.exchanged_next_cell)
         n_cap += cnt
     assert n_take > 20 and n_red > 20 and n_cap > 20, (n_take, n_red, n_cap)
+
+
+def test_motion_pm_return_carrot_equals_vref() -> None:
+    """ticks.motion_pm with ``ret_carrot`` (RETURN carrot towards the base in the kernel) ==
+    the reference velocities of control.carrot_velocity to battery.queue_targets' targets,
+    bit for bit (including the NaN target of a RETURN agent without base)."""
+    from swarmcity import ticks
+    from swarmcity.battery import BatteryState, queue_targets
+    from swarmcity.control import carrot_velocity
+    from swarmcity.params import SwarmParams
+
+    if not ticks.AVAILABLE:
+        pytest.skip("numba not available")
+    rng = np.random.default_rng(7)
+    n = 40
+    bases = rng.uniform(-300.0, 300.0, (3, 2))
+    pos = rng.uniform(-400.0, 400.0, (n, 2))
+    vel = rng.normal(0.0, 3.0, (n, 2))
+    err = rng.normal(0.0, 0.5, (n, 2))
+    goal = rng.integers(0, 20, (n, 2)).astype(np.int64)
+    leg = pos + rng.normal(0.0, 30.0, (n, 2))
+    leg[:3] = bases[0]  # degenerate legs (zero leg direction / at the target)
+    pos[1] = bases[0] - err[1]
+    mode = rng.choice(np.array([0, 1, 3, 5], dtype=np.int8), n)
+    mode[:4] = 1
+    tb = np.where(mode == 1, rng.integers(0, 3, n), -1).astype(np.int64)
+    tb[:3] = 0
+    tb[3] = -1
+    charge = rng.uniform(0.0, 1.0, n)
+    st = BatteryState(charge, tb, np.zeros(n), np.zeros(n))
+    bp = SwarmParams().battery
+    est = pos + err
+    targets, _ = queue_targets(mode, st, est, bases, bp)
+    v_n, alpha = 5.0, 2.0
+    vref = np.zeros((n, 2))
+    ret = mode == 1
+    vref[ret] = carrot_velocity(est[ret], leg[ret], targets[ret], v_n, alpha)
+    force = rng.normal(0.0, 2.0, (n, 2))
+    has_force = rng.random(n) < 0.5
+    outs = []
+    for ret_carrot, vr in ((False, vref), (True, np.full((n, 2), np.inf))):
+        out = (np.empty((n, 2)), np.empty((n, 2)), np.empty(n))
+        flag = ticks.motion_pm(
+            pos, vel, err, goal, leg, mode, ret_carrot, tb, vr, force, has_force, -10.0, -20.0,
+            25.0, v_n, alpha, 1.5 * v_n, 0.1, 0.6, 0.04, charge, 1e-4, bases, 60.0, 0.2, 1200.0,
+            *out,
+        )  # fmt: skip
+        outs.append((flag, *out))
+    assert outs[0][0] == outs[1][0]
+    for a, b in zip(outs[0][1:], outs[1][1:], strict=True):
+        assert a.tobytes() == b.tobytes()
