@@ -277,6 +277,22 @@ class Swarm:
         cx, cy = (float(v) for v in grid.coarse.origin_m)
         self._coarse_consts = (cx, cy, float(grid.coarse.cell_m))  # GridGeometry.centre_of
         self._valid_cells = np.ascontiguousarray(grid.valid, dtype=bool)
+        ap = p.avoidance
+        kp = p.knowledge
+        v_nom = p.motion.speed_m_s
+        # the scalar arguments of ticks.rows_forces after t_s (see _pair_forces), per run
+        self._pair_consts = (
+            float(kp.t_stale_s),
+            float(kp.extrapolate_max_s),
+            bool(ap.enabled),
+            float(resolution_radius_m(ap, v_nom, self.epoch_s)),
+            float(ap.r_s_m),
+            float(ap.r_s_m**2),
+            float(horizon_s(ap, v_nom, grid.cell_m)),
+            float(v_nom * ap.alpha_c),
+            float(ap.rho0_factor * ap.r_s_m),
+            float(ap.mu_c),
+        )
         self._fast_tick_ok = (
             _ticks.AVAILABLE
             and not self._waypoints
@@ -1089,8 +1105,10 @@ class Swarm:
         conf = np.zeros(self.n_drones, dtype=bool)
         f_a = np.zeros((0, 2))
         if rows.size >= 2:
+            any_conflict = True
             if FAST_PATHS and _ticks.AVAILABLE and p.avoidance.mu_c in _ticks.EXACT_POWERS:
-                f_a, conflict = self._pair_forces(rows, est, active)
+                f_a, conflict, n_conf = self._pair_forces(rows, est, active)
+                any_conflict = n_conf > 0
             else:
                 q, ok, _ = kn.neighbours(
                     self.t_s, rows, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
@@ -1109,36 +1127,35 @@ class Swarm:
                     active[rows],
                 )
                 conflict = fc.conflict
-            busy = conflict.any(axis=1)
-            conf[rows] = busy
-            onset = np.flatnonzero(busy & ~self._in_conflict[rows]) if busy.any() else ()
-            for r in onset:
-                self._events.append(
-                    {
-                        "t_s": self.t_s,
-                        "type": "avoidance",
-                        "agent": int(rows[r]),
-                        "partners": rows[np.flatnonzero(conflict[r])].tolist(),
-                        "force_m_s": [float(f_a[r, 0]), float(f_a[r, 1])],
-                    }
-                )
+            if any_conflict:  # (otherwise conf stays all False and there is no onset)
+                busy = conflict.any(axis=1)
+                conf[rows] = busy
+                onset = np.flatnonzero(busy & ~self._in_conflict[rows]) if busy.any() else ()
+                for r in onset:
+                    self._events.append(
+                        {
+                            "t_s": self.t_s,
+                            "type": "avoidance",
+                            "agent": int(rows[r]),
+                            "partners": rows[np.flatnonzero(conflict[r])].tolist(),
+                            "force_m_s": [float(f_a[r, 0]), float(f_a[r, 1])],
+                        }
+                    )
         self._in_conflict = conf
         return rows, f_a
 
     def _pair_forces(
         self, rows: IntArray, est: FloatArray, active: BoolArray
-    ) -> tuple[FloatArray, BoolArray]:
+    ) -> tuple[FloatArray, BoolArray, int]:
         """``avoidance_force`` among the agents ``rows`` (R,) with the neighbour tables of
         ``Knowledge.neighbours``, in the fused kernel (bit-identical): (F_A (R, 2), conflict
-        (R, R)). est (N, 2) position estimates, active (N,) agents that avoid."""
-        p = self.params
-        ap = p.avoidance
+        (R, R), number of conflicting pairs). est (N, 2) position estimates, active (N,)
+        agents that avoid."""
         kn = self.knowledge
-        v_n = p.motion.speed_m_s
         n = len(rows)
         f = np.empty((n, n, 2))
         conflict = np.empty((n, n), dtype=bool)
-        _ticks.rows_forces(
+        n_conf = _ticks.rows_forces(
             np.ascontiguousarray(rows, dtype=np.int64),
             np.ascontiguousarray(est, dtype=np.float64),
             np.ascontiguousarray(self.vel_m_s, dtype=np.float64),
@@ -1148,20 +1165,11 @@ class Swarm:
             kn.nb_t,
             kn.nb_mode,
             float(self.t_s),
-            float(p.knowledge.t_stale_s),
-            float(p.knowledge.extrapolate_max_s),
-            bool(ap.enabled),
-            float(resolution_radius_m(ap, v_n, self.epoch_s)),
-            float(ap.r_s_m),
-            float(ap.r_s_m**2),
-            float(horizon_s(ap, v_n, self.world.grid.cell_m)),
-            float(v_n * ap.alpha_c),
-            float(ap.rho0_factor * ap.r_s_m),
-            float(ap.mu_c),
+            *self._pair_consts,  # (t_stale, extrapolate_max, ..., mu_c: _init_fast_tick)
             f,
             conflict,
         )
-        return f.sum(axis=1), conflict  # Eq. 12.39, numpy's summation as the reference
+        return f.sum(axis=1), conflict, n_conf  # Eq. 12.39, numpy's summation as the reference
 
     def _decide(
         self,

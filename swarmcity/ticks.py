@@ -350,10 +350,12 @@ try:  # pragma: no cover - exercised when numba is present
         mu: float,
         f_out: FloatArray,
         conflict: BoolArray,
-    ) -> None:
+    ) -> int:
         """:func:`pair_forces` among the agents ``rows`` (R,), reading the neighbour tables
         (N, N[, 2]) as ``Knowledge.neighbours`` does (q = x + v min(t - t_k, extrap), non-finite
-        -> 0; usable: fresh, airborne, not self); est, vel (N, 2), active (N,)."""
+        -> 0; usable: fresh, airborne, not self); est, vel (N, 2), active (N,).
+
+        Returns the number of True entries of ``conflict`` (R, R)."""
         nr = rows.shape[0]
         p = np.empty((nr, 2))
         v = np.empty((nr, 2))
@@ -382,6 +384,12 @@ try:  # pragma: no cover - exercised when numba is present
             p, v, q, vb, known, act, enabled, r_r, r_s, r_s2, horizon, v_alpha, rho0, mu,
             f_out, conflict,
         )  # fmt: skip
+        n_conf = 0
+        for ia in range(nr):
+            for ib in range(nr):
+                if conflict[ia, ib]:
+                    n_conf += 1
+        return n_conf
 
     @numba.njit(cache=True, nogil=True)
     def avoid_gate(
