@@ -270,7 +270,7 @@ class Swarm:
             or np.signbit(pid.v_prev_m_s).any()
         )
         self._due_buf = np.zeros(n, dtype=bool)
-        self._no_force = np.zeros(n, dtype=bool)
+        self._no_rows = np.zeros(0, dtype=np.int64)  # no collision forces (ticks.motion_pm)
         self._zero_force = np.zeros((n, 2))
         ox, oy = (float(v) for v in grid.coarse.origin_m)
         self._tick_consts = (ox, oy, float(grid.cell_m), float(p.behaviours.r_dec_m))
@@ -830,7 +830,7 @@ class Swarm:
                     )
                 que = mode == _QUEUED
                 vref[que] = approach_velocity(est[que], targets[que], v_n, cp.slow_radius_m)
-        has_force = self._no_force
+        force_rows = self._no_rows  # the agents with a collision force, and F_A (R, 2)
         force = self._zero_force
         ap = p.avoidance
         if ap.enabled and n > 1 and n_active > 1:
@@ -839,17 +839,15 @@ class Swarm:
                 active = mode == _SURVEY
             rows, f_a = self._avoid(est, active)
             if rows.size >= 2:
-                has_force = np.zeros(n, dtype=bool)
-                has_force[rows] = True
-                force = np.zeros((n, 2))
-                force[rows] = f_a
+                force_rows = np.ascontiguousarray(rows, dtype=np.int64)
+                force = f_a
         pos = np.empty((n, 2))
         vel = np.empty((n, 2))
         charge = np.empty(n)
         zc = self._zoh_consts
         flag = _ticks.motion_pm(
             vs.pos_m, vs.vel_m_s, err, self.goal_cell, self.leg_start_m, mode, ret_carrot,
-            self._bat.target_base, vref, force, has_force, ox, oy, cell, zc[0], zc[1], zc[2],
+            self._bat.target_base, vref, force_rows, force, ox, oy, cell, zc[0], zc[1], zc[2],
             zc[3], zc[4], zc[5],
             self._bat.charge, zc[6], self.world.bases_xy_m, zc[7], zc[8], zc[9],
             pos, vel, charge,

@@ -148,8 +148,8 @@ try:  # pragma: no cover - exercised when numba is present
         ret_carrot: bool,
         target_base: IntArray,
         vref: FloatArray,
+        force_rows: IntArray,
         force: FloatArray,
-        has_force: BoolArray,
         ox: float,
         oy: float,
         cell: float,
@@ -173,6 +173,8 @@ try:  # pragma: no cover - exercised when numba is present
         velocity of the RETURN / QUEUED agents (other rows are not read), except that with
         ``ret_carrot`` the RETURN agents fly the carrot of their leg towards the centre of
         base ``target_base[a]`` (N,) (NaN when -1: battery.queue_targets' RETURN targets).
+        ``force`` (R, 2) is the collision force F_A of the agents ``force_rows`` (R,) (a later
+        row wins for a repeated agent, as numpy's ``f[rows] = force`` does).
 
         Returns 0 if the battery tick is the plain drain (charge_out committed by the caller),
         1 if some agent is depleted, starts a return or is in a battery mode (RETURN, QUEUED,
@@ -180,6 +182,9 @@ try:  # pragma: no cover - exercised when numba is present
         """
         n = pos.shape[0]
         nb = bases.shape[0]
+        f_row = np.full(n, -1, dtype=np.int64)  # agent -> its row of force, -1 none
+        for r in range(force_rows.shape[0]):
+            f_row[force_rows[r]] = r
         flag = 0
         for a in range(n):
             m = mode[a]
@@ -209,9 +214,10 @@ try:  # pragma: no cover - exercised when numba is present
                 w2x = ox + (float(goal[a, 0]) + 0.5) * cell
                 w2y = oy + (float(goal[a, 1]) + 0.5) * cell
                 vx, vy = _carrot(px, py, leg[a, 0], leg[a, 1], w2x, w2y, alpha_t, v_n)
-            if has_force[a]:
-                vx += force[a, 0]
-                vy += force[a, 1]
+            r = f_row[a]
+            if r >= 0:
+                vx += force[r, 0]
+                vy += force[r, 1]
             nv = math.sqrt(vx * vx + vy * vy)  # cap |V_cmd| <= 1.5 V_n (spec §7.1)
             if nv > v_max:
                 s = v_max / (nv if nv > 0 else 1.0)

@@ -359,13 +359,13 @@ def test_motion_pm_return_carrot_equals_vref() -> None:
     vref = np.zeros((n, 2))
     ret = mode == 1
     vref[ret] = carrot_velocity(est[ret], leg[ret], targets[ret], v_n, alpha)
-    force = rng.normal(0.0, 2.0, (n, 2))
-    has_force = rng.random(n) < 0.5
+    force_rows = np.flatnonzero(rng.random(n) < 0.5).astype(np.int64)
+    force = rng.normal(0.0, 2.0, (len(force_rows), 2))
     outs = []
     for ret_carrot, vr in ((False, vref), (True, np.full((n, 2), np.inf))):
         out = (np.empty((n, 2)), np.empty((n, 2)), np.empty(n))
         flag = ticks.motion_pm(
-            pos, vel, err, goal, leg, mode, ret_carrot, tb, vr, force, has_force, -10.0, -20.0,
+            pos, vel, err, goal, leg, mode, ret_carrot, tb, vr, force_rows, force, -10.0, -20.0,
             25.0, v_n, alpha, 1.5 * v_n, 0.1, 0.6, 0.04, charge, 1e-4, bases, 60.0, 0.2, 1200.0,
             *out,
         )  # fmt: skip
