@@ -270,6 +270,9 @@ class Swarm:
             or np.signbit(pid.v_prev_m_s).any()
         )
         self._due_buf = np.zeros(n, dtype=bool)
+        # is_sensing(mode) of the tick, written by ticks.due_decisions (read within the tick
+        # only: _avoid and the held agents; nobody keeps it)
+        self._active_buf = np.zeros(n, dtype=bool)
         self._no_rows = np.zeros(0, dtype=np.int64)  # no collision forces (ticks.motion_pm)
         self._zero_force = np.zeros((n, 2))
         ox, oy = (float(v) for v in grid.coarse.origin_m)
@@ -801,7 +804,7 @@ class Swarm:
         mode = self.mode
         n_due, n_surv, n_ret, n_que, n_lost = _ticks.due_decisions(
             vs.pos_m, err, self.goal_cell, self.leg_start_m, self.has_prev, mode,
-            ox, oy, cell, r_dec, self._due_buf,
+            ox, oy, cell, r_dec, self._due_buf, self._active_buf,
         )  # fmt: skip
         p = self.params
         if n_due:  # (clear_lists and flatnonzero keep no reference to the buffer)
@@ -815,7 +818,7 @@ class Swarm:
         # base centre itself (queue_targets' RETURN rows; the same float operations)
         ret_carrot = n_que == 0
         if n_surv + n_lost < n:  # (not every agent in SURVEY or LOST; counts of the kernel)
-            active = is_sensing(mode)  # the modes that fly, avoid and sense (_AIR_ACTIVE)
+            active = self._active_buf  # is_sensing(mode), the modes that fly, avoid and sense
             n_active = n_surv + n_ret + n_que  # (active.sum())
             if n_que:  # reference velocities of the full path (spec §9)
                 est = vs.pos_m + err
@@ -835,8 +838,8 @@ class Swarm:
         ap = p.avoidance
         if ap.enabled and n > 1 and n_active > 1:
             est = vs.pos_m + err
-            if active is None:
-                active = mode == _SURVEY
+            if active is None:  # (only SURVEY and LOST agents: mode == SURVEY)
+                active = self._active_buf
             rows, f_a = self._avoid(est, active)
             if rows.size >= 2:
                 force_rows = np.ascontiguousarray(rows, dtype=np.int64)

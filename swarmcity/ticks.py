@@ -82,8 +82,11 @@ try:  # pragma: no cover - exercised when numba is present
         cell: float,
         r_dec: float,
         due: BoolArray,
+        active: BoolArray,
     ) -> tuple[int, int, int, int, int]:
-        """Write the (N,) decision-due mask into ``due`` (spec §3.1; SURVEY agents only).
+        """Write the (N,) decision-due mask into ``due`` (spec §3.1; SURVEY agents only) and
+        the (N,) mask of the modes that fly, avoid and sense (SURVEY, RETURN, QUEUED:
+        ``modes.is_sensing``) into ``active``.
 
         Returns (number due, and the numbers in SURVEY, RETURN, QUEUED, LOST).
         """
@@ -96,6 +99,7 @@ try:  # pragma: no cover - exercised when numba is present
         for a in range(n):
             due[a] = False
             m = mode[a]
+            active[a] = m == _SURVEY or m == _RETURN or m == _QUEUED
             if m != _SURVEY:
                 if m == _RETURN:
                     n_ret += 1

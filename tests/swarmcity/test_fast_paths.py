@@ -373,3 +373,24 @@ def test_motion_pm_return_carrot_equals_vref() -> None:
     assert outs[0][0] == outs[1][0]
     for a, b in zip(outs[0][1:], outs[1][1:], strict=True):
         assert a.tobytes() == b.tobytes()
+
+
+def test_due_decisions_active_is_sensing() -> None:
+    """The ``active`` mask of ticks.due_decisions == modes.is_sensing, for every mode."""
+    from swarmcity import ticks
+    from swarmcity.modes import is_sensing
+
+    if not ticks.AVAILABLE:
+        pytest.skip("numba not available")
+    rng = np.random.default_rng(3)
+    n = 60
+    mode = rng.integers(0, 6, n).astype(np.int8)
+    due = np.ones(n, dtype=bool)
+    active = rng.random(n) < 0.5
+    pos = rng.uniform(0.0, 100.0, (n, 2))
+    ticks.due_decisions(
+        pos, np.zeros((n, 2)), rng.integers(0, 4, (n, 2)), pos.copy(), rng.random(n) < 0.5,
+        mode, 0.0, 0.0, 25.0, 5.0, due, active,
+    )  # fmt: skip
+    assert np.array_equal(active, is_sensing(mode))
+    assert not due[mode != 0].any()
