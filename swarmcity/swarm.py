@@ -258,14 +258,44 @@ class Swarm:
         n = self.n_drones
         grid = self.world.grid
         self._t_fail_min = float(np.min(self.t_fail_s)) if n else np.inf
+        # every PID row holds the reset value (0.0, not -0.0; has_prev False), so that the
+        # resets of held agents in _step_fast change nothing and are skipped (PM has no PID;
+        # only the full path's drive updates the state)
+        pid = self._pid
+        self._pid_clear = not (
+            pid.has_prev.any()
+            or pid.integral.any()
+            or pid.v_prev_m_s.any()
+            or np.signbit(pid.integral).any()
+            or np.signbit(pid.v_prev_m_s).any()
+        )
         self._due_buf = np.zeros(n, dtype=bool)
-        self._no_force = np.zeros(n, dtype=bool)
+        # is_sensing(mode) of the tick, written by ticks.due_decisions (read within the tick
+        # only: _avoid and the held agents; nobody keeps it)
+        self._active_buf = np.zeros(n, dtype=bool)
+        self._no_rows = np.zeros(0, dtype=np.int64)  # no collision forces (ticks.motion_pm)
         self._zero_force = np.zeros((n, 2))
         ox, oy = (float(v) for v in grid.coarse.origin_m)
         self._tick_consts = (ox, oy, float(grid.cell_m), float(p.behaviours.r_dec_m))
         cx, cy = (float(v) for v in grid.coarse.origin_m)
         self._coarse_consts = (cx, cy, float(grid.coarse.cell_m))  # GridGeometry.centre_of
         self._valid_cells = np.ascontiguousarray(grid.valid, dtype=bool)
+        ap = p.avoidance
+        kp = p.knowledge
+        v_nom = p.motion.speed_m_s
+        # the scalar arguments of ticks.rows_forces after t_s (see _pair_forces), per run
+        self._pair_consts = (
+            float(kp.t_stale_s),
+            float(kp.extrapolate_max_s),
+            bool(ap.enabled),
+            float(resolution_radius_m(ap, v_nom, self.epoch_s)),
+            float(ap.r_s_m),
+            float(ap.r_s_m**2),
+            float(horizon_s(ap, v_nom, grid.cell_m)),
+            float(v_nom * ap.alpha_c),
+            float(ap.rho0_factor * ap.r_s_m),
+            float(ap.mu_c),
+        )
         self._fast_tick_ok = (
             _ticks.AVAILABLE
             and not self._waypoints
@@ -774,20 +804,23 @@ class Swarm:
         mode = self.mode
         n_due, n_surv, n_ret, n_que, n_lost = _ticks.due_decisions(
             vs.pos_m, err, self.goal_cell, self.leg_start_m, self.has_prev, mode,
-            ox, oy, cell, r_dec, self._due_buf,
+            ox, oy, cell, r_dec, self._due_buf, self._active_buf,
         )  # fmt: skip
         p = self.params
-        if n_due:
-            due_mask = self._due_buf.copy()
+        if n_due:  # (clear_lists and flatnonzero keep no reference to the buffer)
+            due_mask = self._due_buf
             self._exch = clear_lists(self._exch, due_mask)
             self._decide(np.flatnonzero(due_mask))
         vref = self._zero_force
         active: BoolArray | None = None
         n_active = n_surv
+        # with RETURN but no QUEUED agents, the kernel flies the RETURN carrot towards the
+        # base centre itself (queue_targets' RETURN rows; the same float operations)
+        ret_carrot = n_que == 0
         if n_surv + n_lost < n:  # (not every agent in SURVEY or LOST; counts of the kernel)
-            active = is_sensing(mode)  # the modes that fly, avoid and sense (_AIR_ACTIVE)
+            active = self._active_buf  # is_sensing(mode), the modes that fly, avoid and sense
             n_active = n_surv + n_ret + n_que  # (active.sum())
-            if n_ret + n_que:  # reference velocities of the full path (spec §9)
+            if n_que:  # reference velocities of the full path (spec §9)
                 est = vs.pos_m + err
                 cp = p.control
                 v_n = p.motion.speed_m_s
@@ -798,36 +831,34 @@ class Swarm:
                     vref[ret] = carrot_velocity(
                         est[ret], self.leg_start_m[ret], targets[ret], v_n, cp.alpha_t_per_m
                     )
-                if n_que:
-                    que = mode == _QUEUED
-                    vref[que] = approach_velocity(est[que], targets[que], v_n, cp.slow_radius_m)
-        has_force = self._no_force
+                que = mode == _QUEUED
+                vref[que] = approach_velocity(est[que], targets[que], v_n, cp.slow_radius_m)
+        force_rows = self._no_rows  # the agents with a collision force, and F_A (R, 2)
         force = self._zero_force
         ap = p.avoidance
         if ap.enabled and n > 1 and n_active > 1:
             est = vs.pos_m + err
-            if active is None:
-                active = mode == _SURVEY
+            if active is None:  # (only SURVEY and LOST agents: mode == SURVEY)
+                active = self._active_buf
             rows, f_a = self._avoid(est, active)
             if rows.size >= 2:
-                has_force = np.zeros(n, dtype=bool)
-                has_force[rows] = True
-                force = np.zeros((n, 2))
-                force[rows] = f_a
+                force_rows = np.ascontiguousarray(rows, dtype=np.int64)
+                force = f_a
         pos = np.empty((n, 2))
         vel = np.empty((n, 2))
         charge = np.empty(n)
         zc = self._zoh_consts
         flag = _ticks.motion_pm(
-            vs.pos_m, vs.vel_m_s, err, self.goal_cell, self.leg_start_m, mode,
-            vref, force, has_force, ox, oy, cell, zc[0], zc[1], zc[2], zc[3], zc[4], zc[5],
+            vs.pos_m, vs.vel_m_s, err, self.goal_cell, self.leg_start_m, mode, ret_carrot,
+            self._bat.target_base, vref, force_rows, force, ox, oy, cell, zc[0], zc[1], zc[2],
+            zc[3], zc[4], zc[5],
             self._bat.charge, zc[6], self.world.bases_xy_m, zc[7], zc[8], zc[9],
             pos, vel, charge,
         )  # fmt: skip
         self._new_leg = np.zeros(n, dtype=bool)
         self._vs = VehicleState(pos, vel, vs.fifo, vs.t_turn_s, vs.dpsi_rad, vs.heading_rad)
-        if n_surv < n:  # LANDED / TAKEOFF / LOST agents are held (velocity 0, PID reset)
-            still = (mode != _SURVEY) if active is None else ~active
+        if n_surv < n and not self._pid_clear:  # LANDED / TAKEOFF / LOST: held (PID reset;
+            still = (mode != _SURVEY) if active is None else ~active  # a no-op when clear)
             if still.any():
                 self._pid = pid_reset(self._pid, still)
         self._tick += 1
@@ -895,6 +926,7 @@ class Swarm:
         still = ~active
         pos0 = self._vs.pos_m
         self._vs, self._pid = drive(self._model, self._vs, self._pid, v_cmd, dt, cp, new_leg)
+        self._pid_clear = False
         if still.any():  # LANDED / TAKEOFF / LOST are held in place, velocity 0
             pos = np.where(still[:, None], pos0, self._vs.pos_m)
             self._vs = dataclasses.replace(hold(self._vs, still), pos_m=pos)
@@ -1074,8 +1106,10 @@ class Swarm:
         conf = np.zeros(self.n_drones, dtype=bool)
         f_a = np.zeros((0, 2))
         if rows.size >= 2:
+            any_conflict = True
             if FAST_PATHS and _ticks.AVAILABLE and p.avoidance.mu_c in _ticks.EXACT_POWERS:
-                f_a, conflict = self._pair_forces(rows, est, active)
+                f_a, conflict, n_conf = self._pair_forces(rows, est, active)
+                any_conflict = n_conf > 0
             else:
                 q, ok, _ = kn.neighbours(
                     self.t_s, rows, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
@@ -1094,36 +1128,35 @@ class Swarm:
                     active[rows],
                 )
                 conflict = fc.conflict
-            busy = conflict.any(axis=1)
-            conf[rows] = busy
-            onset = np.flatnonzero(busy & ~self._in_conflict[rows]) if busy.any() else ()
-            for r in onset:
-                self._events.append(
-                    {
-                        "t_s": self.t_s,
-                        "type": "avoidance",
-                        "agent": int(rows[r]),
-                        "partners": rows[np.flatnonzero(conflict[r])].tolist(),
-                        "force_m_s": [float(f_a[r, 0]), float(f_a[r, 1])],
-                    }
-                )
+            if any_conflict:  # (otherwise conf stays all False and there is no onset)
+                busy = conflict.any(axis=1)
+                conf[rows] = busy
+                onset = np.flatnonzero(busy & ~self._in_conflict[rows]) if busy.any() else ()
+                for r in onset:
+                    self._events.append(
+                        {
+                            "t_s": self.t_s,
+                            "type": "avoidance",
+                            "agent": int(rows[r]),
+                            "partners": rows[np.flatnonzero(conflict[r])].tolist(),
+                            "force_m_s": [float(f_a[r, 0]), float(f_a[r, 1])],
+                        }
+                    )
         self._in_conflict = conf
         return rows, f_a
 
     def _pair_forces(
         self, rows: IntArray, est: FloatArray, active: BoolArray
-    ) -> tuple[FloatArray, BoolArray]:
+    ) -> tuple[FloatArray, BoolArray, int]:
         """``avoidance_force`` among the agents ``rows`` (R,) with the neighbour tables of
         ``Knowledge.neighbours``, in the fused kernel (bit-identical): (F_A (R, 2), conflict
-        (R, R)). est (N, 2) position estimates, active (N,) agents that avoid."""
-        p = self.params
-        ap = p.avoidance
+        (R, R), number of conflicting pairs). est (N, 2) position estimates, active (N,)
+        agents that avoid."""
         kn = self.knowledge
-        v_n = p.motion.speed_m_s
         n = len(rows)
         f = np.empty((n, n, 2))
         conflict = np.empty((n, n), dtype=bool)
-        _ticks.rows_forces(
+        n_conf = _ticks.rows_forces(
             np.ascontiguousarray(rows, dtype=np.int64),
             np.ascontiguousarray(est, dtype=np.float64),
             np.ascontiguousarray(self.vel_m_s, dtype=np.float64),
@@ -1133,20 +1166,11 @@ class Swarm:
             kn.nb_t,
             kn.nb_mode,
             float(self.t_s),
-            float(p.knowledge.t_stale_s),
-            float(p.knowledge.extrapolate_max_s),
-            bool(ap.enabled),
-            float(resolution_radius_m(ap, v_n, self.epoch_s)),
-            float(ap.r_s_m),
-            float(ap.r_s_m**2),
-            float(horizon_s(ap, v_n, self.world.grid.cell_m)),
-            float(v_n * ap.alpha_c),
-            float(ap.rho0_factor * ap.r_s_m),
-            float(ap.mu_c),
+            *self._pair_consts,  # (t_stale, extrapolate_max, ..., mu_c: _init_fast_tick)
             f,
             conflict,
         )
-        return f.sum(axis=1), conflict  # Eq. 12.39, numpy's summation as the reference
+        return f.sum(axis=1), conflict, n_conf  # Eq. 12.39, numpy's summation as the reference
 
     def _decide(
         self,
