@@ -26,18 +26,19 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from swarmcity.modes import LANDED as _LANDED
+from swarmcity.modes import LOST as _LOST
+from swarmcity.modes import QUEUED as _QUEUED
+from swarmcity.modes import RETURN as _RETURN
+from swarmcity.modes import SURVEY as _SURVEY
+from swarmcity.modes import TAKEOFF as _TAKEOFF
+
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
 __all__ = ["AVAILABLE", "battery_tick"]
 
-_SURVEY = 0
-_RETURN = 1
-_QUEUED = 2
-_LANDED = 3
-_TAKEOFF = 4
-_LOST = 5
 
 try:  # pragma: no cover - exercised when numba is present
     import numba

@@ -36,6 +36,12 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from swarmcity.modes import LANDED as _LANDED
+from swarmcity.modes import LOST as _LOST
+from swarmcity.modes import QUEUED as _QUEUED
+from swarmcity.modes import RETURN as _RETURN
+from swarmcity.modes import SURVEY as _SURVEY
+
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
@@ -60,11 +66,6 @@ __all__ = [
 #: Exponents mu_c that ``pair_forces`` reproduces bit for bit (others: the numpy path).
 EXACT_POWERS = (2.0, 1.0, 0.5)
 
-_SURVEY = 0
-_RETURN = 1
-_QUEUED = 2
-_LANDED = 3
-_LOST = 5
 
 try:  # pragma: no cover - exercised when numba is present
     import numba
