@@ -168,8 +168,15 @@ class LogReader:
     def _records(self) -> Iterator[Any]:
         """Top-level records of the file (chunks not broken up), stopping quietly at the first
         incomplete or corrupt record."""
-        self._fh.seek(0)
-        reader = StreamReader(self._fh, emit_chunks=True)
+        # A pass of its own over its own handle: passes nest (decoding a Grid message reads the
+        # scale records of /maps/meta), and a shared handle rewound by the inner pass would end
+        # the outer one early.
+        with open(self.path, "rb") as fh:
+            yield from self._records_of(fh)
+
+    @staticmethod
+    def _records_of(fh: IO[bytes]) -> Iterator[Any]:
+        reader = StreamReader(fh, emit_chunks=True)
         it = reader.records
         while True:
             try:

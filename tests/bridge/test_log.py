@@ -284,6 +284,11 @@ def test_truncated_log_reads_prefix_with_warning(synthetic: tuple[Path, dict], t
             for a, b in zip(frames, out[T.TRUTH_TRAFFIC], strict=False):
                 assert T.frames_equal(a, b)
             assert log.topics()[T.STATE] == len(states)
+            # one pass over every topic: decoding a Grid reads /maps/meta in a nested pass,
+            # which must not end the outer one
+            every = list(log.messages())
+            assert len(every) == sum(log.topics().values())
+            assert every[-1].log_time_ns == max(m.log_time_ns for m in every)
             if frac < 0.8:
                 assert log.run_end is None
             seen.append(len(states))
