@@ -48,3 +48,8 @@ class LogFormatError(SwarmCityError):
     """A file is not an MCAP log of SwarmCity, or of an incompatible version."""
 
     exit_code = 2
+
+
+class LogWriteError(SwarmCityError):
+    """The log could not be written (disk full, file-size limit, I/O error). The message says what
+    happened, where the partial log is and up to which simulated time it is readable."""

@@ -14,12 +14,18 @@ Usage::
         log.write_final_map(t_end, "traffic", "S2", s2, geometry)
     # on leaving: /run/end (completed | interrupted | error) and the MCAP summary are written
 
-Inside the context SIGINT raises ``KeyboardInterrupt`` and SIGTERM raises :class:`RunInterrupted`
-(a ``KeyboardInterrupt``), so the run loop unwinds and the log is finished with
-``/run/end.status = "interrupted"``; any other exception gives ``"error"`` with its message. The
-previous signal handlers are restored on exit. Chunks are written to disk as soon as they are
-complete (and at least every ``flush_period_s`` simulated seconds), so a killed run still leaves
-every complete chunk readable (:class:`~bridge.log.reader.LogReader` recovers them).
+The log is written to ``<stem>.partial<suffix>`` beside ``path`` under an exclusive lock and renamed
+onto ``path`` when it is finished (:mod:`bridge.log.output`): an existing ``path`` is replaced in
+one step, never overwritten in place, and a second writer of the same ``path`` is refused.
+
+Inside the context SIGINT and SIGTERM raise :class:`RunInterrupted` (a ``KeyboardInterrupt``), so
+the run loop unwinds and the log is finished with ``/run/end.status = "interrupted"``; any other
+exception gives ``"error"`` with its message. The previous signal handlers are restored on exit.
+Chunks are written to disk as soon as they are complete (and at least every ``flush_period_s``
+simulated seconds), so a killed run still leaves every complete chunk readable
+(:class:`~bridge.log.reader.LogReader` recovers them). A write that fails (disk full, file-size
+limit) raises :class:`~swarmcity.errors.LogWriteError` once; nothing more is written, and the
+partial file is kept, readable up to its last complete chunk.
 """
 
 from __future__ import annotations
@@ -30,10 +36,12 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterable, Mapping
+import warnings
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType, TracebackType
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 from mcap.well_known import MessageEncoding, SchemaEncoding
@@ -42,42 +50,60 @@ from mcap.writer import Writer as McapWriter
 from mcap_protobuf.schema import register_schema
 
 from bridge.log import topics as T
+from bridge.log.output import LogOutput, _LogFile
 from bridge.log.settings import LogSettings
 from bridge.traffic.protocol import TrafficFrame
 from swarmcity.config import to_mapping
+from swarmcity.errors import LogWriteError
 from swarmcity.grid import GridGeometry
 
 _TOL_NS = 1_000  # 1 µs tolerance on due times
 
 
 class RunInterrupted(KeyboardInterrupt):
-    """Raised inside a :class:`LogWriter` context when the process receives SIGTERM."""
+    """Raised inside a :class:`LogWriter` context (and a :func:`interrupt_signals` block) when the
+    process receives SIGINT or SIGTERM. ``log_note`` says where the log of the run is (set by
+    the runner once the log is finished); ``exit_code`` is 128 + the signal number."""
 
-    def __init__(self, signame: str) -> None:
+    def __init__(self, signame: str, log_note: str = "") -> None:
         super().__init__(f"received {signame}")
         self.signame = signame
+        self.log_note = log_note
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + int(getattr(signal, self.signame, signal.SIGINT))
 
 
-class _FlushingStream:
-    """A binary file whose every write goes straight to the OS (the MCAP writer only writes whole
-    chunks, indexes and the summary, so this costs one syscall per chunk)."""
+def _on_signal(signum: int, frame: FrameType | None) -> None:
+    raise RunInterrupted(signal.Signals(signum).name)
 
-    def __init__(self, fh: IO[bytes]) -> None:
-        self._fh = fh
 
-    def write(self, data: bytes) -> int:
-        n = self._fh.write(data)
-        self._fh.flush()
-        return n
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    def tell(self) -> int:
-        return self._fh.tell()
 
-    def flush(self) -> None:
-        self._fh.flush()
+def _install_signals() -> dict[int, Any]:
+    """SIGINT/SIGTERM -> :class:`RunInterrupted`; returns the old handlers ({} off the main
+    thread, where Python allows no handler)."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {sig: signal.signal(sig, _on_signal) for sig in _SIGNALS}
 
-    def close(self) -> None:
-        self._fh.close()
+
+def _restore_signals(old: Mapping[int, Any]) -> None:
+    for sig, handler in old.items():
+        signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+
+
+@contextmanager
+def interrupt_signals(enabled: bool = True) -> Iterator[None]:
+    """Inside the block SIGINT and SIGTERM raise :class:`RunInterrupted` (so a run interrupted
+    while it sets up unwinds cleanly too); the old handlers are restored after it."""
+    old = _install_signals() if enabled else {}
+    try:
+        yield
+    finally:
+        _restore_signals(old)
 
 
 _COMPRESSION = {
@@ -91,13 +117,20 @@ class LogWriter:
     """Writes one run into an MCAP file at ``path``.
 
     Args:
-        path: output file (overwritten).
+        path: the log to write; written as ``<stem>.partial<suffix>`` beside it and renamed onto
+            it when finished (an existing file is replaced in one step, never written into).
         settings: rates, quantisation, compression.
         run: the ``"swarmcity"`` metadata (its ``log_settings`` is filled in from ``settings``).
         city: the ``"city"`` metadata.
         attachments: files to store (``city_rasters_npz(...)``, ``scenario_toml(...)``).
         footprint_radius_m, altitude_m: drawing of the drones in ``/swarm/scene``.
         handle_signals: install SIGINT/SIGTERM handlers inside the context (main thread only).
+        output: the already acquired :class:`~bridge.log.output.LogOutput` of ``path`` (the
+            runner takes the lock before it builds the city); by default the writer makes and
+            acquires one when it opens (warning about a left-over partial file it moved aside).
+
+    After :meth:`close`, :attr:`final_path` is where the log is: ``path``, or the partial file
+    if it could not be finished (a failed write).
     """
 
     def __init__(
@@ -111,8 +144,11 @@ class LogWriter:
         footprint_radius_m: float = 10.0,
         altitude_m: float = 20.0,
         handle_signals: bool = True,
+        output: LogOutput | None = None,
     ) -> None:
         self.path = Path(path)
+        self.output = output if output is not None else LogOutput(self.path)
+        self.final_path: Path | None = None
         self.settings = settings or LogSettings()
         run = run or T.RunInfo()
         self.run = dataclasses.replace(run, log_settings=to_mapping(self.settings))
@@ -122,7 +158,7 @@ class LogWriter:
         self._altitude_m = altitude_m
         self._handle_signals = handle_signals
         self._mcap: McapWriter | None = None
-        self._stream: _FlushingStream | None = None
+        self._stream: _LogFile | None = None
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._next_due_ns: dict[str, int] = {}
@@ -160,24 +196,52 @@ class LogWriter:
             status, message = "error", f"{type(exc).__name__}: {exc}"
         self.close(status, message)
 
+    @property
+    def partial_path(self) -> Path:
+        """The file being written (renamed onto :attr:`path` when the log is finished)."""
+        return self.output.partial
+
+    @property
+    def t_s(self) -> float:
+        """The latest simulated time written so far, s."""
+        return self._t_last_s
+
     def open(self) -> None:
-        """Create the file, write header, metadata, attachments and a ``run_start`` event."""
-        fh = open(self.path, "wb")
-        self._stream = _FlushingStream(fh)
+        """Take the partial file (unless given acquired), write header, metadata, attachments
+        and a ``run_start`` event."""
+        out = self.output
+        if not out.held:
+            for p in out.acquire():
+                warnings.warn(
+                    f"{out.partial} was left by a run that did not finish; kept it as {p}",
+                    UserWarning,
+                    stacklevel=3,
+                )
+        self._stream = out.stream()
         s = self.settings
-        self._mcap = McapWriter(
-            self._stream,  # type: ignore[arg-type]
-            chunk_size=s.chunk_size_bytes,
-            compression=_COMPRESSION[s.compression],
-        )
-        self._mcap.start(profile="", library="swarmcity bridge.log")
-        self._mcap.add_metadata("swarmcity", self.run.to_metadata())
-        self._mcap.add_metadata("city", self.city.to_metadata())
-        now = time.time_ns()
-        for a in self._attachments:
-            self._mcap.add_attachment(now, 0, a.name, a.media_type, a.data)
+        try:
+            self._mcap = McapWriter(
+                self._stream,  # type: ignore[arg-type]
+                chunk_size=s.chunk_size_bytes,
+                compression=_COMPRESSION[s.compression],
+            )
+            self._mcap.start(profile="", library="swarmcity bridge.log")
+            self._mcap.add_metadata("swarmcity", self.run.to_metadata())
+            self._mcap.add_metadata("city", self.city.to_metadata())
+            now = time.time_ns()
+            for a in self._attachments:
+                self._mcap.add_attachment(now, 0, a.name, a.media_type, a.data)
+        except LogWriteError:
+            self._mcap = None
+            reason = self._stream.reason()
+            self._stream = None
+            out.abandon(keep_bytes=False)
+            raise LogWriteError(
+                f"could not start the log {self.path}: {reason} while writing {out.partial}; "
+                "nothing was recorded (the partial file is removed)"
+            ) from None
         self._wall0 = time.perf_counter()
-        self._install_signals()
+        self._old_handlers = _install_signals() if self._handle_signals else {}
         self.write_event(T.Event(0.0, "run_start", -1, {"wall_time_unix_s": time.time()}))
 
     def end(self, status: str, message: str = "") -> None:
@@ -188,41 +252,49 @@ class LogWriter:
         self._end = (status, message)
 
     def close(self, status: str = "completed", message: str = "") -> None:
-        """Write ``/run/end`` and the ``run_end`` event, finish the MCAP summary and close the
-        file. Signals are held off while finishing, then the old handlers are restored.
-        Idempotent."""
+        """Write ``/run/end`` and the ``run_end`` event, finish the MCAP summary and rename the
+        file onto :attr:`path`. Signals are held off while finishing, then the old handlers are
+        restored. If a write failed (now or earlier) nothing more is written and the partial
+        file is kept (:attr:`final_path`); a failure while closing raises its
+        :class:`~swarmcity.errors.LogWriteError`. Idempotent."""
         if self.closed or self._mcap is None:
             return
         held = self._hold_signals()
         try:
-            wall_s = time.perf_counter() - self._wall0
-            end = T.RunEnd(self._t_last_s, status, message, wall_s)
-            t = self._t_last_s
-            self.write_event(T.Event(t, "run_end", -1, {"status": status, "message": message}))
-            self._write_json(T.RUN_END, t, end.encode())
-            self._mcap.finish()
-            assert self._stream is not None
-            self._stream.close()
-            self.closed = True
+            stream = self._stream
+            assert stream is not None
+            failed_before = stream.failed is not None
+            if not failed_before:
+                try:
+                    wall_s = time.perf_counter() - self._wall0
+                    end = T.RunEnd(self._t_last_s, status, message, wall_s)
+                    t = self._t_last_s
+                    data = {"status": status, "message": message}
+                    self.write_event(T.Event(t, "run_end", -1, data))
+                    self._write_json(T.RUN_END, t, end.encode())
+                    self._mcap.finish()
+                except LogWriteError:
+                    self.final_path = self.output.release()
+                    self.closed = True
+                    raise
+            if failed_before:
+                self.final_path = self.output.release()
+                self.closed = True
+                return
+            try:
+                self.final_path = self.output.commit()
+            except OSError as exc:
+                self.final_path = self.output.partial
+                raise LogWriteError(
+                    f"could not finish the log: renaming {self.output.partial} onto {self.path} "
+                    f"failed: {exc.strerror or exc}; the complete log is {self.output.partial}"
+                ) from None
+            finally:
+                self.closed = True
         finally:
             self._restore_signals(held)
 
     # --- signals ------------------------------------------------------------------------------
-
-    def _install_signals(self) -> None:
-        if not self._handle_signals or threading.current_thread() is not threading.main_thread():
-            return
-
-        def on_int(signum: int, frame: FrameType | None) -> None:
-            raise KeyboardInterrupt("received SIGINT")
-
-        def on_term(signum: int, frame: FrameType | None) -> None:
-            raise RunInterrupted("SIGTERM")
-
-        self._old_handlers = {
-            signal.SIGINT: signal.signal(signal.SIGINT, on_int),
-            signal.SIGTERM: signal.signal(signal.SIGTERM, on_term),
-        }
 
     def _hold_signals(self) -> list[int]:
         """While finishing, record signals instead of raising; returns the list they land in."""
@@ -233,8 +305,7 @@ class LogWriter:
         return got
 
     def _restore_signals(self, held: list[int]) -> None:
-        for sig, old in self._old_handlers.items():
-            signal.signal(sig, old if old is not None else signal.SIG_DFL)
+        _restore_signals(self._old_handlers)
         self._old_handlers = {}
         if held:  # re-deliver what arrived while finishing, to the restored handlers
             for sig in dict.fromkeys(held):
