@@ -2,7 +2,9 @@
 
 Each package contributes its sub-commands through a ``register(subparsers)`` function in its
 ``cli`` module; this module only assembles them and turns :class:`SwarmCityError` into a
-one-line message and an exit code (no traceback for user mistakes).
+one-line message and an exit code (no traceback for user mistakes), followed by the notes the
+runner added (where the log is). An interrupted command exits 128 + the signal number: 130 on
+SIGINT (Ctrl-C), 143 on SIGTERM.
 """
 
 from __future__ import annotations
@@ -56,10 +58,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(func(args) or 0)
     except SwarmCityError as exc:
         print(f"swarmcity: error: {exc}", file=sys.stderr)
+        _print_notes(exc)
         return exc.exit_code
-    except KeyboardInterrupt:
-        print("swarmcity: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        print(f"swarmcity: interrupted ({getattr(exc, 'signame', 'SIGINT')})", file=sys.stderr)
+        _print_notes(exc)
+        return int(getattr(exc, "exit_code", 130))
+
+
+def _print_notes(exc: BaseException) -> None:
+    for note in getattr(exc, "__notes__", ()):
+        print(f"swarmcity: {note}", file=sys.stderr)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -7,6 +7,7 @@ information ages; SUMO gets ``--seed run.seed``.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -18,12 +19,14 @@ from numpy.typing import NDArray
 
 from bridge.clock import Clock
 from bridge.log import topics as T
-from bridge.log.writer import LogWriter, software_versions
+from bridge.log.output import OUT_FIELD, LogOutput
+from bridge.log.writer import LogWriter, RunInterrupted, interrupt_signals, software_versions
 from bridge.scenario import Scenario, scenario_toml_text
 from bridge.sim import CoSimulation, RunStats
 from bridge.traffic.protocol import TrafficSource
+from bridge.traffic.replay import ReplaySource
 from swarmcity.ages import a_min_s, initial_ages
-from swarmcity.errors import ConfigError
+from swarmcity.errors import ConfigError, InputError, LogWriteError, SwarmCityError
 from swarmcity.grid import GridGeometry, SearchGrid
 from swarmcity.modes import Mode
 from swarmcity.swarm import Swarm, World
@@ -115,9 +118,7 @@ def city_world(scenario: Scenario, city: Any) -> tuple[World, dict[str, NDArray[
 def open_traffic(scenario: Scenario, city: Any, streams: Streams) -> TrafficSource:
     """The live SUMO source, or a replay of ``run.replay_log``."""
     if scenario.run.traffic_source == "replay":
-        from bridge.traffic.replay import ReplaySource
-
-        return ReplaySource(scenario.run.replay_log, step_s=scenario.traffic.step_s)
+        return open_replay(scenario)
     from bridge.traffic.live import LiveSumo
 
     return LiveSumo(
@@ -127,6 +128,28 @@ def open_traffic(scenario: Scenario, city: Any, streams: Streams) -> TrafficSour
         rng=streams.demand,
         pedestrians=scenario.run.task == "pedestrians" or scenario.pedestrians.enabled,
     )
+
+
+def open_replay(scenario: Scenario, clock: Clock | None = None) -> ReplaySource:
+    """Open ``run.replay_log`` for a replay and check what can be checked before the city is
+    built: the file is a readable SwarmCity log with ``/truth/traffic`` at the run's step and,
+    given the run's ``clock``, frames up to its last instant. Errors name ``run.replay_log``."""
+    path = scenario.run.replay_log
+    try:
+        src = ReplaySource(path, step_s=scenario.traffic.step_s)
+    except SwarmCityError as exc:
+        raise InputError(f"{REPLAY_FIELD}: {exc}") from None
+    if clock is not None:
+        try:
+            last_s = clock.epoch_time_s(max(clock.n_epochs - 1, 0))
+            src.check_covers(last_s, clock.duration_s)
+        except SwarmCityError as exc:
+            src.close()
+            raise InputError(f"{REPLAY_FIELD}: {exc}") from None
+    return src
+
+
+REPLAY_FIELD = "run.replay_log"
 
 
 def load_city_for(scenario: Scenario) -> Any:
@@ -143,27 +166,125 @@ def load_city_for(scenario: Scenario) -> Any:
     return load_city(settings)
 
 
+def _same_file(a: str | Path, b: str | Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return Path(a).expanduser().resolve() == Path(b).expanduser().resolve()
+
+
+def check_output(scenario: Scenario) -> LogOutput:
+    """The run's :class:`LogOutput` after every check that needs no writing: ``run.out`` is a
+    file path in a place that exists or can be created, and is not the replayed log."""
+    output = LogOutput(scenario.run.out)
+    run = scenario.run
+    if scenario.uses_sumo and run.traffic_source == "replay" and run.replay_log:
+        for mine in (output.out, output.partial):
+            if _same_file(mine, run.replay_log):
+                raise InputError(
+                    f"{OUT_FIELD} and {REPLAY_FIELD} are the same file ({run.replay_log}): the "
+                    "run would replace the traffic it replays; write the replay to another --out"
+                )
+    return output
+
+
 def run_scenario(
     scenario: Scenario, *, progress: bool = True, handle_signals: bool = True
 ) -> RunResult:
     """Run one scenario to completion (or until interrupted) and write its log.
 
-    The log is finished properly whatever happens: on Ctrl-C/SIGTERM ``/run/end`` says
-    ``interrupted`` and the ``KeyboardInterrupt`` propagates after the file is closed; on a
-    SUMO abort or any other error it says ``error`` and the exception propagates.
+    Everything that can be checked is checked before the first byte is written: ``run.out``
+    (a file path, writable, not locked by another run, not the replay log) and
+    ``run.replay_log`` (readable, long enough, recorded on this city). If set-up fails, nothing
+    is written and an existing ``run.out`` is left as it was. Once the run has started, the log
+    is finished properly whatever happens (see :class:`~bridge.log.writer.LogWriter`) and then
+    renamed onto ``run.out``: on Ctrl-C/SIGTERM ``/run/end`` says ``interrupted`` and the
+    :class:`~bridge.log.writer.RunInterrupted` propagates, with a note saying where the log
+    is; on a SUMO abort or any other error it says ``error`` and the exception propagates. A
+    failed write (disk full) keeps the partial file and raises one
+    :class:`~swarmcity.errors.LogWriteError`.
     """
+    with interrupt_signals(handle_signals):
+        try:
+            return _run_scenario(scenario, progress, handle_signals)
+        except KeyboardInterrupt as exc:
+            if isinstance(exc, RunInterrupted):
+                raise
+            raise RunInterrupted("SIGINT") from None
+
+
+def _run_scenario(scenario: Scenario, progress: bool, handle_signals: bool) -> RunResult:
     run = scenario.run
     streams = Streams.from_seed(run.seed)
     sw = scenario.swarm
     clock = Clock(sw.motion.control_dt_s, sw.epoch_s, scenario.traffic.step_s, run.duration_s)
+    output = check_output(scenario)
+    replay = None
+    if scenario.uses_sumo and run.traffic_source == "replay":
+        replay = open_replay(scenario, clock)
+    traffic: TrafficSource | None = replay
+    try:
+        for aside in output.acquire():
+            print(
+                f"swarmcity: note: {output.partial} was left by a run that did not finish "
+                f"(killed?); kept it as {aside} (swarmcity report reads it up to its last "
+                "complete chunk)",
+                file=sys.stderr,
+            )
+        writer, sim = _set_up(scenario, clock, streams, output, replay, handle_signals)
+        traffic = sim.traffic
+    except BaseException as exc:
+        output.abandon()
+        if traffic is not None:
+            traffic.close()
+        kept = f"; {output.out} is left as it was" if output.out.exists() else ""
+        exc.add_note(f"nothing was recorded{kept}")
+        raise
+    bar = _progress(run.duration_s, progress)
+    try:
+        with writer as log:
+            assert log is writer
+            sim.run(on_epoch=bar.update if bar is not None else None)
+    except LogWriteError:
+        raise
+    except BaseException as exc:
+        if writer.final_path is not None:
+            status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "error"
+            exc.add_note(
+                f"the log is finished (status {status}, up to simulated t = {writer.t_s:.1f} s):"
+                f" {writer.final_path}"
+            )
+        raise
+    finally:
+        if traffic is not None:
+            traffic.close()
+        if bar is not None:
+            bar.close()
+    out = writer.final_path or output.out
+    return RunResult(out, "completed", sim.stats, out.stat().st_size, writer.message_counts)
+
+
+def _set_up(
+    scenario: Scenario,
+    clock: Clock,
+    streams: Streams,
+    output: LogOutput,
+    replay: ReplaySource | None,
+    handle_signals: bool,
+) -> tuple[LogWriter, CoSimulation]:
+    """City, world, swarm, traffic source, an unopened writer on ``output``, the co-simulation."""
+    run = scenario.run
+    sw = scenario.swarm
     city = None
     environment = None
+    digest = ""
     if scenario.uses_sumo:
         city = load_city_for(scenario)
         world, rasters = city_world(scenario, city)
         environment = city.environment
         offset = tuple(float(v) for v in city.offset_m)
         name = Path(str(city.net_file)).name
+        digest = str(city.build.digest)
     else:
         world, rasters = plain_world(scenario)
         offset = (0.0, 0.0)
@@ -174,15 +295,27 @@ def run_scenario(
     n = run.drones
     a_min = a_min_s(area_m2, r_f, sw.motion.speed_m_s, max(n, 1))
     ages0 = initial_ages(grid, a_min, sw.sensing.e0, streams.ages)
+    ext = grid.fine.extent_m
+    city_info = T.CityInfo(
+        name=name,
+        bbox_m=(ext[0], ext[2], ext[1], ext[3]),
+        bases_m=tuple((float(x), float(y)) for x, y in world.bases_xy_m),
+        grid=grid.fine,
+        search_cell_m=grid.cell_m,
+        offset_m=offset,  # type: ignore[arg-type]
+        net_digest=digest,
+    )
+    if replay is not None:
+        try:
+            replay.check_city(city_info)
+        except SwarmCityError as exc:
+            raise InputError(f"{REPLAY_FIELD}: {exc}") from None
     swarm = None
     if n > 0:
         swarm = Swarm(
             world, sw, n, run.strategy, streams.swarm, SWARM_TASK[run.task], initial_age_s=ages0
         )
-    out = Path(run.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     rasters = dict(rasters, initial_age_s=ages0)
-    ext = grid.fine.extent_m
     info = T.RunInfo(
         seed=run.seed,
         strategy=run.strategy,
@@ -193,63 +326,38 @@ def run_scenario(
         mode_names=tuple(m.name for m in Mode),
         epoch_s=clock.epoch_s,
     )
-    city_info = T.CityInfo(
-        name=name,
-        bbox_m=(ext[0], ext[2], ext[1], ext[3]),
-        bases_m=tuple((float(x), float(y)) for x, y in world.bases_xy_m),
-        grid=grid.fine,
-        search_cell_m=grid.cell_m,
-        offset_m=offset,  # type: ignore[arg-type]
-    )
     attachments = [
         T.city_rasters_npz(rasters, grid.fine),
         T.scenario_toml(scenario_toml_text(scenario)),
     ]
-    traffic: TrafficSource | None = None
     writer = LogWriter(
-        out,
+        output.out,
         scenario.log,
         info,
         city_info,
         attachments,
         footprint_radius_m=r_f,
         handle_signals=handle_signals,
+        output=output,
     )
-    status = "completed"
-    sim: CoSimulation | None = None
-    bar = _progress(run.duration_s, progress)
-    try:
-        with writer as log:
-            if scenario.uses_sumo:
-                traffic = open_traffic(scenario, city, streams)
-            sim = CoSimulation(
-                clock=clock,
-                world=world,
-                swarm=swarm,
-                traffic=traffic,
-                environment=environment,
-                log=log,
-                task=run.task,
-                footprint_radius_m=r_f,
-                p_det=sw.faults.p_det,
-                rng_detect=streams.detect,
-                initial_age_s=ages0,
-                a_min_s=a_min,
-            )
-            sim.run(on_epoch=bar.update if bar is not None else None)
-    except KeyboardInterrupt:
-        status = "interrupted"
-        raise
-    except BaseException:
-        status = "error"
-        raise
-    finally:
-        if traffic is not None:
-            traffic.close()
-        if bar is not None:
-            bar.close()
-    stats = sim.stats if sim is not None else RunStats()
-    return RunResult(out, status, stats, out.stat().st_size, dict(writer.message_counts))
+    traffic: TrafficSource | None = replay
+    if scenario.uses_sumo and traffic is None:
+        traffic = open_traffic(scenario, city, streams)
+    sim = CoSimulation(
+        clock=clock,
+        world=world,
+        swarm=swarm,
+        traffic=traffic,
+        environment=environment,
+        log=writer,
+        task=run.task,
+        footprint_radius_m=r_f,
+        p_det=sw.faults.p_det,
+        rng_detect=streams.detect,
+        initial_age_s=ages0,
+        a_min_s=a_min,
+    )
+    return writer, sim
 
 
 class _Bar:

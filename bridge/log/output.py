@@ -98,11 +98,11 @@ class LogOutput:
     """
 
     def __init__(self, out: str | os.PathLike[str], field: str = OUT_FIELD) -> None:
+        self._fd: int | None = None
         self.out = check_out_path(os.fspath(out), field)
         self.partial = partial_path(self.out)
         self.field = field
         self.moved_aside: list[Path] = []
-        self._fd: int | None = None
         self._made_dirs: list[Path] = []
 
     @property
@@ -126,8 +126,8 @@ class LogOutput:
             except OSError as exc:
                 self._rmdirs()
                 raise InputError(
-                    f"{self.field}: cannot create the log beside {self.out} "
-                    f"({self.partial}): {exc.strerror or exc}; expected a writable place"
+                    f"{self.field}: cannot write {self.out}: creating {self.partial} failed: "
+                    f"{exc.strerror or exc}; expected a path in a writable directory"
                 ) from None
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -233,7 +233,7 @@ class LogOutput:
         self._made_dirs = []
 
     def __del__(self) -> None:  # a forgotten lock would block the next run of this process
-        if self._fd is not None:
+        if getattr(self, "_fd", None) is not None:
             os.close(self._fd)
             self._fd = None
 

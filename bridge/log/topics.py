@@ -1301,6 +1301,8 @@ class CityInfo:
         grid: fine grid geometry (dl = 2 m).
         search_cell_m: side l_s of a search cell, m.
         offset_m: SUMO network offset: world = sumo + offset, m.
+        net_digest: content digest of the SUMO network (its build hash; "" for the plain area
+            and for logs written before it was recorded).
     """
 
     name: str = ""
@@ -1309,6 +1311,7 @@ class CityInfo:
     grid: GridGeometry = GridGeometry((0.0, 0.0), 2.0, (0, 0))
     search_cell_m: float = 16.0
     offset_m: tuple[float, float] = (0.0, 0.0)
+    net_digest: str = ""
 
     def to_metadata(self) -> dict[str, str]:
         g = self.grid
@@ -1321,6 +1324,7 @@ class CityInfo:
             ),
             "search_cell_m": repr(float(self.search_cell_m)),
             "offset_m": json.dumps([float(v) for v in self.offset_m]),
+            "net_digest": self.net_digest,
         }
 
     @classmethod
@@ -1333,6 +1337,7 @@ class CityInfo:
             grid=GridGeometry(tuple(g["origin_m"]), float(g["cell_m"]), tuple(g["shape"])),  # type: ignore[arg-type]
             search_cell_m=float(m.get("search_cell_m", "16.0")),
             offset_m=tuple(json.loads(m.get("offset_m", "[0,0]"))),  # type: ignore[arg-type]
+            net_digest=m.get("net_digest", ""),
         )
 
 

@@ -62,13 +62,12 @@ _TOL_NS = 1_000  # 1 µs tolerance on due times
 
 class RunInterrupted(KeyboardInterrupt):
     """Raised inside a :class:`LogWriter` context (and a :func:`interrupt_signals` block) when the
-    process receives SIGINT or SIGTERM. ``log_note`` says where the log of the run is (set by
-    the runner once the log is finished); ``exit_code`` is 128 + the signal number."""
+    process receives SIGINT or SIGTERM. ``exit_code`` is 128 + the signal number (130, 143);
+    the runner adds a note (``add_note``) saying where the log of the run is."""
 
-    def __init__(self, signame: str, log_note: str = "") -> None:
+    def __init__(self, signame: str) -> None:
         super().__init__(f"received {signame}")
         self.signame = signame
-        self.log_note = log_note
 
     @property
     def exit_code(self) -> int:

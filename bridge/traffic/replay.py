@@ -7,13 +7,14 @@ imports no SUMO.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Iterator
 
 from bridge.log import topics as T
 from bridge.log.reader import LogReader
 from bridge.traffic.protocol import TrafficFrame
-from swarmcity.errors import SimulationError, SwarmCityError
+from swarmcity.errors import InputError, SimulationError, SwarmCityError
 
 _TOL_NS = 1_000  # 1 µs
 
@@ -29,7 +30,8 @@ class ReplaySource:
 
     ``advance(t_s)`` returns the recorded frame at ``t_s`` (a multiple of ``step_s``, never
     backwards); a time with no recorded frame, or past the end of the log, is a
-    :class:`~swarmcity.errors.SimulationError`.
+    :class:`~swarmcity.errors.SimulationError`. Before the run starts, :meth:`check_covers` and
+    :meth:`check_city` refuse a log that is too short or was recorded on another network.
     """
 
     def __init__(self, log_path: str | os.PathLike[str], step_s: float | None = None) -> None:
@@ -54,6 +56,52 @@ class ReplaySource:
         self._frames: Iterator[TrafficFrame] | None = self._reader.traffic_frames()
         self._current: TrafficFrame | None = None
         self._t_last_ns = -(2**62)
+
+    def last_frame_s(self) -> float:
+        """Time of the last recorded frame, s (reads every frame: for messages)."""
+        t_s = -math.inf
+        for f in self._reader.traffic_frames():
+            t_s = max(t_s, f.t_s)
+        return t_s
+
+    def check_covers(self, last_t_s: float, duration_s: float) -> None:
+        """:class:`InputError` unless the log has a frame at (or after) ``last_t_s``, the last
+        instant a run of ``duration_s`` seconds asks for."""
+        frames = self._reader.traffic_frames(start_s=last_t_s - _TOL_NS / 1e9)
+        try:
+            ok = next(frames, None) is not None
+        finally:
+            frames.close()  # type: ignore[attr-defined]
+        if ok:
+            return
+        end_s = self.last_frame_s()
+        longest_s = max(end_s, 0.0) + self.step_s
+        cut = " (the log is truncated)" if self._reader.truncated else ""
+        raise InputError(
+            f"{self._reader.path}: records traffic up to t = {end_s:g} s only{cut}, but "
+            f"run.duration_s = {duration_s:g} s needs frames up to t = {last_t_s:g} s; replay "
+            f"a log at least as long as the run, or set --duration {longest_s:g} or less"
+        )
+
+    def check_city(self, city: T.CityInfo) -> None:
+        """:class:`InputError` if the log was recorded on another network or city box than
+        ``city`` (the run's): compares the network digest (when both logs record one) and the
+        box. A log that records neither (an old or a hand-made one) passes."""
+        rec = self._reader.city
+        problems = []
+        if rec.net_digest and city.net_digest and rec.net_digest != city.net_digest:
+            problems.append(f"network digest {rec.net_digest}, this run's {city.net_digest}")
+        known = any(v != 0.0 for v in rec.bbox_m)
+        if known and not all(
+            abs(a - b) <= 1e-3 for a, b in zip(rec.bbox_m, city.bbox_m, strict=True)
+        ):
+            problems.append(f"city box {_box(rec.bbox_m)} m, this run's {_box(city.bbox_m)} m")
+        if problems:
+            raise InputError(
+                f"{self._reader.path}: recorded on another network ({rec.name or '?'}) than this "
+                f"run's city ({city.name or '?'}): {'; '.join(problems)}; replay it with the city"
+                " it was recorded on (the same [city] settings or --net)"
+            )
 
     def advance(self, t_s: float) -> TrafficFrame:
         """The recorded frame at ``t_s``."""
@@ -91,3 +139,8 @@ class ReplaySource:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _box(b: tuple[float, float, float, float]) -> str:
+    """``x0-x1 x y0-y1`` of (x_min, y_min, x_max, y_max)."""
+    return f"{b[0]:g}-{b[2]:g} x {b[1]:g}-{b[3]:g}"
