@@ -224,7 +224,13 @@ def _run_scenario(scenario: Scenario, progress: bool, handle_signals: bool) -> R
         replay = open_replay(scenario, clock)
     traffic: TrafficSource | None = replay
     try:
-        for aside in output.acquire():
+        moved = output.acquire()
+    except BaseException:
+        if replay is not None:
+            replay.close()
+        raise
+    try:
+        for aside in moved:
             print(
                 f"swarmcity: note: {output.partial} was left by a run that did not finish "
                 f"(killed?); kept it as {aside} (swarmcity report reads it up to its last "
