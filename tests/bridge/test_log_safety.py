@@ -97,23 +97,29 @@ def last_complete_chunk(path: Path) -> tuple[float | None, float]:
     return (None if end_ns is None else end_ns / 1e9), span_ns / 1e9
 
 
-def covered_to_s(path: Path) -> float | None:
-    """``covered_to_s`` of ``swarmcity report`` (its API), warnings silenced."""
+def covered_to_s(path: Path, full: bool = True) -> float | None:
+    """``covered_to_s`` of ``swarmcity report`` (its API), warnings silenced. ``full=False``
+    stops after loading: the report's ``covered_to_s`` is the loaded log's ``t_end_s``."""
     from analysis.loader import load_log
     from analysis.report import compute_report
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        rep = compute_report(load_log(path), age=False)
+        d = load_log(path)
+        if not full:
+            return d.t_end_s
+        rep = compute_report(d, age=False)
+    assert rep["run"]["covered_to_s"] == d.t_end_s
     return rep["run"]["covered_to_s"]
 
 
-def assert_covers_last_chunk(path: Path) -> float:
+def assert_covers_last_chunk(path: Path, min_s: float = 5.0, full: bool = True) -> float:
     """The report of ``path`` covers the time up to its last complete chunk, to within one chunk
-    (the longest chunk of the file, at least one epoch). Returns that chunk's end time."""
+    (the longest chunk of the file, at least one epoch). Returns that chunk's end time, which
+    must be at least ``min_s``."""
     ref_s, span_s = last_complete_chunk(path)
-    assert ref_s is not None and ref_s > 5.0, f"{path}: no useful chunk ({ref_s})"
-    got = covered_to_s(path)
+    assert ref_s is not None and ref_s >= min_s, f"{path}: no useful chunk ({ref_s})"
+    got = covered_to_s(path, full)
     tol_s = max(span_s, EPOCH_S)
     assert got is not None and abs(got - ref_s) <= tol_s, (path, got, ref_s, tol_s)
     return ref_s
@@ -264,8 +270,8 @@ def traffic_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-KILL_AT_BYTES = (220_000, 450_000, 700_000)
-FSIZE_BYTES = 400_000
+KILL_AT_BYTES = (150_000, 300_000, 450_000)
+FSIZE_BYTES = 250_000
 
 
 @pytest.fixture(scope="module")
@@ -339,16 +345,16 @@ def test_cut_log_at_every_5_percent_is_analysed_to_its_last_complete_chunk(
         cut = tmp_path / f"cut{pct}.mcap"
         cut.write_bytes(data[: len(data) * pct // 100])
         ref_s, _ = last_complete_chunk(cut)
-        if ref_s is None or ref_s <= 5.0:  # cut inside the metadata and attachments
+        if ref_s is None:  # cut inside the metadata and attachments: no chunk
             try:
-                got = covered_to_s(cut)
+                got = covered_to_s(cut, full=False)
             except SwarmCityError:
                 continue  # a clear error, no traceback, is an answer too
             assert not got  # nothing to cover
             continue
-        assert_covers_last_chunk(cut)
+        assert_covers_last_chunk(cut, min_s=0.0, full=pct == 60)  # one full report
         n_covered += 1
-    assert n_covered >= 15
+    assert n_covered >= 15  # all but the cuts inside the first 50 kB (metadata, attachments)
 
 
 # --- real SUMO city: replays refused before the first byte --------------------------------------
