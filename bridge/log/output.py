@@ -162,11 +162,11 @@ class LogOutput:
             "replacing it); choose another --out"
         )
 
-    def stream(self) -> _LogFile:
+    def stream(self) -> LogFile:
         """The partial file as a binary stream (writes go straight to the OS)."""
         if self._fd is None:
             raise RuntimeError(f"{self.partial} is not acquired")
-        return _LogFile(self._fd, self.partial)
+        return LogFile(self._fd, self.partial)
 
     def commit(self) -> Path:
         """fsync the partial file, rename it onto ``out`` (atomically), unlock. Returns ``out``."""
@@ -251,7 +251,7 @@ def _fsync_dir(d: Path) -> None:
         os.close(fd)
 
 
-class _LogFile:
+class LogFile:
     """The partial file as the MCAP writer's output stream: every write goes straight to the OS
     (the MCAP writer writes whole records: a chunk, its indexes, the summary) and remembers how far
     the log is readable. A failed write (disk full, file-size limit) is kept in :attr:`failed`

@@ -50,7 +50,7 @@ from mcap.writer import Writer as McapWriter
 from mcap_protobuf.schema import register_schema
 
 from bridge.log import topics as T
-from bridge.log.output import LogOutput, _LogFile
+from bridge.log.output import LogFile, LogOutput
 from bridge.log.settings import LogSettings
 from bridge.traffic.protocol import TrafficFrame
 from swarmcity.config import to_mapping
@@ -157,7 +157,7 @@ class LogWriter:
         self._altitude_m = altitude_m
         self._handle_signals = handle_signals
         self._mcap: McapWriter | None = None
-        self._stream: _LogFile | None = None
+        self._stream: LogFile | None = None
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._next_due_ns: dict[str, int] = {}
@@ -230,11 +230,13 @@ class LogWriter:
             now = time.time_ns()
             for a in self._attachments:
                 self._mcap.add_attachment(now, 0, a.name, a.media_type, a.data)
-        except LogWriteError:
+        except BaseException as exc:  # nothing recorded yet: no partial file is left
             self._mcap = None
             reason = self._stream.reason()
             self._stream = None
             out.abandon(keep_bytes=False)
+            if not isinstance(exc, LogWriteError):
+                raise
             raise LogWriteError(
                 f"could not start the log {self.path}: {reason} while writing {out.partial}; "
                 "nothing was recorded (the partial file is removed)"
