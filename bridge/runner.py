@@ -135,6 +135,8 @@ def open_replay(scenario: Scenario, clock: Clock | None = None) -> ReplaySource:
     built: the file is a readable SwarmCity log with ``/truth/traffic`` at the run's step and,
     given the run's ``clock``, frames up to its last instant. Errors name ``run.replay_log``."""
     path = scenario.run.replay_log
+    if Path(path).is_dir():
+        raise InputError(f"{REPLAY_FIELD}: {path} is a directory; expected a SwarmCity MCAP log")
     try:
         src = ReplaySource(path, step_s=scenario.traffic.step_s)
     except SwarmCityError as exc:

@@ -98,9 +98,9 @@ class ReplaySource:
             problems.append(f"city box {_box(rec.bbox_m)} m, this run's {_box(city.bbox_m)} m")
         if problems:
             raise InputError(
-                f"{self._reader.path}: recorded on another network ({rec.name or '?'}) than this "
-                f"run's city ({city.name or '?'}): {'; '.join(problems)}; replay it with the city"
-                " it was recorded on (the same [city] settings or --net)"
+                f"{self._reader.path}: recorded on another network than this run's city: "
+                f"{'; '.join(problems)}; replay it with the city it was recorded on (the same "
+                "[city] settings or --net)"
             )
 
     def advance(self, t_s: float) -> TrafficFrame:

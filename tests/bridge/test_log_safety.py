@@ -371,7 +371,7 @@ def test_failing_replay_leaves_a_good_log_byte_identical(
     cases = [
         ((*replay, "--set", f"run.replay_log={tmp_path / 'god.mcap'}"), "log file not found"),
         ((*replay, "--set", f"run.replay_log={good}"), "are the same file"),
-        ((*replay, "--set", f"run.replay_log={tmp_path}"), "cannot open the log"),
+        ((*replay, "--set", f"run.replay_log={tmp_path}"), "is a directory"),
         ((*replay, "--set", f"run.replay_log={ROOT / 'README.md'}"), "not an MCAP file"),
     ]
     for args, expected in cases:
