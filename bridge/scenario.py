@@ -19,7 +19,7 @@ from typing import Any, Literal
 
 from bridge.log.settings import LogSettings
 from city.config import CityConfig, EnvironmentConfig, PedestrianConfig, TrafficConfig
-from swarmcity.config import apply_overrides, from_mapping, param, read_toml, to_mapping
+from swarmcity.config import Config, apply_overrides, from_mapping, param, read_toml, to_mapping
 from swarmcity.errors import ConfigError
 from swarmcity.params import SwarmParams
 from swarmcity.strategies import STRATEGIES
@@ -28,7 +28,7 @@ TASKS = ("traffic", "pedestrians", "environment", "surveillance")
 
 
 @dataclass(frozen=True)
-class RunSettings:
+class RunSettings(Config):
     """What to run: the task, the mission length, the swarm size, the strategy and the seed."""
 
     task: Literal["traffic", "pedestrians", "environment", "surveillance"] = param(
@@ -58,7 +58,7 @@ class RunSettings:
 
 
 @dataclass(frozen=True)
-class AreaSettings:
+class AreaSettings(Config):
     """The plain rectangular area of the ``surveillance`` task (no SUMO, no roads)."""
 
     width_m: float = param(140.0, lo=0.0, lo_open=True, doc="area width (x), m")
@@ -67,7 +67,7 @@ class AreaSettings:
 
 
 @dataclass(frozen=True)
-class GridSettings:
+class GridSettings(Config):
     """The search grid laid over the fine 2 m grid (spec algorithm.md §2)."""
 
     search_cell_m: float = param(
@@ -79,7 +79,7 @@ class GridSettings:
 
 
 @dataclass(frozen=True)
-class Scenario:
+class Scenario(Config):
     """The whole resolved configuration of one run."""
 
     run: RunSettings = param(factory=RunSettings)

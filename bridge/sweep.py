@@ -65,7 +65,7 @@ from pathlib import Path
 from typing import Any
 
 from bridge.executors import Executor
-from swarmcity.config import from_mapping, param, read_toml
+from swarmcity.config import Config, from_mapping, param, read_toml
 from swarmcity.errors import ConfigError, InputError, SwarmCityError
 
 __all__ = [
@@ -145,7 +145,7 @@ ROW_COLUMNS: tuple[str, ...] = (
 
 
 @dataclass(frozen=True)
-class SweepVariant:
+class SweepVariant(Config):
     """One fault / parameter setting: a name, its ``--set`` overrides, and where it applies.
 
     ``strategies`` and ``scenarios`` restrict the variant to some of the sweep's strategies and
@@ -167,7 +167,7 @@ class SweepVariant:
 
 
 @dataclass(frozen=True)
-class SweepSpec:
+class SweepSpec(Config):
     """The ``[sweep]`` table of a sweep file."""
 
     scenarios: tuple[str, ...] = param(doc="base scenario TOML files (relative to the cwd)")

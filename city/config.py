@@ -16,7 +16,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from swarmcity.config import from_mapping, param
+from swarmcity.config import Config, from_mapping, param
 from swarmcity.errors import ConfigError
 
 #: District names of the built-in layout, in code order (code = index + 1; 0 = outside).
@@ -33,7 +33,7 @@ LAYOUT_DISTRICTS: tuple[str, ...] = (
 
 
 @dataclass(frozen=True)
-class CityConfig:
+class CityConfig(Config):
     """``[city]``: which network, where the bases are, where builds are cached."""
 
     layout: Literal["swarmcity"] = param(
@@ -77,7 +77,7 @@ class CityConfig:
 
 
 @dataclass(frozen=True)
-class DistrictWeights:
+class DistrictWeights(Config):
     """Relative attraction of each district of the built-in layout for car trips (>= 0)."""
 
     centre: float = param(4.0, lo=0.0, hi=100.0, doc="central district")
@@ -94,7 +94,7 @@ class DistrictWeights:
 
 
 @dataclass(frozen=True)
-class LaneClosure:
+class LaneClosure(Config):
     """``[traffic.closure]``: one lane (or all lanes) of an edge closed to cars for a while."""
 
     enabled: bool = param(False, doc="close a lane during [begin_s, end_s)")
@@ -111,7 +111,7 @@ class LaneClosure:
 
 
 @dataclass(frozen=True)
-class StadiumEvent:
+class StadiumEvent(Config):
     """``[traffic.stadium_event]``: an event concentrating car trips and walkers at the stadium."""
 
     enabled: bool = param(False, doc="hold an event at the stadium")
@@ -128,7 +128,7 @@ class StadiumEvent:
 
 
 @dataclass(frozen=True)
-class TrafficConfig:
+class TrafficConfig(Config):
     """``[traffic]``: the cars kept in the city and where they go."""
 
     cars: int = param(150, lo=0, hi=20000, doc="cars kept in the city for the whole run")
@@ -144,7 +144,7 @@ class TrafficConfig:
 
 
 @dataclass(frozen=True)
-class PedestrianConfig:
+class PedestrianConfig(Config):
     """``[pedestrians]``: walkers, and the scenario clock shared by the whole city."""
 
     enabled: bool = param(True, doc="spawn walking persons")
@@ -176,7 +176,7 @@ class PedestrianConfig:
 
 
 @dataclass(frozen=True)
-class EnvironmentConfig:
+class EnvironmentConfig(Config):
     """``[environment]``: temperature, humidity and NOx truth fields."""
 
     annual_mean_c: float = param(15.0, lo=-30.0, hi=40.0, doc="annual mean air temperature, °C")
@@ -207,7 +207,7 @@ class EnvironmentConfig:
 
 
 @dataclass(frozen=True)
-class CitySettings:
+class CitySettings(Config):
     """The four city sections together."""
 
     city: CityConfig = param(factory=CityConfig)

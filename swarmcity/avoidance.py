@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmcity.config import param
+from swarmcity.config import Config, param
 from swarmcity.grid import GridGeometry
 
 FloatArray = NDArray[np.float64]
@@ -62,7 +62,7 @@ _N8 = np.array([[-1, -1], [-1, 0], [-1, 1], [0, -1], [0, 1], [1, -1], [1, 0], [1
 
 
 @dataclass(frozen=True)
-class AvoidanceParams:
+class AvoidanceParams(Config):
     """Collision-avoidance parameters (spec §8; excerpt §12.4)."""
 
     enabled: bool = param(True, doc="forecast, force and goal exchange on")

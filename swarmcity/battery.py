@@ -52,7 +52,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmcity import fastbattery as _fb
-from swarmcity.config import param
+from swarmcity.config import Config, param
 from swarmcity.modes import LANDED as _LANDED
 from swarmcity.modes import LOST as _LOST
 from swarmcity.modes import QUEUED as _QUEUED
@@ -66,7 +66,7 @@ IntArray = NDArray[np.int64]
 
 
 @dataclass(frozen=True)
-class BatteryParams:
+class BatteryParams(Config):
     """Battery and base rules (spec §9; all design choices unless an excerpt equation is named)."""
 
     model: Literal["time", "model_a"] = param(

@@ -11,11 +11,18 @@ with :func:`param`, which carries the default, the allowed range or choices and 
 keys, types and ranges, and raising :class:`~swarmcity.errors.ConfigError` naming the source, the
 dotted field and what was expected. :func:`apply_overrides` applies ``section.field=value`` strings
 the same way. :func:`to_mapping` turns a config back into plain data (for the log).
+
+A section that derives from :class:`Config` checks its fields (types, ranges, finiteness, its own
+``validate()``) in ``__post_init__``, so a config made with :func:`dataclasses.replace` or by
+calling the class directly is validated exactly like one loaded from TOML: the numerical kernels
+can rely on validated values. Numbers must be finite unless the field's default is infinite
+(``inf`` meaning "no limit", e.g. the radio range) or it is declared with ``inf_ok=True``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 import types
@@ -41,13 +48,17 @@ def param(
     choices: Iterable[Any] | None = None,
     doc: str = "",
     factory: Any = _MISSING,
+    inf_ok: bool | None = None,
 ) -> Any:
     """Declare a validated configuration field.
 
     ``lo``/``hi`` bound numbers (inclusive unless ``lo_open``/``hi_open``) and, for tuples of
     numbers, every element. ``choices`` restricts the value to a set. ``factory`` is a default
-    factory for nested dataclasses.
+    factory for nested dataclasses. ``inf_ok`` allows ``inf`` (never NaN); by default only a
+    field whose default is infinite (``inf`` = "no limit") accepts it.
     """
+    if inf_ok is None:
+        inf_ok = isinstance(default, float) and math.isinf(default)
     meta = {
         "lo": lo,
         "hi": hi,
@@ -55,6 +66,7 @@ def param(
         "hi_open": hi_open,
         "choices": tuple(choices) if choices is not None else None,
         "doc": doc,
+        "inf_ok": inf_ok,
     }
     if factory is not _MISSING:
         return dataclasses.field(default_factory=factory, metadata=meta)
@@ -119,7 +131,10 @@ def _coerce(value: Any, tp: Any, source: str, field: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(source, field, f"expected a number, got {value!r}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ConfigError(source, field, f"expected a finite number, got {value!r}") from None
         if math.isnan(value):
             raise ConfigError(source, field, "expected a number, got NaN")
         return value
@@ -160,12 +175,14 @@ def _check_range(value: Any, meta: Mapping[str, Any], source: str, field: str) -
         opts = ", ".join(repr(c) for c in choices)
         raise ConfigError(source, field, f"expected one of {opts}, got {value!r}")
     lo, hi = meta.get("lo"), meta.get("hi")
+    values = _numbers(value)
+    if not meta.get("inf_ok", False):
+        for v in values:
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ConfigError(source, field, f"expected a finite number, got {v!r}")
     if lo is None and hi is None:
         return
-    values = value if isinstance(value, tuple) else (value,)
     for v in values:
-        if v is None or not isinstance(v, (int, float)) or isinstance(v, bool):
-            continue
         bad_lo = lo is not None and (v <= lo if meta.get("lo_open") else v < lo)
         bad_hi = hi is not None and (v >= hi if meta.get("hi_open") else v > hi)
         if bad_lo or bad_hi:
@@ -175,13 +192,61 @@ def _check_range(value: Any, meta: Mapping[str, Any], source: str, field: str) -
             raise ConfigError(source, field, f"expected a value in {rng}, got {v!r}")
 
 
+def _numbers(value: Any) -> list[float | int]:
+    """The numbers in a value: itself, or the elements of (nested) tuples; bools excluded."""
+    if isinstance(value, (tuple, list)):
+        return [v for item in value for v in _numbers(item)]
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return [value]
+    return []
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return get_type_hints(cls)
+
+
+class Config:
+    """Base of the configuration sections: every field is checked in ``__post_init__``.
+
+    Derive a ``@dataclass(frozen=True)`` whose fields are declared with :func:`param` from this
+    class; construction (directly, through :func:`from_mapping` or :func:`dataclasses.replace`)
+    then checks types, ranges, finiteness and the class's own ``validate()``, raising
+    :class:`ConfigError` naming the field (the caller adds the source and the dotted prefix).
+    ``int`` values of ``float`` fields become floats, lists of tuple fields become tuples.
+    """
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+def check_fields(obj: Any) -> None:
+    """Check (and normalise in place) every field of the config dataclass ``obj``.
+
+    Raises:
+        ConfigError: naming the field (no source) and what was expected.
+    """
+    hints = _hints(type(obj))
+    for f in dataclasses.fields(obj):
+        if not f.init:
+            continue
+        value = getattr(obj, f.name)
+        coerced = _coerce(value, hints[f.name], "", f.name)
+        _check_range(coerced, f.metadata, "", f.name)
+        if coerced is not value:
+            object.__setattr__(obj, f.name, coerced)
+    validate = getattr(obj, "validate", None)
+    if callable(validate):
+        validate()
+
+
 def from_mapping(cls: type[T], data: Mapping[str, Any], *, source: str = "", prefix: str = "") -> T:
     """Build the frozen dataclass ``cls`` from ``data``, validating every key.
 
     Raises :class:`ConfigError` for unknown keys, wrong types, out-of-range values, and for what
     the class's own ``validate()`` method (if any) rejects.
     """
-    hints = get_type_hints(cls)
+    hints = _hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(data) - set(fields))
     if unknown:
@@ -202,13 +267,13 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], *, source: str = "", pre
             raise ConfigError(source, dotted, "is required")
         _check_range(value, f.metadata, source, dotted)
         kwargs[name] = value
-    obj = cls(**kwargs)
-    validate = getattr(obj, "validate", None)
-    if callable(validate):
-        try:
+    try:
+        obj = cls(**kwargs)  # a Config checks itself (and calls validate()) in __post_init__
+        validate = getattr(obj, "validate", None)
+        if callable(validate) and not isinstance(obj, Config):
             validate()
-        except ConfigError as exc:
-            raise ConfigError(source or exc.source, _join(prefix, exc.field), exc.problem) from None
+    except ConfigError as exc:
+        raise ConfigError(source or exc.source, _join(prefix, exc.field), exc.problem) from None
     return obj
 
 

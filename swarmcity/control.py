@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmcity.config import param
+from swarmcity.config import Config, param
 from swarmcity.models import VehicleModel, VehicleState
 
 FloatArray = NDArray[np.float64]
@@ -41,7 +41,7 @@ BoolArray = NDArray[np.bool_]
 
 
 @dataclass(frozen=True)
-class ControlParams:
+class ControlParams(Config):
     """Path tracking and PID parameters (excerpt Table 12.5, Eq. 12.28; spec §7.1-§7.2)."""
 
     alpha_t_per_m: float = param(2.0, lo=0.0, doc="carrot-chasing α_t, 1/m (Eq. 12.28)")

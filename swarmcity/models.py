@@ -43,7 +43,7 @@ from typing import Literal, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmcity.config import param
+from swarmcity.config import Config, param
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -59,7 +59,7 @@ TABLE_12_4 = {
 
 
 @dataclass(frozen=True)
-class VehicleParams:
+class VehicleParams(Config):
     """Vehicle model choice and its free parameters (spec §7.2-§7.3)."""
 
     model: Literal["PM", "A", "B", "Bn", "C"] = param(

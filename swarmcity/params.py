@@ -18,7 +18,7 @@ from typing import Literal
 
 from swarmcity.avoidance import AvoidanceParams
 from swarmcity.battery import BatteryParams
-from swarmcity.config import param
+from swarmcity.config import Config, param
 from swarmcity.control import ControlParams
 from swarmcity.errors import ConfigError
 from swarmcity.models import VehicleParams
@@ -38,7 +38,7 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class EnvironmentLayerParams:
+class EnvironmentLayerParams(Config):
     """Layer P of the environment task (spec §4.1; excerpt §10.1.2: plain BB-SvA)."""
 
     d_p_m2_s: float = param(0.5, lo=0.0, hi=5.0, doc="diffusion D_P, m^2/s (tuning [0.01, 5])")
@@ -47,7 +47,7 @@ class EnvironmentLayerParams:
 
 
 @dataclass(frozen=True)
-class RoadTaskParams:
+class RoadTaskParams(Config):
     """Layers L1/L2 of the traffic or pedestrian task (spec §4.2-§4.3; excerpt §10.1.2)."""
 
     s_off_ratio: float = param(0.05, lo=0.0, hi=0.5, doc="S_off/S_road (S_road = 1 1/s)")
@@ -64,7 +64,7 @@ class RoadTaskParams:
 
 
 @dataclass(frozen=True)
-class LayerParams:
+class LayerParams(Config):
     """All task layers (spec §4, §5.3)."""
 
     environment: EnvironmentLayerParams = param(factory=EnvironmentLayerParams)
@@ -75,7 +75,7 @@ class LayerParams:
 
 
 @dataclass(frozen=True)
-class BehaviourParams:
+class BehaviourParams(Config):
     """Behaviours B1-B6 and the decision epoch (spec §3, §12 start values)."""
 
     weights: tuple[float, float, float, float, float, float] = param(
@@ -94,14 +94,14 @@ class BehaviourParams:
 
 
 @dataclass(frozen=True)
-class BaselineParams:
+class BaselineParams(Config):
     """Baseline goal selectors (spec §13)."""
 
     rho_e_1_s: float = param(0.01, lo=1e-3, hi=0.1, doc="EVAP marker decay rho_E, 1/s")
 
 
 @dataclass(frozen=True)
-class SensingParams:
+class SensingParams(Config):
     """Footprint and initial-age guess (spec §1; metrics.md §1)."""
 
     footprint_radius_m: float = param(10.0, lo=0.0, lo_open=True, doc="R_f, m")
@@ -109,7 +109,7 @@ class SensingParams:
 
 
 @dataclass(frozen=True)
-class MotionParams:
+class MotionParams(Config):
     """Clocks and nominal motion (spec §0, §1 V_n); tracking gains are in ``control``."""
 
     speed_m_s: float = param(5.0, lo=0.0, lo_open=True, doc="nominal speed V_n, m/s")
@@ -117,7 +117,7 @@ class MotionParams:
 
 
 @dataclass(frozen=True)
-class KnowledgeParams:
+class KnowledgeParams(Config):
     """Knowledge and map sharing (spec §6.2, §6.5)."""
 
     map_mode: Literal["auto", "shared", "per_agent"] = param(
@@ -128,7 +128,7 @@ class KnowledgeParams:
 
 
 @dataclass(frozen=True)
-class SwarmParams:
+class SwarmParams(Config):
     """Root of the swarm configuration (the ``[swarm]`` table of a scenario)."""
 
     layers: LayerParams = param(factory=LayerParams)

@@ -49,7 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmcity.config import param
+from swarmcity.config import Config, param
 from swarmcity.grid import GridGeometry
 
 FloatArray = NDArray[np.float64]
@@ -78,7 +78,7 @@ assert HEADER_SIZE == 21
 
 
 @dataclass(frozen=True)
-class RadioParams:
+class RadioParams(Config):
     """Broadcast settings (spec §6.2; excerpt §9.5: f_b = 2 Hz)."""
 
     period_s: float = param(0.5, lo=0.0, lo_open=True, doc="broadcast/map epoch T_b, s")
@@ -86,7 +86,7 @@ class RadioParams:
 
 
 @dataclass(frozen=True)
-class FaultParams:
+class FaultParams(Config):
     """Faults of spec §6.4, all off by default."""
 
     p_loss: float = param(0.0, lo=0.0, hi=1.0, doc="Bernoulli loss per (sender, receiver, epoch)")

@@ -9,12 +9,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from swarmcity.config import param
+from swarmcity.config import Config, param
 from swarmcity.errors import ConfigError
 
 
 @dataclass(frozen=True)
-class LogSettings:
+class LogSettings(Config):
     """Rates, quantisation and compression of the MCAP log."""
 
     scene_period_s: float = param(0.5, lo=0.0, doc="/swarm/scene period, s (0 = every epoch)")
