@@ -12,11 +12,20 @@ Time is never taken from the wall clock. ``log_time_ns`` is ``tick * control_dt_
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from swarmcity.errors import ConfigError
 
 NS_PER_S = 1_000_000_000
+
+#: The scenario field each period comes from (named in error messages).
+FIELDS = {
+    "control_dt_s": "swarm.motion.control_dt_s",
+    "epoch_s": "swarm.radio.period_s",
+    "sumo_step_s": "traffic.step_s",
+    "duration_s": "run.duration_s",
+}
 
 
 def _ratio(a_s: float, b_s: float) -> int | None:
@@ -43,19 +52,31 @@ class Clock:
     duration_s: float
 
     def __post_init__(self) -> None:
+        for name in ("control_dt_s", "epoch_s", "sumo_step_s", "duration_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError("", FIELDS[name], f"expected a finite number > 0, got {value!r}")
         if _ratio(self.epoch_s, self.control_dt_s) is None:
             raise ConfigError(
                 "",
-                "swarm.epoch_s",
-                f"the epoch ({self.epoch_s} s) must be a whole multiple of the control tick "
-                f"({self.control_dt_s} s)",
+                FIELDS["epoch_s"],
+                f"the epoch ({self.epoch_s:g} s) must be a whole multiple of the control tick "
+                f"{FIELDS['control_dt_s']} ({self.control_dt_s:g} s)",
             )
         if _ratio(self.epoch_s, self.sumo_step_s) is None:
             raise ConfigError(
                 "",
-                "run.sumo_step_s",
-                f"SUMO's step ({self.sumo_step_s} s) must divide the epoch ({self.epoch_s} s) "
-                "so that objects are known at every sensing instant",
+                FIELDS["sumo_step_s"],
+                f"SUMO's step must divide the epoch {FIELDS['epoch_s']} = {self.epoch_s:g} s "
+                "a whole number of times (objects are needed at every sensing instant), "
+                f"got {self.sumo_step_s:g} s",
+            )
+        if self.duration_s < self.epoch_s - 1e-9:
+            raise ConfigError(
+                "",
+                FIELDS["duration_s"],
+                f"the mission must last at least one epoch ({self.epoch_s:g} s), "
+                f"got {self.duration_s:g}",
             )
 
     @property

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+from bridge.clock import Clock
 from bridge.log.settings import LogSettings
 from city.config import CityConfig, EnvironmentConfig, PedestrianConfig, TrafficConfig
 from swarmcity.config import Config, apply_overrides, from_mapping, param, read_toml, to_mapping
@@ -35,7 +36,9 @@ class RunSettings(Config):
         "traffic",
         doc="traffic | pedestrians | environment over the SUMO city; surveillance = plain area",
     )
-    duration_s: float = param(3600.0, lo=0.0, lo_open=True, doc="mission length, simulated s")
+    duration_s: float = param(
+        3600.0, lo=0.0, lo_open=True, hi=30 * 86400.0, doc="mission length, simulated s (<= 30 d)"
+    )
     seed: int = param(1, lo=0, hi=2**31 - 1, doc="seed of every random stream and of SUMO")
     drones: int = param(10, lo=0, hi=250, doc="number of drones (0 = the traffic alone)")
     strategy: str = param(
@@ -92,6 +95,11 @@ class Scenario(Config):
     swarm: SwarmParams = param(factory=SwarmParams)
     log: LogSettings = param(factory=LogSettings)
 
+    def validate(self) -> None:
+        """The clock's periods fit together (epoch, control tick, SUMO step, duration)."""
+        sw = self.swarm
+        Clock(sw.motion.control_dt_s, sw.epoch_s, self.traffic.step_s, self.run.duration_s)
+
     @property
     def uses_sumo(self) -> bool:
         """Whether the run needs the SUMO city (every task but plain-area surveillance)."""
@@ -102,30 +110,78 @@ class Scenario(Config):
         return to_mapping(self)
 
 
+#: The ``swarmcity run`` options that set a scenario field (dotted field -> flag), so that an
+#: error in a value given on the command line blames the flag, not the scenario file.
+CLI_FLAGS: dict[str, str] = {
+    "run.seed": "--seed",
+    "run.duration_s": "--duration",
+    "run.drones": "--drones",
+    "run.strategy": "--strategy",
+    "run.task": "--task",
+    "run.out": "--out",
+    "city.net": "--net",
+    "city.routes": "--routes",
+}
+
+
 def load_scenario(
     path: str | Path | None = None,
     overrides: Iterable[str] = (),
-    extra: Mapping[str, Any] | None = None,
+    cli_overrides: Mapping[str, Any] | None = None,
 ) -> Scenario:
     """Load a scenario from a TOML file (or the defaults), then apply overrides.
 
     Args:
         path: scenario TOML file, or None for the defaults (a 1-hour traffic run).
         overrides: ``section.field=value`` strings (``--set``).
-        extra: more overrides as a nested mapping (CLI options such as ``--seed``), applied last.
+        cli_overrides: more overrides as a nested mapping (CLI options such as ``--seed``),
+            applied last.
 
     Raises:
-        ConfigError: naming the file (or ``--set``), the field and what was expected.
+        ConfigError: naming where the wrong value came from (the option such as ``--drones -3``,
+            the ``--set`` string, or the file), the dotted field and what was expected.
     """
-    source = str(path) if path is not None else "(defaults)"
+    file_source = str(path) if path is not None else "(defaults)"
     data: dict[str, Any] = read_toml(Path(path)) if path is not None else {}
     overrides = list(overrides)
+    # where each dotted field was last set: the file, a --set string, a CLI option
+    origin: dict[str, str] = {}
     if overrides:
         data = apply_overrides(data, overrides)
-        source = f"{source} with --set {' '.join(overrides)}"
-    if extra:
-        data = _merge(data, extra)
-    return from_mapping(Scenario, data, source=source)
+        for item in overrides:
+            key = ".".join(p for p in item.split("=", 1)[0].strip().split(".") if p)
+            origin[key] = f"--set {item}"
+    if cli_overrides:
+        data = _merge(data, cli_overrides)
+        for key, value in _flatten(cli_overrides):
+            flag = CLI_FLAGS.get(key, f"command-line option for {key}")
+            origin[key] = f"{flag} {value}"
+    try:
+        return from_mapping(Scenario, data, source=file_source)
+    except ConfigError as exc:
+        source = _origin_of(exc.field, origin) or exc.source
+        raise ConfigError(source, exc.field, exc.problem) from None
+
+
+def _flatten(data: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    out: list[tuple[str, Any]] = []
+    for key, value in data.items():
+        dotted = f"{prefix}.{key}" if prefix else str(key)
+        if isinstance(value, Mapping):
+            out += _flatten(value, dotted)
+        else:
+            out.append((dotted, value))
+    return out
+
+
+def _origin_of(field: str, origin: Mapping[str, str]) -> str | None:
+    """The override that set ``field`` (or the section or list containing it), if any."""
+    best_key, best = "", None
+    for key, where in origin.items():
+        if field == key or field.startswith((key + ".", key + "[")):
+            if best is None or len(key) > len(best_key):
+                best_key, best = key, where
+    return best
 
 
 def _merge(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:

@@ -407,7 +407,10 @@ class CoSimulation:
             has = len(series.eta) > 0
             eff[f"eta_{key}_mean"] = series.eta_mean(300.0) if has else nan
             eff[f"eta_{key}_all"] = series.mean_between(0.0) if has else nan
-        eff["E_mean"] = self.a_min_s / (self._age_sum / self._age_n) if self._age_n else nan
+        # E = a_min / mean age; a mean age of 0 (every cell seen at every instant, e.g. a
+        # footprint covering the whole area) leaves E undefined: NaN, as for an empty average
+        mean_age = self._age_sum / self._age_n if self._age_n else 0.0
+        eff["E_mean"] = self.a_min_s / mean_age if mean_age > 0 else nan
         end_age = self._ages.mean_age(t_end_s)
         eff["E_end"] = self.a_min_s / end_age if end_age > 0 else nan
         eff["a_min_s"] = self.a_min_s

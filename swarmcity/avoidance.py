@@ -66,7 +66,7 @@ class AvoidanceParams(Config):
     """Collision-avoidance parameters (spec §8; excerpt §12.4)."""
 
     enabled: bool = param(True, doc="forecast, force and goal exchange on")
-    r_s_m: float = param(4.0, lo=0.0, lo_open=True, doc="safety radius R_s, m")
+    r_s_m: float = param(4.0, lo=0.0, lo_open=True, hi=50.0, doc="safety radius R_s, m")
     alpha_c: float = param(1.0, lo=0.0, doc="force factor α_c (Eq. 12.36)")
     mu_c: float = param(2.0, lo=0.0, lo_open=True, doc="force exponent μ_c (Eq. 12.36)")
     rho0_factor: float = param(2.0, lo=0.0, lo_open=True, doc="ρ̃0: ρ0 = ρ̃0·R_s (Eq. 12.37)")

@@ -104,7 +104,13 @@ class BaselineParams(Config):
 class SensingParams(Config):
     """Footprint and initial-age guess (spec §1; metrics.md §1)."""
 
-    footprint_radius_m: float = param(10.0, lo=0.0, lo_open=True, doc="R_f, m")
+    footprint_radius_m: float = param(
+        10.0,
+        lo=0.0,
+        lo_open=True,
+        hi=100.0,
+        doc="R_f, m (a camera footprint: 10 m at 20 m altitude; at most 100 m)",
+    )
     e0: float = param(0.6, lo=0.0, lo_open=True, hi=1.0, doc="initial efficiency guess E0")
 
 
@@ -112,8 +118,10 @@ class SensingParams(Config):
 class MotionParams(Config):
     """Clocks and nominal motion (spec §0, §1 V_n); tracking gains are in ``control``."""
 
-    speed_m_s: float = param(5.0, lo=0.0, lo_open=True, doc="nominal speed V_n, m/s")
-    control_dt_s: float = param(0.1, lo=0.0, lo_open=True, doc="control tick dt_c, s")
+    speed_m_s: float = param(
+        5.0, lo=0.0, lo_open=True, hi=30.0, doc="nominal speed V_n, m/s (a multirotor: <= 30)"
+    )
+    control_dt_s: float = param(0.1, lo=1e-3, hi=1.0, doc="control tick dt_c, s")
 
 
 @dataclass(frozen=True)

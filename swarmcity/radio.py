@@ -81,7 +81,7 @@ assert HEADER_SIZE == 21
 class RadioParams(Config):
     """Broadcast settings (spec §6.2; excerpt §9.5: f_b = 2 Hz)."""
 
-    period_s: float = param(0.5, lo=0.0, lo_open=True, doc="broadcast/map epoch T_b, s")
+    period_s: float = param(0.5, lo=0.0, lo_open=True, hi=10.0, doc="broadcast/map epoch T_b, s")
     version: int = param(PROTOCOL_VERSION, lo=0, hi=15, doc="protocol version nibble")
 
 
