@@ -10,14 +10,17 @@ Bring-your-own city: :func:`import_net` copies a user ``.net.xml`` into the cach
 
 from __future__ import annotations
 
+import gzip
 import hashlib
 import itertools
 import os
 import shutil
 import subprocess
 import time
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 from xml.sax.saxutils import quoteattr
 
 from city.layout import Layout, Street
@@ -242,29 +245,56 @@ def build_layout_net(
 
 
 def file_digest(path: Path) -> str:
-    """SHA-256 (first 20 hex digits) of a file's bytes."""
+    """SHA-256 (first 20 hex digits) of a file's bytes (of its content, if it is gzipped)."""
     h = hashlib.sha256()
-    with open(path, "rb") as fh:
+    with _open_maybe_gzip(path) as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()[:20]
 
 
+_GZIP_MAGIC = b"\x1f\x8b"
+
+
+def is_gzip(path: Path) -> bool:
+    """Whether ``path`` starts with the gzip magic bytes (SUMO reads ``.net.xml.gz`` directly)."""
+    with open(path, "rb") as fh:
+        return fh.read(2) == _GZIP_MAGIC
+
+
+def _open_maybe_gzip(path: Path) -> BinaryIO:
+    return gzip.open(path, "rb") if is_gzip(path) else open(path, "rb")
+
+
 def import_net(
     net_path: str | os.PathLike[str], cache_dir: str | os.PathLike[str] = ""
 ) -> BuildResult:
-    """Bring-your-own city: check a user ``.net.xml`` and copy it into the cache by content."""
+    """Bring-your-own city: check a user ``.net.xml`` (or ``.net.xml.gz``) and copy it into the
+    cache by content (a gzipped network is stored decompressed, so both give the same digest)."""
     src = Path(net_path).expanduser()
     if not src.is_file():
-        raise InputError(f"city.net: network file {src} not found (expected a SUMO .net.xml)")
-    head = src.read_text(errors="replace")[:4000]
+        raise InputError(
+            f"city.net: network file {src} not found (expected a SUMO .net.xml or .net.xml.gz)"
+        )
+    try:
+        with _open_maybe_gzip(src) as fh:
+            head = fh.read(4000).decode(errors="replace")
+        digest = file_digest(src)
+    except (OSError, EOFError, zlib.error) as exc:
+        raise InputError(f"city.net: cannot read {src}: {exc}") from None
     if "<net" not in head:
         raise InputError(f"city.net: {src} is not a SUMO network (no <net> element)")
-    digest = file_digest(src)
     out = cache_root(cache_dir) / f"usernet-{digest}"
     net = out / "city.net.xml"
     if net.exists():
         return BuildResult(net, out, digest, 0.0, True)
     out.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(src, net)
+    tmp = net.with_name(f"city.net.xml.tmp{os.getpid()}")
+    try:
+        with _open_maybe_gzip(src) as fin, open(tmp, "wb") as fout:
+            shutil.copyfileobj(fin, fout)
+    except (OSError, EOFError, zlib.error) as exc:
+        tmp.unlink(missing_ok=True)
+        raise InputError(f"city.net: cannot read {src}: {exc}") from None
+    tmp.replace(net)
     return BuildResult(net, out, digest, 0.0, False)

@@ -229,6 +229,8 @@ def load_city(settings: CitySettings, force_build: bool = False) -> City:
         if routes is not None
         else np.ones(len(tables["car"]))
     )
+    if routes is not None:
+        check_route_edges(routes, net, src=cc.net)
     clock = Clock(settings.pedestrians.start)
     centre_xy = districts["centre"].mean(axis=0) if "centre" in districts else np.array(bbox) / 2.0
     closure_edge, closure_lanes = _closure(net, settings, offset, centre_xy)
@@ -262,6 +264,44 @@ def load_city(settings: CitySettings, force_build: bool = False) -> City:
         bbox_m=bbox, rasters=rasters, bases_m=bases, districts=districts, buildings=buildings,
         demand=demand, environment=environment, settings=settings, build=build, stats=stats,
     )  # fmt: skip
+
+
+#: Attributes of route-file elements that hold edge ids (one, or a space-separated list).
+_EDGE_ATTRS = ("from", "to", "via", "edges")
+
+
+def route_edges(path: Path) -> set[str]:
+    """Every edge id a SUMO route/trip file names (trips, flows, routes, person stages)."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise InputError(f"city.routes: cannot read {path}: {exc}") from None
+    edges: set[str] = set()
+    for el in root.iter():
+        for attr in _EDGE_ATTRS:
+            value = el.get(attr)
+            if value:
+                edges.update(value.split())
+    return edges
+
+
+def check_route_edges(path: Path, net: Any, src: str = "") -> None:
+    """Refuse a route file written for another network: every edge it names must be in ``net``.
+
+    Raises:
+        InputError: naming the file, how many edges are missing and a few of them.
+    """
+    names = route_edges(path)
+    missing = sorted(e for e in names if not net.hasEdge(e))
+    if missing:
+        few = ", ".join(repr(e) for e in missing[:5]) + (", ..." if len(missing) > 5 else "")
+        raise InputError(
+            f"city.routes: {path} names {len(missing)} of its {len(names)} edges that the "
+            f"network {src or 'city.net'} does not have ({few}); was it written for another "
+            "network?"
+        )
 
 
 def network_stats(net: Any, rasters: CityRasters) -> dict[str, float]:
