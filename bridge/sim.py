@@ -77,6 +77,10 @@ class RunStats:
     battery_exchanges: int = 0
     losses: int = 0
     teleports: int = 0
+    #: per-object traffic calls that failed (that object skipped; the run went on)
+    traffic_object_errors: int = 0
+    #: object-frames left out of the truth because SUMO gave no valid position (teleporting)
+    traffic_invalid_positions: int = 0
     efficiency: dict[str, float] = field(default_factory=dict)
 
 
@@ -194,6 +198,8 @@ class CoSimulation:
         frame = self.traffic.advance(t_s + self._traffic_t0_s)
         frame = T.quantise_frame(dataclasses.replace(frame, t_s=t_s))
         self.stats.teleports += frame.teleports
+        self.stats.traffic_object_errors = int(getattr(self.traffic, "object_errors", 0))
+        self.stats.traffic_invalid_positions = int(getattr(self.traffic, "invalid_positions", 0))
         if self.environment is not None and frame.n_vehicles:
             self.environment.add_emissions(
                 frame.vehicle_xy_m, frame.vehicle_nox_mg_s, self.clock.epoch_s

@@ -33,6 +33,17 @@ def _libsumo() -> Any:
     return libsumo
 
 
+#: SUMO's INVALID_DOUBLE_VALUE (-2^30) is what a position query gives for an object that is not
+#: on the network (teleporting, not yet inserted); anything this far out is not a position.
+INVALID_POSITION_M = 1e9
+
+
+def valid_positions(xy_m: np.ndarray) -> np.ndarray:
+    """Mask (n,) of the rows of ``xy_m`` (n, 2) that are real positions (finite, not SUMO's
+    invalid value)."""
+    return np.all(np.isfinite(xy_m) & (np.abs(xy_m) < INVALID_POSITION_M), axis=1)
+
+
 class LiveSumo:
     """A :class:`~bridge.traffic.protocol.TrafficSource` backed by a live SUMO.
 
@@ -80,6 +91,10 @@ class LiveSumo:
         self._vinfo: dict[str, tuple[str, tuple[int, int, int]]] = {}
         self._teleports = 0
         self.teleports_total = 0
+        #: per-object libsumo calls that failed (the object was skipped, the run went on)
+        self.object_errors = 0
+        #: objects left out of a frame because SUMO gave no valid position (teleporting)
+        self.invalid_positions = 0
         self._closed = False
         self._closure_state = 0  # 0 before, 1 closed, 2 reopened
         self._closure_allowed: dict[str, list[str]] = {}
@@ -87,23 +102,24 @@ class LiveSumo:
         shares = np.array([v[4] for v in VEHICLE_TYPES.values()])
         self._type_p = shares / shares.sum()
         self._edge_index = {e: i for i, e in enumerate(self.demand.car_edges)}
-        cmd = [
-            "sumo",
-            "-n", str(city.net_file),
-            "-a", str(city.vtypes_file),
-            "--seed", str(int(seed)),
-            "--step-length", f"{self.step_s:g}",
-            "--no-step-log", "true",
-            "--no-warnings", "true",
-            "--duration-log.disable", "true",
-            "--time-to-teleport", "300",
-            "--ignore-route-errors", "true",
-            "--pedestrian.model", "striping",
-            "--collision.action", "warn",
-            "--ignore-junction-blocker", "20",
-            "--device.emissions.probability", "0",
-            *extra_args,
-        ]  # fmt: skip
+        options = [
+            ("-n", str(city.net_file)),
+            ("-a", str(city.vtypes_file)),
+            ("--seed", str(int(seed))),
+            ("--step-length", f"{self.step_s:g}"),
+            ("--no-step-log", "true"),
+            ("--no-warnings", "true"),
+            ("--duration-log.disable", "true"),
+            ("--time-to-teleport", "300"),
+            ("--ignore-route-errors", "true"),
+            ("--pedestrian.model", "striping"),
+            ("--collision.action", "warn"),
+            ("--ignore-junction-blocker", "20"),
+            ("--device.emissions.probability", "0"),
+        ]
+        # an option given in extra_args replaces the default (SUMO refuses one given twice)
+        given = {a for a in extra_args if a.startswith("-")}
+        cmd = ["sumo"] + [x for o in options if o[0] not in given for x in o] + list(extra_args)
         try:
             ls.start(cmd)
         except Exception as exc:
@@ -202,10 +218,17 @@ class LiveSumo:
             self._teleports += ls.simulation.getStartingTeleportNumber()
             for vid in departed:
                 self._pending.pop(vid, None)
-                ls.vehicle.subscribe(vid, (ls.VAR_POSITION, ls.VAR_NOXEMISSION))
+                try:
+                    ls.vehicle.subscribe(vid, (ls.VAR_POSITION, ls.VAR_NOXEMISSION))
+                except ls.TraCIException:  # gone again, or unknown: skip it, count it
+                    self.object_errors += 1
+                    self._vinfo.pop(vid, None)
             if self.pedestrians:
                 for pid in ls.simulation.getDepartedPersonIDList():
-                    ls.person.subscribe(pid, (ls.VAR_POSITION,))
+                    try:
+                        ls.person.subscribe(pid, (ls.VAR_POSITION,))
+                    except ls.TraCIException:
+                        self.object_errors += 1
             self._events(t)
             # replace arrivals from where they arrived, then top up any other shortfall
             origins = [self._dest.pop(v) for v in arrived if v in self._dest]
@@ -286,14 +309,25 @@ class LiveSumo:
         pos_key, nox_key, vinfo = ls.VAR_POSITION, ls.VAR_NOXEMISSION, self._vinfo
         ids = tuple(v for v, r in vres.items() if v in vinfo and pos_key in r)
         rows = [vres[v] for v in ids]
-        info = [vinfo[v] for v in ids]
         xy = np.array([r[pos_key] for r in rows], dtype=np.float64).reshape(-1, 2)
+        keep = valid_positions(xy)
+        if not keep.all():  # teleporting vehicles: no position, not in the frame
+            self.invalid_positions += int((~keep).sum())
+            ids = tuple(v for v, k in zip(ids, keep.tolist(), strict=True) if k)
+            rows = [r for r, k in zip(rows, keep.tolist(), strict=True) if k]
+            xy = xy[keep]
+        info = [vinfo[v] for v in ids]
         raw = np.array([float(r.get(nox_key, 0.0)) for r in rows], dtype=np.float64)
         nox = np.where(raw > 0.0, raw, 0.0)  # max(0, nox); NaN -> 0
         colour = np.array([c for _vt, c in info], dtype=np.uint8).reshape(-1, 3)
         vtypes = [vt for vt, _c in info]
         pids = tuple(p for p in pres if ls.VAR_POSITION in pres[p])
         pxy = np.array([pres[p][ls.VAR_POSITION] for p in pids], dtype=np.float64).reshape(-1, 2)
+        keep = valid_positions(pxy)
+        if not keep.all():
+            self.invalid_positions += int((~keep).sum())
+            pids = tuple(p for p, k in zip(pids, keep.tolist(), strict=True) if k)
+            pxy = pxy[keep]
         tele, self._teleports = self._teleports, 0
         self.teleports_total += tele
         return TrafficFrame(

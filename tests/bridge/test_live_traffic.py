@@ -156,3 +156,77 @@ def test_own_network_from_netgenerate(cache: Path, tmp_path: Path) -> None:
     )
     assert 55 <= out["cmin"] and out["cmax"] <= 65 and out["tele"] == 0, out
     assert out["peds"] > 40 and out["inside"], out
+
+
+def test_teleporting_cars_are_not_in_the_frame(cache: Path) -> None:
+    """Forced teleports (400 cars, --time-to-teleport 3 s): SUMO reports -2^30 for a teleporting
+    car's subscribed position; such cars are left out of the frame (and counted), every car in
+    the frame is on the map."""
+    out = run_py(
+        """
+        city = load_city(load_city_settings({"traffic": {"cars": 400},
+                                             "pedestrians": {"enabled": False}}))
+        src = LiveSumo(city, seed=3, extra_args=("--time-to-teleport", "3"))
+        ls = src._ls
+        tele, raw_bad, inside, n = 0, 0, True, 0
+        w, h = city.bbox_m
+        for k in range(1, 241):
+            f = src.advance(k * 0.5)
+            tele += f.teleports
+            res = ls.vehicle.getAllSubscriptionResults()
+            raw_bad += sum(r[ls.VAR_POSITION][0] < -1e9 for r in res.values()
+                           if ls.VAR_POSITION in r)
+            inside &= bool(((f.vehicle_xy_m >= -5) & (f.vehicle_xy_m <= [w + 5, h + 5])).all())
+            n += f.n_vehicles
+        print(json.dumps(dict(tele=tele, raw_bad=int(raw_bad), dropped=src.invalid_positions,
+                              inside=inside, n=n)))
+        src.close()
+        """,
+        cache,
+    )
+    assert out["tele"] > 0 and out["raw_bad"] > 0, out  # the case really happened
+    assert out["dropped"] == out["raw_bad"], out  # each invalid position left out, counted
+    assert out["inside"] and out["n"] > 0, out
+
+
+def test_failing_subscribe_skips_the_car_and_the_run_goes_on(cache: Path) -> None:
+    """A vehicle call that fails (here subscribe, made to raise libsumo's TraCIException for
+    every 5th car) skips that car and is counted; SUMO keeps running and the other cars are
+    in the frames."""
+    out = run_py(
+        """
+        import libsumo
+        city = load_city(load_city_settings({"traffic": {"cars": 60},
+                                             "pedestrians": {"enabled": False}}))
+        src = LiveSumo(city, seed=4)
+
+        class Vehicle:
+            def __getattr__(self, name):
+                return getattr(libsumo.vehicle, name)
+
+            def subscribe(self, vid, variables):
+                if int(vid[3:]) % 5 == 0:
+                    raise libsumo.TraCIException(f"forced failure for {vid}")
+                return libsumo.vehicle.subscribe(vid, variables)
+
+        class Sumo:
+            vehicle = Vehicle()
+
+            def __getattr__(self, name):
+                return getattr(libsumo, name)
+
+        src._ls = Sumo()
+        seen = set()
+        for k in range(1, 401):
+            f = src.advance(k * 0.5)
+            seen.update(f.vehicle_ids)
+        new = sorted(int(v[3:]) for v in seen if int(v[3:]) >= 60)
+        print(json.dumps(dict(errors=src.object_errors, t=src.time_s, n=f.n_vehicles,
+                              skipped_seen=[v for v in new if v % 5 == 0], new=len(new))))
+        src.close()
+        """,
+        cache,
+    )
+    assert out["errors"] > 0 and out["t"] >= 200.0, out
+    assert out["new"] > 0 and out["skipped_seen"] == [], out
+    assert out["n"] > 30, out
