@@ -274,3 +274,33 @@ def test_bad_sweep_cli_message(tmp_path: Path) -> None:
     assert res.returncode == 2
     assert res.stderr.startswith("swarmcity: error: ") and "nope.toml" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_timed_out_run_is_killed_with_its_process_group(tmp_path: Path) -> None:
+    """A run that overruns its timeout is stopped with everything it started: it runs in its own
+    session (start_new_session, no preexec_fn), and the whole group gets the signal."""
+    from bridge.sweep import _call
+
+    code = (
+        "import os, subprocess, sys, time\n"
+        "p = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(120)'])\n"
+        "print(p.pid, os.getpgid(0), os.getsid(0), flush=True)\n"
+        "time.sleep(120)\n"
+    )
+    rc, out, err = _call([sys.executable, "-c", code], str(tmp_path), timeout_s=5.0)
+    assert rc == -1 and "timed out after 5 s" in err
+    grandchild, pgid, sid = (int(x) for x in out.split())
+    assert pgid == sid and pgid != os.getpgid(0)  # its own session and group
+
+    def alive(pid: int) -> bool:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (FileNotFoundError, ProcessLookupError):
+            return False
+        return state not in ("Z", "X")
+
+    deadline = time.monotonic() + 30
+    while alive(grandchild) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not alive(grandchild)
