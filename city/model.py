@@ -298,9 +298,8 @@ def check_route_edges(path: Path, net: Any, src: str = "") -> None:
     if missing:
         few = ", ".join(repr(e) for e in missing[:5]) + (", ..." if len(missing) > 5 else "")
         raise InputError(
-            f"city.routes: {path} names {len(missing)} of its {len(names)} edges that the "
-            f"network {src or 'city.net'} does not have ({few}); was it written for another "
-            "network?"
+            f"city.routes: {len(missing)} of the {len(names)} edges named in {path} are not in "
+            f"the network {src or 'city.net'} ({few}); was it written for another network?"
         )
 
 
