@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Literal
 
 import pytest
 
-from swarmcity.config import apply_overrides, from_mapping, param, to_mapping
+from swarmcity.config import Config, apply_overrides, from_mapping, param, to_mapping
 from swarmcity.errors import ConfigError
 
 
@@ -62,3 +64,50 @@ def test_overrides_parse_toml_values() -> None:
     assert cfg.drones == 4 and cfg.inner.speed_m_s == 2.5 and cfg.inner.mode == "b"
     with pytest.raises(ConfigError):
         apply_overrides({}, ["novalue"])
+
+
+@dataclass(frozen=True)
+class Checked(Config):
+    speed_m_s: float = param(5.0, lo=0.0, lo_open=True, hi=30.0, doc="nominal speed")
+    range_m: float = param(math.inf, lo=0.0, doc="inf = no limit")
+    bases: tuple[tuple[float, float], ...] = param(((1.0, 2.0),))
+
+    def validate(self) -> None:
+        if self.speed_m_s > self.range_m:
+            raise ConfigError("", "speed_m_s", "must not exceed range_m")
+
+
+@pytest.mark.parametrize("bad", [math.inf, -math.inf, math.nan])
+def test_numbers_must_be_finite_unless_the_default_is_inf(bad: float) -> None:
+    with pytest.raises(ConfigError, match="speed_m_s") as info:
+        from_mapping(Checked, {"speed_m_s": bad}, source="s.toml")
+    assert "finite" in str(info.value) or "NaN" in str(info.value)
+    with pytest.raises(ConfigError, match="bases"):
+        from_mapping(Checked, {"bases": [[0.0, bad]]})
+    assert from_mapping(Checked, {"range_m": math.inf}).range_m == math.inf
+    with pytest.raises(ConfigError, match="range_m"):  # inf allowed, not -inf (below lo)
+        from_mapping(Checked, {"range_m": -math.inf})
+    with pytest.raises(ConfigError, match="range_m"):  # never NaN
+        from_mapping(Checked, {"range_m": math.nan})
+
+
+def test_huge_integer_for_a_float_is_an_error_not_an_overflow() -> None:
+    with pytest.raises(ConfigError, match="finite"):
+        from_mapping(Checked, {"speed_m_s": 10**400})
+
+
+def test_construction_and_replace_are_validated() -> None:
+    """Validation runs in __post_init__: direct construction and dataclasses.replace too."""
+    ok = Checked(speed_m_s=3)
+    assert isinstance(ok.speed_m_s, float)
+    with pytest.raises(ConfigError, match=r"\(0\.0, 30\.0\]"):
+        dataclasses.replace(ok, speed_m_s=1e6)
+    with pytest.raises(ConfigError, match="must not exceed range_m"):
+        dataclasses.replace(ok, range_m=1.0)
+    with pytest.raises(ConfigError, match="expected a number"):
+        Checked(speed_m_s="fast")  # type: ignore[arg-type]
+    assert Checked(bases=[[0, 0]]).bases == ((0.0, 0.0),)  # type: ignore[arg-type]
+    # from_mapping names the source and the dotted field of an error found in __post_init__
+    with pytest.raises(ConfigError) as info:
+        from_mapping(Checked, {"speed_m_s": 9.0, "range_m": 2.0}, source="f.toml", prefix="a")
+    assert info.value.source == "f.toml" and info.value.field == "a.speed_m_s"
