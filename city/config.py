@@ -74,6 +74,13 @@ class CityConfig(Config):
         for i, b in enumerate(self.bases):
             if len(b) != 2:
                 raise ConfigError("", f"bases[{i}]", f"expected (x, y), got {b!r}")
+            if not self.net and not all(0.0 <= v <= self.size_m for v in b):
+                raise ConfigError(
+                    "",
+                    f"bases[{i}]",
+                    f"expected a point of the {self.size_m:g} m square city "
+                    f"(0 <= x, y <= {self.size_m:g}), got {tuple(b)!r}",
+                )
 
 
 @dataclass(frozen=True)

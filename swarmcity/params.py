@@ -79,7 +79,7 @@ class BehaviourParams(Config):
     """Behaviours B1-B6 and the decision epoch (spec §3, §12 start values)."""
 
     weights: tuple[float, float, float, float, float, float] = param(
-        (0.45, 0.20, 0.15, 0.10, 0.05, 0.05), lo=0.0, doc="w1..w6, normalised to sum 1"
+        (0.45, 0.20, 0.15, 0.10, 0.05, 0.05), lo=0.0, hi=1e6, doc="w1..w6, normalised to sum 1"
     )
     d_r_m: float = param(32.0, lo=1e-6, hi=96.0, doc="B2 keep-distance radius d_R, m")
     n_s: int = param(1, choices=(1, 2, 4), doc="B3 straightness exponent")

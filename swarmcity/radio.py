@@ -91,7 +91,7 @@ class FaultParams(Config):
 
     p_loss: float = param(0.0, lo=0.0, hi=1.0, doc="Bernoulli loss per (sender, receiver, epoch)")
     r_com_m: float = param(math.inf, lo=0.0, lo_open=True, doc="radio range R_com, m")
-    sigma_pos_m: float = param(0.0, lo=0.0, doc="position error std per axis, m")
+    sigma_pos_m: float = param(0.0, lo=0.0, hi=100.0, doc="position error std per axis, m")
     tau_pos_s: float = param(0.0, lo=0.0, doc="position error correlation time, s (0: white)")
     failure_share: float = param(0.0, lo=0.0, hi=1.0, doc="share of drones that fail")
     failure_time_s: float = param(math.inf, lo=0.0, doc="time at which they fail, s")

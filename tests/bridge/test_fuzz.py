@@ -21,7 +21,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import HealthCheck, Phase, event, given, settings
 from hypothesis import strategies as st
 
 from bridge.cli import main
@@ -109,6 +109,7 @@ def call(argv: list[str]) -> tuple[int, str]:
 
 
 def check_answer(rc: int, err: str, argv: list[str]) -> None:
+    event(f"exit {rc}")  # --hypothesis-show-statistics shows how many examples ran to the end
     assert rc in (0, 2), (rc, argv, err[-2000:])
     assert "Traceback" not in err, (argv, err[-2000:])
     if rc == 2 and "usage:" not in err:
