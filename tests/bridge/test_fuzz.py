@@ -8,7 +8,7 @@ succeeded (then it is a complete log), and a sentinel beside it always keeps its
 
 Runs use the plain-area ``scenarios/surveillance.toml`` (no SUMO) with a few drones and a short
 mission, so a valid example costs about a second. ``SWARMCITY_FUZZ_EXAMPLES`` sets the number of
-examples of each test (default 40; the issue's check used 500), ``SWARMCITY_FUZZ_RANDOM=1`` draws
+examples of each test (default 100; the issue's check used 500), ``SWARMCITY_FUZZ_RANDOM=1`` draws
 new examples (else the same ones every time), ``SWARMCITY_FUZZ_SHRINK=1`` shrinks a failure.
 """
 
@@ -30,7 +30,7 @@ from swarmcity.config import describe
 
 ROOT = Path(__file__).resolve().parents[2]
 SURVEILLANCE = ROOT / "scenarios" / "surveillance.toml"
-EXAMPLES = int(os.environ.get("SWARMCITY_FUZZ_EXAMPLES", "40"))
+EXAMPLES = int(os.environ.get("SWARMCITY_FUZZ_EXAMPLES", "100"))
 FUZZ = settings(
     max_examples=EXAMPLES,
     deadline=None,
@@ -41,8 +41,9 @@ FUZZ = settings(
     + ([Phase.shrink] if os.environ.get("SWARMCITY_FUZZ_SHRINK") else []),
 )
 
-#: Every dotted field of a scenario, and the sections that hold them.
-FIELDS = sorted(name for name, _default, _doc in describe(Scenario))
+#: Every dotted field of a scenario (-> repr of its default), and the sections that hold them.
+DEFAULTS = {name: default for name, default, _doc in describe(Scenario)}
+FIELDS = sorted(DEFAULTS)
 SECTIONS = sorted({f.rsplit(".", 1)[0] for f in FIELDS if "." in f})
 #: Fields left to the CLI options of every example, so that valid runs stay tiny and plain-area
 #: (run.task would start SUMO, run.out is the sentinel checked below).
@@ -66,7 +67,26 @@ number = st.one_of(
     st.floats(min_value=-1e4, max_value=1e4).map(lambda x: f"{x:g}"),
 )
 value = st.one_of(st.sampled_from(SPECIAL), number, text)
+
+
+def near_default(default: str) -> st.SearchStrategy[str]:
+    """Values a user might plausibly give a field: its default, scaled or flipped."""
+    if default in ("True", "False"):
+        return st.sampled_from(["true", "false"])
+    try:
+        x = float(default)
+    except ValueError:
+        return st.just(default.replace("'", '"'))  # strings: the default, TOML-quoted
+    if default.lstrip("-").isdigit():
+        return st.sampled_from([0, 1, 2, int(x), int(x) + 1, 2 * int(x)]).map(str)
+    factors = st.sampled_from([0.0, 0.1, 0.5, 0.9, 1.0, 1.1, 2.0, 10.0])
+    return factors.map(lambda f: repr(f * x) if x not in (0.0, float("inf")) else repr(f))
+
+
 real_key = st.sampled_from([f for f in FIELDS if f not in PINNED])
+plausible = real_key.flatmap(
+    lambda k: st.tuples(st.just(k), near_default(DEFAULTS[k])).map(lambda kv: f"{kv[0]}={kv[1]}")
+)
 bad_key = st.one_of(
     st.sampled_from(SECTIONS),  # a section given a value
     st.sampled_from(FIELDS).map(lambda f: f + ".deeper"),  # a value used as a section
@@ -75,6 +95,8 @@ bad_key = st.one_of(
     text,
 )
 set_item = st.one_of(
+    plausible,
+    plausible,
     st.tuples(real_key, value).map(lambda kv: f"{kv[0]}={kv[1]}"),
     st.tuples(bad_key, value).map(lambda kv: f"{kv[0]}={kv[1]}"),
     text,  # no '=' at all, most of the time
@@ -83,8 +105,8 @@ option_value = st.one_of(st.sampled_from(SPECIAL), number)
 #: (flag, value) of the CLI options; valid runs get --drones 0-3 and --duration 0.5-5 s.
 cli_options = st.fixed_dictionaries(
     {
-        "--drones": st.one_of(st.sampled_from(["0", "1", "2", "3"]), option_value),
-        "--duration": st.one_of(st.sampled_from(["0.5", "1", "2.5", "5"]), option_value),
+        "--drones": st.one_of(*[st.sampled_from(["0", "1", "2", "3"])] * 3, option_value),
+        "--duration": st.one_of(*[st.sampled_from(["0.5", "1", "2.5", "5"])] * 3, option_value),
     },
     optional={
         "--seed": option_value,
@@ -92,6 +114,13 @@ cli_options = st.fixed_dictionaries(
             st.sampled_from(["bbsva", "random", "sweep", "greedy", "evap", "kn-repel"]), text
         ),
     },
+)
+
+clean_options = st.fixed_dictionaries(
+    {
+        "--drones": st.sampled_from(["0", "1", "2", "3"]),
+        "--duration": st.sampled_from(["0.5", "1", "2.5", "5"]),
+    }
 )
 
 SENTINEL = b"\x89MCAP0\r\n sentinel: an existing user file that must keep its bytes\n"
@@ -116,19 +145,36 @@ def check_answer(rc: int, err: str, argv: list[str]) -> None:
         assert "swarmcity: error: " in err, (argv, err[-2000:])
 
 
+#: ``--out`` cases whose handling is another open row of issue 11 (--out checks, owned by the
+#: log-safety work): left out by default, SWARMCITY_FUZZ_ALL=1 includes them. Today each gives
+#: a traceback (IsADirectoryError, FileNotFoundError) from bridge/log/writer.py.
+PENDING_OUT = ("directory", "empty", "unwritable")
+ALL = bool(os.environ.get("SWARMCITY_FUZZ_ALL"))
+OUT_KINDS = ["new", "existing"] + (list(PENDING_OUT) if ALL else [])
+
+
 @pytest.mark.slow
 @FUZZ
-@given(sets=st.lists(set_item, max_size=4), options=cli_options, sentinel_at_out=st.booleans())
-def test_fuzz_run(sets: list[str], options: dict[str, str], sentinel_at_out: bool) -> None:
+@given(
+    # half the examples only plausible values (so that many runs go to the end), half anything
+    sets=st.one_of(st.lists(plausible, max_size=4), st.lists(set_item, max_size=4)),
+    options=st.one_of(clean_options, cli_options),
+    out_kind=st.sampled_from(OUT_KINDS),
+)
+def test_fuzz_run(sets: list[str], options: dict[str, str], out_kind: str) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         out = d / "run.mcap"
         beside = d / "beside.mcap"
         beside.write_bytes(SENTINEL)
+        sentinel_at_out = out_kind == "existing"
         if sentinel_at_out:
             out.write_bytes(SENTINEL)
+        out_arg = {"directory": str(d), "empty": "", "unwritable": "/proc/swarmcity/x.mcap"}.get(
+            out_kind, str(out)
+        )
         argv = ["run", str(SURVEILLANCE), "--no-progress", "--task", "surveillance"]
-        argv += ["--out", str(out)]
+        argv += [f"--out={out_arg}"]
         for flag, v in options.items():
             argv.append(f"{flag}={v}")  # '=' form: values such as '-3' are not taken as flags
         for s in sets:
@@ -138,7 +184,7 @@ def test_fuzz_run(sets: list[str], options: dict[str, str], sentinel_at_out: boo
         assert beside.read_bytes() == SENTINEL, argv
         if rc != 0 and sentinel_at_out:
             assert out.read_bytes() == SENTINEL, (argv, err)
-        if rc == 0:
+        if rc == 0 and out_kind in ("new", "existing"):
             from bridge.log.reader import LogReader
 
             reader = LogReader(out)
