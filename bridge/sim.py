@@ -77,6 +77,10 @@ class RunStats:
     battery_exchanges: int = 0
     losses: int = 0
     teleports: int = 0
+    #: per-object traffic calls that failed (that object skipped; the run went on)
+    traffic_object_errors: int = 0
+    #: object-frames left out of the truth because SUMO gave no valid position (teleporting)
+    traffic_invalid_positions: int = 0
     efficiency: dict[str, float] = field(default_factory=dict)
 
 
@@ -194,6 +198,8 @@ class CoSimulation:
         frame = self.traffic.advance(t_s + self._traffic_t0_s)
         frame = T.quantise_frame(dataclasses.replace(frame, t_s=t_s))
         self.stats.teleports += frame.teleports
+        self.stats.traffic_object_errors = int(getattr(self.traffic, "object_errors", 0))
+        self.stats.traffic_invalid_positions = int(getattr(self.traffic, "invalid_positions", 0))
         if self.environment is not None and frame.n_vehicles:
             self.environment.add_emissions(
                 frame.vehicle_xy_m, frame.vehicle_nox_mg_s, self.clock.epoch_s
@@ -407,7 +413,10 @@ class CoSimulation:
             has = len(series.eta) > 0
             eff[f"eta_{key}_mean"] = series.eta_mean(300.0) if has else nan
             eff[f"eta_{key}_all"] = series.mean_between(0.0) if has else nan
-        eff["E_mean"] = self.a_min_s / (self._age_sum / self._age_n) if self._age_n else nan
+        # E = a_min / mean age; a mean age of 0 (every cell seen at every instant, e.g. a
+        # footprint covering the whole area) leaves E undefined: NaN, as for an empty average
+        mean_age = self._age_sum / self._age_n if self._age_n else 0.0
+        eff["E_mean"] = self.a_min_s / mean_age if mean_age > 0 else nan
         end_age = self._ages.mean_age(t_end_s)
         eff["E_end"] = self.a_min_s / end_age if end_age > 0 else nan
         eff["a_min_s"] = self.a_min_s

@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmcity.config import param
+from swarmcity.config import Config, param
 from swarmcity.grid import GridGeometry
 
 FloatArray = NDArray[np.float64]
@@ -62,11 +62,11 @@ _N8 = np.array([[-1, -1], [-1, 0], [-1, 1], [0, -1], [0, 1], [1, -1], [1, 0], [1
 
 
 @dataclass(frozen=True)
-class AvoidanceParams:
+class AvoidanceParams(Config):
     """Collision-avoidance parameters (spec §8; excerpt §12.4)."""
 
     enabled: bool = param(True, doc="forecast, force and goal exchange on")
-    r_s_m: float = param(4.0, lo=0.0, lo_open=True, doc="safety radius R_s, m")
+    r_s_m: float = param(4.0, lo=0.0, lo_open=True, hi=50.0, doc="safety radius R_s, m")
     alpha_c: float = param(1.0, lo=0.0, doc="force factor α_c (Eq. 12.36)")
     mu_c: float = param(2.0, lo=0.0, lo_open=True, doc="force exponent μ_c (Eq. 12.36)")
     rho0_factor: float = param(2.0, lo=0.0, lo_open=True, doc="ρ̃0: ρ0 = ρ̃0·R_s (Eq. 12.37)")

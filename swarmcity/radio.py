@@ -49,7 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmcity.config import param
+from swarmcity.config import Config, param
 from swarmcity.grid import GridGeometry
 
 FloatArray = NDArray[np.float64]
@@ -78,20 +78,20 @@ assert HEADER_SIZE == 21
 
 
 @dataclass(frozen=True)
-class RadioParams:
+class RadioParams(Config):
     """Broadcast settings (spec §6.2; excerpt §9.5: f_b = 2 Hz)."""
 
-    period_s: float = param(0.5, lo=0.0, lo_open=True, doc="broadcast/map epoch T_b, s")
+    period_s: float = param(0.5, lo=0.0, lo_open=True, hi=10.0, doc="broadcast/map epoch T_b, s")
     version: int = param(PROTOCOL_VERSION, lo=0, hi=15, doc="protocol version nibble")
 
 
 @dataclass(frozen=True)
-class FaultParams:
+class FaultParams(Config):
     """Faults of spec §6.4, all off by default."""
 
     p_loss: float = param(0.0, lo=0.0, hi=1.0, doc="Bernoulli loss per (sender, receiver, epoch)")
     r_com_m: float = param(math.inf, lo=0.0, lo_open=True, doc="radio range R_com, m")
-    sigma_pos_m: float = param(0.0, lo=0.0, doc="position error std per axis, m")
+    sigma_pos_m: float = param(0.0, lo=0.0, hi=100.0, doc="position error std per axis, m")
     tau_pos_s: float = param(0.0, lo=0.0, doc="position error correlation time, s (0: white)")
     failure_share: float = param(0.0, lo=0.0, hi=1.0, doc="share of drones that fail")
     failure_time_s: float = param(math.inf, lo=0.0, doc="time at which they fail, s")
