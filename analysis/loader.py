@@ -7,8 +7,14 @@ other tools can feed records without a file.
 
 Sensing instants are the times of ``/detections`` messages (one per epoch, empty ones too); the
 truth (``/truth/traffic``) and the drones (``/swarm/state``) are taken at the same instants, and an
-instant missing any of the three is dropped (a truncated log ends early). Object ids (SUMO
-strings) are coded as integers per kind, in order of first appearance.
+instant missing any of them is dropped (a truncated log ends early). A log that holds no
+``/truth/traffic`` at all (a plain-area run: no SUMO) has its instants from the detections and
+states alone, with nothing present. Object ids (SUMO strings) are coded as integers per kind, in
+order of first appearance.
+
+Speed: the log is read in one pass over its chunks (:meth:`bridge.log.reader.LogReader.raw`),
+JSON is decoded with orjson into light records holding only what the metrics use, and the
+per-instant rows are concatenated into arrays at once.
 """
 
 from __future__ import annotations
@@ -17,9 +23,10 @@ import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
+import orjson
 from numpy.typing import NDArray
 
 from analysis.metrics import Ragged
@@ -212,39 +219,120 @@ def _inside(area: BoolArray, geometry: GridGeometry, xy: FloatArray) -> BoolArra
     return out
 
 
+def _rows_xy(rows: Sequence[Any]) -> FloatArray:
+    """(n_total, 2) float64 of per-row (k, 2) arrays."""
+    parts = [np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in rows]
+    return np.concatenate(parts) if parts else np.zeros((0, 2))
+
+
+def _offsets(lengths: Sequence[int] | IntArray) -> IntArray:
+    out = np.zeros(len(lengths) + 1, dtype=np.int64)
+    np.cumsum(np.asarray(lengths, dtype=np.int64), out=out[1:])
+    return out
+
+
+def _select(offsets: IntArray, values: np.ndarray, keep: BoolArray) -> Ragged:
+    """The entries of a ragged array (offsets, values) where ``keep`` (n_total,)."""
+    row = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    counts = np.bincount(row[keep], minlength=len(offsets) - 1)
+    return Ragged(_offsets(counts), values[keep])
+
+
 def _kind(
     kind: str,
-    frames: Sequence[TrafficFrame],
-    dets: Sequence[T.Detections],
+    frames: Sequence[Any],
+    dets: Sequence[Any],
     area: BoolArray,
     geometry: GridGeometry,
     drone_index: Mapping[int, int],
 ) -> KindData:
-    coder = _Coder()
-    pres, pres_xy, det, det_xy, det_drone = [], [], [], [], []
+    index: dict[str, int] = {}
+    car = kind == "car"
+    p_codes: list[int] = []
+    p_len: list[int] = []
+    d_codes: list[int] = []
+    d_sel: list[BoolArray] = []
+    d_len: list[int] = []
     for fr, d in zip(frames, dets, strict=True):
-        ids, xy = (
-            (fr.vehicle_ids, fr.vehicle_xy_m) if kind == "car" else (fr.person_ids, fr.person_xy_m)
-        )
-        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        keep = _inside(area, geometry, xy)
-        codes = coder.codes(ids)
-        pres.append(codes[keep])
-        pres_xy.append(xy[keep])
-        sel = np.array([k == kind for k in d.kind], dtype=bool)
+        ids = fr.vehicle_ids if car else fr.person_ids
+        p_codes += [index.setdefault(n, len(index)) for n in ids]
+        p_len.append(len(ids))
+        sel = [k == kind for k in d.kind]
         obj = [o for o, s in zip(d.object_id, sel, strict=True) if s]
-        det.append(coder.codes(obj))
-        det_xy.append(np.asarray(d.true_xy_m, dtype=np.float64).reshape(-1, 2)[sel])
-        drones = np.asarray(d.drone, dtype=np.int64)[sel]
-        det_drone.append(np.array([drone_index.get(int(x), -1) for x in drones], dtype=np.int64))
+        d_codes += [index.setdefault(n, len(index)) for n in obj]
+        d_sel.append(np.asarray(sel, dtype=bool))
+        d_len.append(len(obj))
+    p_off = _offsets(p_len)
+    xy = _rows_xy([fr.vehicle_xy_m if car else fr.person_xy_m for fr in frames])
+    keep = _inside(area, geometry, xy)
+    codes = np.asarray(p_codes, dtype=np.int64)
+    present = _select(p_off, codes, keep)
+    present_xy = _select(p_off, xy, keep)
+    d_off = _offsets(d_len)
+    sel_all = np.concatenate(d_sel) if d_sel else np.zeros(0, bool)
+    det_xy = _rows_xy([d.true_xy_m for d in dets])[sel_all]
+    drones = np.concatenate([np.asarray(d.drone, dtype=np.int64).reshape(-1) for d in dets])[
+        sel_all
+    ] if dets else np.zeros(0, np.int64)  # fmt: skip
+    det_drone = np.array([drone_index.get(int(x), -1) for x in drones], dtype=np.int64)
     return KindData(
-        coder.names,
-        Ragged.from_rows(pres),
-        Ragged.from_rows(pres_xy, dtype=np.float64, width=2),
-        Ragged.from_rows(det),
-        Ragged.from_rows(det_xy, dtype=np.float64, width=2),
-        Ragged.from_rows(det_drone),
+        tuple(index),
+        present,
+        present_xy,
+        Ragged(d_off, np.asarray(d_codes, dtype=np.int64)),
+        Ragged(d_off, det_xy.reshape(-1, 2)),
+        Ragged(d_off, det_drone),
     )
+
+
+def _states(st: Sequence[Any], ids: IntArray) -> tuple[FloatArray, IntArray, BoolArray, FloatArray]:
+    """(xy (n, N, 2), mode (n, N), sensing (n, N), charge (n, N)) of the states, by drone index
+    (a drone missing from a state: NaN / -1 / False / NaN)."""
+    n, nd = len(st), len(ids)
+    xy = np.full((n, nd, 2), np.nan)
+    mode = np.full((n, nd), -1, dtype=np.int64)
+    sens = np.zeros((n, nd), dtype=bool)
+    charge = np.full((n, nd), np.nan)
+    same = [i for i, s in enumerate(st) if np.array_equal(s.drone_id, ids)]
+    if same:
+        rows = np.asarray(same)
+        xy[rows] = np.stack([np.asarray(st[i].xy_m, np.float64).reshape(-1, 2) for i in same])
+        mode[rows] = np.stack([np.asarray(st[i].mode, np.int64) for i in same])
+        sens[rows] = np.stack([np.asarray(st[i].sensing, bool) for i in same])
+        charge[rows] = np.stack([np.asarray(st[i].charge, np.float64) for i in same])
+    drone_index = {int(d): i for i, d in enumerate(ids)}
+    for i in sorted(set(range(n)) - set(same)):
+        s = st[i]
+        cols = np.array([drone_index.get(int(d), -1) for d in s.drone_id], dtype=np.int64)
+        ok = cols >= 0
+        xy[i, cols[ok]] = np.asarray(s.xy_m, dtype=np.float64).reshape(-1, 2)[ok]
+        mode[i, cols[ok]] = np.asarray(s.mode)[ok]
+        sens[i, cols[ok]] = np.asarray(s.sensing, dtype=bool)[ok]
+        charge[i, cols[ok]] = np.asarray(s.charge, dtype=np.float64)[ok]
+    return xy, mode, sens, charge
+
+
+class _Dets(NamedTuple):
+    """The part of a ``/detections`` record the metrics use."""
+
+    t_s: float
+    drone: Any
+    kind: Sequence[str]
+    object_id: Sequence[str]
+    true_xy_m: FloatArray
+
+
+_NO_DETECTIONS = _Dets(0.0, np.zeros(0, np.int64), (), (), np.zeros((0, 2)))
+
+
+class _NoTruth(NamedTuple):
+    """The empty ground truth of an instant of a log without ``/truth/traffic``."""
+
+    t_s: float
+    vehicle_ids: tuple[str, ...] = ()
+    vehicle_xy_m: FloatArray = np.zeros((0, 2))
+    person_ids: tuple[str, ...] = ()
+    person_xy_m: FloatArray = np.zeros((0, 2))
 
 
 def assemble(
@@ -263,38 +351,40 @@ def assemble(
     run_end: T.RunEnd | None = None,
     path: str = "",
     warnings_: Sequence[str] = (),
+    no_truth: bool = False,
 ) -> LogData:
-    """Build a :class:`LogData` from decoded records (any order within a topic is accepted)."""
+    """Build a :class:`LogData` from decoded records (any order within a topic is accepted).
+
+    Records need only the attributes the metrics use (``t_s``, ids, positions, ...), so light
+    records decoded straight from JSON do as well as :mod:`bridge.log.topics` ones.
+    ``no_truth``: the log holds no ``/truth/traffic`` at all (a plain-area run), so instants are
+    taken from the states and detections, with nothing present.
+    """
     notes = list(warnings_)
     geometry = raster_geometry or city.grid
     frames = {_ns(f.t_s): f for f in traffic}
     st = {_ns(s.t_s): s for s in states}
     dt = {_ns(d.t_s): d for d in detections}
-    common = sorted(set(frames) & set(st) & set(dt))
-    dropped = len(set(dt) | set(frames)) - len(common)
+    if frames or not no_truth:
+        common = sorted(set(frames) & set(st) & set(dt))
+        dropped = len(set(dt) | set(frames)) - len(common)
+    else:  # no ground truth in the log at all (plain-area run): detections and states
+        common = sorted(set(st) & set(dt)) if dt else sorted(st)
+        dropped = len(set(dt) | set(st)) - len(common)
     if dropped and common:
         notes.append(f"{dropped} instant(s) without all of truth, state and detections dropped")
-    t = np.array([frames[k].t_s for k in common], dtype=np.float64)
+    if frames:
+        fr = [frames[k] for k in common]
+    else:
+        fr = [_NoTruth(st[k].t_s) for k in common]
+    t = np.array([f.t_s for f in fr], dtype=np.float64)
     area = np.asarray(rasters.get("area", np.ones(geometry.shape, bool)), dtype=bool)
 
     ids = np.asarray(st[common[0]].drone_id, dtype=np.int64) if common else np.zeros(0, np.int64)
     drone_index = {int(d): i for i, d in enumerate(ids)}
-    n, nd = len(common), len(ids)
-    xy = np.full((n, nd, 2), np.nan)
-    mode = np.full((n, nd), -1, dtype=np.int64)
-    sens = np.zeros((n, nd), dtype=bool)
-    charge = np.full((n, nd), np.nan)
-    for i, k in enumerate(common):
-        s = st[k]
-        cols = np.array([drone_index.get(int(d), -1) for d in s.drone_id], dtype=np.int64)
-        ok = cols >= 0
-        xy[i, cols[ok]] = np.asarray(s.xy_m, dtype=np.float64).reshape(-1, 2)[ok]
-        mode[i, cols[ok]] = np.asarray(s.mode)[ok]
-        sens[i, cols[ok]] = np.asarray(s.sensing, dtype=bool)[ok]
-        charge[i, cols[ok]] = np.asarray(s.charge, dtype=np.float64)[ok]
+    xy, mode, sens, charge = _states([st[k] for k in common], ids)
 
-    fr = [frames[k] for k in common]
-    de = [dt[k] for k in common]
+    de = [dt.get(k) or _NO_DETECTIONS for k in common]
     cars = _kind("car", fr, de, area, geometry, drone_index)
     peds = _kind("pedestrian", fr, de, area, geometry, drone_index)
 
@@ -366,15 +456,95 @@ def load_log(path: str | Path) -> LogData:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         data = _read(LogReader, p)
-    for w in caught:
+    seen: set[str] = set()
+    for w in reversed(caught):
         msg = str(w.message)
+        if msg in seen:
+            continue
+        seen.add(msg)
         data.warnings.insert(0, msg)
+    for msg in data.warnings[: len(seen)]:
         warnings.warn(msg, stacklevel=2)
     return data
 
 
+class _Frame(NamedTuple):
+    """The part of a ``/truth/traffic`` frame the metrics use."""
+
+    t_s: float
+    vehicle_ids: list[str]
+    vehicle_xy_m: FloatArray
+    person_ids: list[str]
+    person_xy_m: FloatArray
+
+
+class _State(NamedTuple):
+    """The part of a ``/swarm/state`` record the metrics use."""
+
+    t_s: float
+    drone_id: list[int]
+    xy_m: FloatArray
+    mode: list[int]
+    sensing: list[bool]
+    charge: list[float]
+
+
+class _Env(NamedTuple):
+    """The part of an ``/environment/samples`` record the metrics use."""
+
+    t_s: float
+    drone: list[int]
+    xy_m: FloatArray
+    temperature_c: list[Any]
+    humidity_pct: list[Any]
+    pollution_ug_m3: list[Any]
+
+
+def _cols(d: Mapping[str, Any], kx: str, ky: str, scale: float = 1.0) -> FloatArray:
+    a = np.array((d[kx], d[ky]), dtype=np.float64).T.reshape(-1, 2)
+    return a / scale if scale != 1.0 else a
+
+
+def _frame(d: Mapping[str, Any]) -> _Frame:
+    return _Frame(
+        d["t_s"],
+        d["veh_id"],
+        _cols(d, "veh_x_cm", "veh_y_cm", 100.0),
+        d["ped_id"],
+        _cols(d, "ped_x_cm", "ped_y_cm", 100.0),
+    )
+
+
+def _state(d: Mapping[str, Any]) -> _State:
+    return _State(d["t_s"], d["id"], _cols(d, "x", "y"), d["mode"], d["sensing"], d["charge"])
+
+
+def _dets(d: Mapping[str, Any]) -> _Dets:
+    return _Dets(d["t_s"], d["drone"], d["kind"], d["object_id"], _cols(d, "x", "y"))
+
+
+def _env(d: Mapping[str, Any]) -> _Env:
+    return _Env(
+        d["t_s"],
+        d["drone"],
+        _cols(d, "x", "y"),
+        d["temperature_c"],
+        d["humidity_pct"],
+        d["pollution_ug_m3"],
+    )
+
+
+#: Topic -> light decoder of its JSON (the other topics are decoded by the reader).
+_LIGHT = {
+    T.TRUTH_TRAFFIC: _frame,
+    T.STATE: _state,
+    T.DETECTIONS: _dets,
+    T.ENV_SAMPLES: _env,
+}
+
+
 def _read(reader_cls: Any, p: Path) -> LogData:
-    """Adapter from :class:`bridge.log.reader.LogReader` to :func:`assemble`."""
+    """One pass over the log with :class:`bridge.log.reader.LogReader`, into :func:`assemble`."""
     with reader_cls(p) as r:
         run, city = r.run, r.city
         try:
@@ -394,11 +564,21 @@ def _read(reader_cls: Any, p: Path) -> LogData:
             T.TRUTH_ENV_PREFIX + "*",
             T.FINAL_MAPS_PREFIX + "*",
         ]
-        for m in r.messages(topics):
-            if isinstance(m.record, T.GridSnapshot):
-                grids.append(m.record)
-            else:
-                recs.setdefault(m.topic, []).append(m.record)
+        bad: dict[str, int] = {}
+        loads = orjson.loads
+        for topic, t_ns, payload in r.raw(topics):
+            try:
+                light = _LIGHT.get(topic)
+                if light is not None:
+                    recs.setdefault(topic, []).append(light(loads(payload)))
+                elif topic.startswith((T.TRUTH_ENV_PREFIX, T.FINAL_MAPS_PREFIX)):
+                    grids.append(r.grid(topic, t_ns, payload))
+                else:
+                    recs.setdefault(topic, []).append(r.decode(topic, t_ns, payload))
+            except (orjson.JSONDecodeError, KeyError, TypeError, ValueError, LogFormatError):
+                bad[topic] = bad.get(topic, 0) + 1
+        no_truth = r.topics().get(T.TRUTH_TRAFFIC, 0) == 0
+    notes = [f"{n} undecodable message(s) on {t} skipped" for t, n in sorted(bad.items())]
     ends = recs.get(T.RUN_END, [])
     return assemble(
         run=run,
@@ -414,4 +594,6 @@ def _read(reader_cls: Any, p: Path) -> LogData:
         metrics=recs.get(T.METRICS, []),
         run_end=ends[-1] if ends else None,
         path=str(p),
+        warnings_=notes,
+        no_truth=no_truth,
     )
