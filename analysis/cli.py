@@ -18,15 +18,42 @@ import numpy as np
 
 from swarmcity.errors import InputError
 
+MAP_KINDS = ("traffic", "pedestrians", "age", "temperature", "humidity", "pollution")
+
+#: Default map kind of each task (the map the task is scored by).
+DEFAULT_MAP = {
+    "traffic": "traffic",
+    "pedestrians": "pedestrians",
+    "environment": "age",
+    "surveillance": "age",
+}
+
+
+def _window(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text} s: the window must be a positive number of s")
+    return v
+
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add this package's sub-commands to the ``swarmcity`` parser."""
-    p = sub.add_parser("report", help="metrics of one or more logs, from their ground truth")
+    p = sub.add_parser(
+        "report",
+        help="metrics of one or more logs, from their ground truth",
+        description="Metrics of each log from its ground truth, detections and drone states: "
+        "window efficiency and Q_heat (traffic, pedestrians), information age E (every task), "
+        "environment fields, operations. --json prints them with their time series (η per "
+        "window, E(t) every 10 s).",
+    )
     p.add_argument("logs", nargs="+", metavar="LOG", help="MCAP log file(s)")
-    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--json", action="store_true", help="print JSON (with the time series)")
     p.add_argument(
         "--window",
-        type=float,
+        type=_window,
         default=30.0,
         metavar="S",
         help="window T_w of the window efficiency, s (default 30)",
@@ -34,29 +61,51 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--no-age", action="store_true", help="skip the information age (faster)")
     p.set_defaults(func=_report)
 
-    m = sub.add_parser("map", help="draw a measured map (and its truth) over the city")
-    m.add_argument("log", metavar="LOG")
-    m.add_argument("--out", required=True, type=Path, help="output image (png, svg, pdf)")
-    m.add_argument(
-        "--kind", choices=("traffic", "pedestrians", "temperature", "pollution"), default="traffic"
+    m = sub.add_parser(
+        "map",
+        help="draw a measured map (and its truth) over the city",
+        description="Draw a map from a log: the swarm's traffic or pedestrian map beside the "
+        "truth density, the final information-age map beside the swarm's own pheromone map, "
+        "or an environment field reconstructed from the samples beside its truth. The "
+        "default kind follows the log's task (traffic -> traffic, pedestrians -> "
+        "pedestrians, environment and surveillance -> age).",
     )
+    m.add_argument("log", metavar="LOG")
+    m.add_argument("--out", required=True, type=Path, help="output image (png, svg, pdf, ...)")
+    m.add_argument("--kind", choices=MAP_KINDS, default=None, help="map kind (default: by task)")
     m.set_defaults(func=_map)
 
-    c = sub.add_parser("compare", help="compare groups of logs: mean and 95 %% t-interval")
+    c = sub.add_parser(
+        "compare",
+        help="compare groups of logs: mean and 95 %% t-interval",
+        description="Group logs by run keys and print, per group and metric, n, mean, sd and "
+        "a 95 %% Student-t interval. Logs are read in parallel (one process per core) and "
+        "each log's report is cached (see analysis.summaries), so a second comparison of the "
+        "same logs takes seconds. Truncated logs and repeated (group, seed) pairs are left "
+        "out with a warning unless --keep-all.",
+    )
     c.add_argument("logs", nargs="+", metavar="LOG")
     c.add_argument(
         "--by",
         default="strategy",
-        help="comma-separated run keys to group by (strategy, task, n_drones, ...)",
+        help="comma-separated keys to group by: run keys (strategy, task, n_drones, seed, "
+        "status) or any scenario field by leaf name (default strategy)",
     )
     c.add_argument(
         "--metric",
         default=None,
-        help="metric to plot (default: by task; see analysis.compare.METRICS)",
+        help="metric to plot (default: by task); one of " + ", ".join(_metric_names()),
     )
-    c.add_argument("--out", type=Path, default=None, help="plot file")
+    c.add_argument("--out", type=Path, default=None, help="plot file (png, svg, pdf, ...)")
     c.add_argument("--json", action="store_true")
-    c.add_argument("--window", type=float, default=30.0, metavar="S")
+    c.add_argument("--window", type=_window, default=30.0, metavar="S")
+    c.add_argument(
+        "--keep-all",
+        action="store_true",
+        help="keep truncated logs and repeated (group, seed) pairs in the statistics",
+    )
+    c.add_argument("--no-cache", action="store_true", help="neither read nor write the cache")
+    c.add_argument("--workers", type=int, default=None, help="worker processes (default: cores)")
     c.set_defaults(func=_compare)
 
     r = sub.add_parser(
@@ -77,6 +126,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     r.add_argument("--notes", type=Path, default=None, help="Markdown file appended as notes")
     r.add_argument("--out", type=Path, default=Path("docs/results.md"))
     r.set_defaults(func=_results)
+
+
+def _metric_names() -> list[str]:
+    from analysis.compare import METRICS
+
+    return list(METRICS)
 
 
 def _load(path: str) -> Any:
@@ -113,90 +168,59 @@ def _report(args: argparse.Namespace) -> int:
             print(format_report(rep))
             print()
     if args.json:
-        for r in reps:
-            for part in ("cars", "pedestrians"):
-                r[part].pop("series", None)
         print(json.dumps(_jsonable(reps if len(reps) > 1 else reps[0]), indent=2))
     return 0
 
 
 def _map(args: argparse.Namespace) -> int:
-    from analysis import fields as F
-    from analysis import heatmap as H
-    from analysis import plots
+    from analysis import maps
+    from analysis.plots import check_output
 
+    check_output(args.out, "--out")
     d = _load(args.log)
-    road = d.mask("road")
-    if args.kind in ("traffic", "pedestrians"):
-        kind = d.cars if args.kind == "traffic" else d.pedestrians
-        grid = d.grid()
-        mask = d.mask("road" if args.kind == "traffic" else "ped")
-        area, comp = H.comparison_cells(grid, mask)
-        g = H.truth_density(grid, area, d.t_s, kind.present_xy_m, H.truth_burn_in_s(d.t_s))
-        snap = d.final_maps.get(f"{args.kind}/S2")
-        s2 = (
-            np.asarray(snap.values, float)
-            if snap is not None
-            else H.rebuild_s2(d.geometry, d.t_s, kind.detected_xy_m)
-        )
-        r = H.reconstruction(grid, s2, area)
-        q = H.heat_score(r, g, comp)
-        g = np.where(comp, g, np.nan)
-        r = np.where(comp, r, np.nan)
-        obj = "vehicles" if args.kind == "traffic" else "pedestrians"
-        plots.plot_maps_side_by_side(
-            g,
-            r,
-            grid.coarse,
-            args.out,
-            road=road,
-            road_geometry=d.geometry,
-            title=f"{args.kind}: truth vs swarm map (Q_heat = {q.q:.2f}, {q.n_cells} cells) — "
-            f"{d.run.strategy or '?'}, seed {d.run.seed}",
-            unit=f"{obj} / m² of mask (time mean)",
-            measured_unit="S2 sources / m² of mask",
-            same_scale=False,
-            cmap="YlOrRd",
-        )
-    else:
-        snaps = d.truth_env.get(args.kind)
-        vals = d.env_values.get(args.kind)
-        if not snaps or vals is None or not np.isfinite(vals).any():
-            raise InputError(f"{args.log}: no {args.kind} truth field or samples in this log")
-        truth = snaps[-1]
-        est = F.reconstruct_field(truth.geometry, d.env_xy_m, vals)
-        sc = F.field_score(est, truth.values)
-        unit = "°C" if args.kind == "temperature" else "µg/m³"
-        plots.plot_maps_side_by_side(
-            np.asarray(truth.values, float),
-            est,
-            truth.geometry,
-            args.out,
-            road=road,
-            road_geometry=d.geometry,
-            title=f"{args.kind}: truth at {truth.t_s:.0f} s vs interpolated samples "
-            f"(RMSE {sc.rmse:.2f} {unit}, Pearson {sc.pearson:.2f})",
-            unit=unit,
-            measured_title="reconstructed from drone samples",
-        )
-    print(f"wrote {args.out}")
+    kind = args.kind or DEFAULT_MAP.get(d.run.task, "traffic")
+    title = maps.draw_map(d, kind, args.out, log_name=str(args.log))
+    print(f"wrote {args.out} ({title})")
     return 0
 
 
 def _compare(args: argparse.Namespace) -> int:
     from analysis import compare as C
     from analysis import plots
-    from analysis.report import compute_report
+    from analysis.summaries import log_summaries
 
-    reps, scen = [], []
-    for path in args.logs:
-        d = _load(path)
-        reps.append(compute_report(d, window_s=args.window))
-        scen.append(d.run.scenario)
+    if args.metric is not None and args.metric not in C.METRICS:
+        raise InputError(
+            f"--metric {args.metric!r} is not a metric; choose one of {', '.join(C.METRICS)}"
+        )
     by = [b.strip() for b in args.by.split(",") if b.strip()]
-    groups = C.group_reports(reps, by, scen)
-    names = list(C.METRICS)
-    summ = C.summarise(groups, names)
+    if not by:
+        raise InputError(f"--by {args.by!r} names no key; e.g. --by strategy")
+    if args.out is not None:
+        plots.check_output(args.out, "--out")
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers {args.workers}: must be at least 1")
+    bar = _progress(len(args.logs))
+    try:
+        summaries = log_summaries(
+            args.logs,
+            window_s=args.window,
+            workers=args.workers,
+            use_cache=not args.no_cache,
+            progress=bar,
+        )
+    finally:
+        bar(-1, -1)
+    C.check_keys(by, [s.report for s in summaries], [s.scenario for s in summaries])
+    for s in summaries:
+        for w in s.warnings:
+            print(f"swarmcity: warning: {s.path}: {w}", file=sys.stderr)
+    kept, notes = C.select_runs(summaries, by, keep_all=args.keep_all)
+    for n in notes:
+        print(f"swarmcity: warning: {n}", file=sys.stderr)
+    reps = [s.report for s in kept]
+    groups = C.group_reports(reps, by, [s.scenario for s in kept])
+    summ = C.summarise(groups, list(C.METRICS))
     if args.json:
         print(json.dumps(_jsonable(summ), indent=2))
     else:
@@ -206,14 +230,14 @@ def _compare(args: argparse.Namespace) -> int:
                 if s["n"] == 0:
                     continue
                 lo, hi = s["ci95"]
+                ci = f"[{lo:.3f}, {hi:.3f}]" if s["n"] > 1 else "(n = 1: no interval)"
+                sd = f"{s['sd']:8.3f}" if s["n"] > 1 else f"{'–':>8s}"
                 print(
                     f"{g:24s} {name:18s} {s['n']:3d} {s['mean']:8.3f} "
-                    f"{s['sd']:8.3f}  [{lo:.3f}, {hi:.3f}]  seeds {s['seeds']}"
+                    f"{sd}  {ci}  seeds {s['seeds']}"
                 )
     if args.out is not None:
         metric = args.metric or _default_metric(reps)
-        if metric not in C.METRICS:
-            raise InputError(f"unknown metric {metric!r}; known: {', '.join(C.METRICS)}")
         plots.plot_comparison(
             {g: s[metric]["values"] for g, s in summ.items()},
             args.out,
@@ -225,9 +249,36 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _progress(total: int) -> Any:
+    """A progress callback (done, total) drawing a tqdm bar on stderr for long comparisons;
+    call it with (-1, -1) to close."""
+    state: dict[str, Any] = {}
+
+    def update(done: int, n: int) -> None:
+        if done < 0:
+            if "bar" in state:
+                state["bar"].close()
+            return
+        if "bar" not in state:
+            if n - done < 4 or not sys.stderr.isatty():
+                return
+            from tqdm import tqdm
+
+            state["bar"] = tqdm(total=n, initial=done, desc="reading logs", unit="log")
+            return
+        state["bar"].n = done
+        state["bar"].refresh()
+
+    return update
+
+
 def _default_metric(reps: list[dict[str, Any]]) -> str:
     task = reps[0]["run"]["task"] if reps else ""
-    return {"environment": "E_final", "pedestrians": "eta_ped_final"}.get(task, "eta_cars_final")
+    return {
+        "environment": "E_final",
+        "surveillance": "E_final",
+        "pedestrians": "eta_ped_final",
+    }.get(task, "eta_cars_final")
 
 
 def _results(args: argparse.Namespace) -> int:

@@ -14,7 +14,16 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-__all__ = ["METRICS", "get_metric", "group_reports", "summarise", "t_interval"]
+__all__ = [
+    "METRICS",
+    "check_keys",
+    "get_metric",
+    "group_label",
+    "group_reports",
+    "select_runs",
+    "summarise",
+    "t_interval",
+]
 
 #: Metric name -> path in a report from :func:`analysis.report.compute_report`.
 METRICS: dict[str, tuple[str, ...]] = {
@@ -62,6 +71,78 @@ def _key(rep: Mapping[str, Any], by: str, scenario: Mapping[str, Any] | None) ->
     return "?"
 
 
+def check_keys(
+    by: Sequence[str],
+    reports: Sequence[Mapping[str, Any]],
+    scenarios: Sequence[Mapping[str, Any]],
+) -> None:
+    """Refuse a ``--by`` key that is neither a run key nor a scenario field of any log.
+
+    Raises:
+        InputError: naming the key and the valid choices.
+    """
+    from analysis.loader import scenario_value
+    from swarmcity.errors import InputError
+
+    run_keys = sorted({k for r in reports for k in r.get("run", {})} - {"path"})
+    for b in by:
+        if any(b in r.get("run", {}) for r in reports):
+            continue
+        if any(scenario_value(sc, [b], None) is not None for sc in scenarios):
+            continue
+        raise InputError(
+            f"--by {b!r} is neither a run key nor a scenario field of these logs; run keys: "
+            f"{', '.join(run_keys) or '(none)'}; or a scenario field by name or dotted path "
+            "(e.g. cars, swarm.motion.speed_m_s)"
+        )
+
+
+def group_label(
+    rep: Mapping[str, Any], by: Sequence[str], scenario: Mapping[str, Any] | None
+) -> str:
+    """The group of one report: the values of the ``by`` keys joined with ``/``."""
+    return "/".join(_key(rep, b, scenario) for b in by)
+
+
+def select_runs(
+    summaries: Sequence[Any], by: Sequence[str], keep_all: bool = False
+) -> tuple[list[Any], list[str]]:
+    """The runs to pool, and warnings about the others.
+
+    A truncated log (no ``/run/end``) covers less time than its group's, and a second log of
+    the same (group, seed) is not an independent sample (a copy, or a rerun): both are left out,
+    with a warning each, unless ``keep_all`` (then they are kept, still with a warning).
+
+    Args:
+        summaries: objects with ``path``, ``report`` and ``scenario`` (analysis.summaries).
+        by: the grouping keys.
+    """
+    kept: list[Any] = []
+    notes: list[str] = []
+    first: dict[tuple[str, Any], str] = {}
+    verb = "kept (--keep-all)" if keep_all else "left out (--keep-all keeps it)"
+    for s in summaries:
+        run = s.report.get("run", {})
+        if run.get("status") == "truncated":
+            notes.append(
+                f"{s.path}: truncated log (covers {run.get('covered_to_s') or 0:.0f} s of "
+                f"{run.get('configured_duration_s') or 0:.0f} s): {verb}"
+            )
+            if not keep_all:
+                continue
+        key = (group_label(s.report, by, s.scenario), run.get("seed"))
+        if key in first:
+            notes.append(
+                f"{s.path}: group {key[0]!r} already has seed {key[1]} ({first[key]}): {verb}"
+            )
+            if not keep_all:
+                continue
+        else:
+            first[key] = s.path
+        kept.append(s)
+    return kept, notes
+
+
 def group_reports(
     reports: Sequence[Mapping[str, Any]],
     by: Sequence[str],
@@ -71,7 +152,7 @@ def group_reports(
     out: dict[str, list[Mapping[str, Any]]] = {}
     for i, rep in enumerate(reports):
         sc = scenarios[i] if scenarios is not None else None
-        label = "/".join(_key(rep, b, sc) for b in by)
+        label = group_label(rep, by, sc)
         out.setdefault(label, []).append(rep)
     return out
 

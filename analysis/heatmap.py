@@ -20,8 +20,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import stats
 
-from analysis.metrics import Ragged
-from swarmcity.grid import GridGeometry, SearchGrid, footprint_cells
+from analysis.metrics import Ragged, footprints
+from swarmcity.grid import GridGeometry, SearchGrid
 from swarmcity.layers import add_sources
 from swarmcity.params import RoadTaskParams
 
@@ -181,6 +181,7 @@ def observed_density(
     detections_xy: Ragged,
     t_from_s: float = 0.0,
     t_to_s: float = math.inf,
+    seen: Ragged | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Reference estimator R^obs_c = Σ_t detected in c / Σ_t observed mask area of c.
 
@@ -193,6 +194,8 @@ def observed_density(
         footprint_radius_m: R_f, metres.
         detections_xy: n rows of (k, 2) positions of the distinct objects detected at each
             instant (an object seen by two drones counted once), metres.
+        seen: the fine cells seen at each instant, if already computed
+            (:func:`analysis.metrics.footprints` of ``drone_xy_m``, ``sensing``).
 
     Returns:
         (R^obs (NI, NJ) objects per m², NaN where never observed;
@@ -203,12 +206,10 @@ def observed_density(
     t = np.asarray(t_s, dtype=np.float64)
     keep = (t >= t_from_s - 1e-9) & (t <= t_to_s + 1e-9)
     nx, ny = grid.fine.shape
-    hits = np.zeros(nx * ny, dtype=np.int64)
-    for i in np.flatnonzero(keep):
-        pts = drone_xy_m[i][sensing[i]]
-        if len(pts):
-            c = footprint_cells(grid.fine, pts, footprint_radius_m)
-            hits[c[mflat[c]]] += 1
+    if seen is None:
+        seen = footprints(grid.fine, drone_xy_m, sensing, footprint_radius_m)
+    c = seen.select_rows(keep).values  # unique per instant: a count of instants per cell
+    hits = np.bincount(c[mflat[c]], minlength=nx * ny)
     obs_area = grid.block_sum(hits.reshape(nx, ny).astype(np.float64)) * grid.dl_m**2
     sel = detections_xy.select_rows(keep)
     cells = search_cell_index(grid, sel.values)

@@ -29,7 +29,7 @@ import numpy as np
 import orjson
 from numpy.typing import NDArray
 
-from analysis.metrics import Ragged
+from analysis.metrics import Ragged, footprints
 from bridge.log import topics as T
 from bridge.traffic.protocol import TrafficFrame
 from swarmcity.errors import InputError, LogFormatError
@@ -100,6 +100,8 @@ class LogData:
         metrics: the run's own ``/metrics`` records.
         run_end: the ``/run/end`` record, None if the log is truncated.
         warnings: what the reader or the loader warned about.
+        cache: values derived from the arrays and shared by the report and the map (the search
+            grid, the cells seen at each instant, ...); filled on first use.
     """
 
     path: str
@@ -124,6 +126,7 @@ class LogData:
     metrics: list[T.MetricsWindow] = field(default_factory=list)
     run_end: T.RunEnd | None = None
     warnings: list[str] = field(default_factory=list)
+    cache: dict[Any, Any] = field(default_factory=dict, repr=False)
 
     @property
     def n_drones(self) -> int:
@@ -144,6 +147,21 @@ class LogData:
 
     def grid(self) -> SearchGrid:
         """The search grid over the area raster (no-fly from a ``nofly`` raster if present)."""
+        if "grid" not in self.cache:
+            self.cache["grid"] = self._grid()
+        return self.cache["grid"]
+
+    def seen(self, footprint_radius_m: float) -> Ragged:
+        """The fine cells (flat indices on ``grid().fine``) seen by the sensing drones at each
+        instant (:func:`analysis.metrics.footprints`)."""
+        key = ("seen", float(footprint_radius_m))
+        if key not in self.cache:
+            active = self.sensing & np.isfinite(self.drone_xy_m).all(-1)
+            xy = np.where(np.isfinite(self.drone_xy_m), self.drone_xy_m, 0.0)
+            self.cache[key] = footprints(self.grid().fine, xy, active, footprint_radius_m)
+        return self.cache[key]
+
+    def _grid(self) -> SearchGrid:
         area = self.rasters.get("area")
         if area is None:
             area = np.ones(self.geometry.shape, dtype=bool)

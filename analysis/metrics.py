@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from scipy import signal
 
 from swarmcity.ages import AgeTracker
-from swarmcity.grid import GridGeometry, footprint_cells, footprint_offsets
+from swarmcity.grid import GridGeometry, footprint_cells_rows, footprint_offsets
 from swarmcity.modes import Mode
 
 FloatArray = NDArray[np.float64]
@@ -41,6 +41,7 @@ __all__ = [
     "battery_swaps",
     "detections_per_drone",
     "eta_max",
+    "footprints",
     "mask_footprint_fraction",
     "mode_durations_s",
     "queue_waits_s",
@@ -366,6 +367,44 @@ def mask_footprint_fraction(mask: BoolArray, cell_m: float, footprint_radius_m: 
     return float(np.clip(conv[m] / len(off), 0.0, 1.0).mean())
 
 
+def footprints(
+    geometry: GridGeometry,
+    drone_xy_m: FloatArray,
+    active: BoolArray,
+    footprint_radius_m: float,
+    block: int = 512,
+) -> Ragged:
+    """The fine cells seen at each instant: the union of the footprints of the active drones.
+
+    Args:
+        geometry: the fine grid.
+        drone_xy_m: (n, N, 2) ground points, metres.
+        active: (n, N) bool, drones that sense (positions must be finite where True).
+        footprint_radius_m: R_f, metres.
+        block: instants per vectorised batch (bounds the memory).
+
+    Returns:
+        n rows of sorted unique flat cell indices (the cells of
+        :func:`swarmcity.grid.footprint_cells` of each instant's active drones).
+    """
+    xy = np.asarray(drone_xy_m, dtype=np.float64)
+    act = np.asarray(active, dtype=bool)
+    n = act.shape[0]
+    offs, vals = [np.zeros(1, np.int64)], []
+    total = 0
+    for a in range(0, n, block):
+        sel = act[a : a + block]
+        rows, cols = np.nonzero(sel)
+        o, v = footprint_cells_rows(
+            geometry, xy[a : a + block][rows, cols], rows, sel.shape[0], footprint_radius_m
+        )
+        offs.append(o[1:] + total)
+        vals.append(v)
+        total += len(v)
+    values = np.concatenate(vals) if vals else np.zeros(0, np.int64)
+    return Ragged(np.concatenate(offs), values)
+
+
 # --------------------------------------------------------------------------------------------
 # Information age (metrics.md §1)
 # --------------------------------------------------------------------------------------------
@@ -381,6 +420,8 @@ class AgeSeries:
         tail_t_s: (q,) sample times of the tail statistics, seconds.
         max_age_s: (q,) a_max(t), seconds.
         p95_age_s: (q,) 95th-percentile age, seconds.
+        final_age_s: (nx, ny) age of every cell at the last instant, seconds (0 outside the
+            metric cells); None if there was no instant.
     """
 
     a_min_s: float
@@ -389,6 +430,7 @@ class AgeSeries:
     tail_t_s: FloatArray
     max_age_s: FloatArray
     p95_age_s: FloatArray
+    final_age_s: FloatArray | None = None
 
     @property
     def efficiency(self) -> FloatArray:
@@ -436,6 +478,7 @@ def age_efficiency(
     footprint_radius_m: float,
     sample_s: float = 1.0,
     tail_every_s: float = 10.0,
+    seen: Ragged | None = None,
 ) -> AgeSeries:
     """Information age of ``cells`` observed by the footprints of the sensing drones.
 
@@ -450,10 +493,14 @@ def age_efficiency(
         footprint_radius_m: R_f, metres.
         sample_s: period of the ā samples, seconds (the first instant of each period).
         tail_every_s: period of the max / 95th-percentile samples, seconds (O(cells) each).
+        seen: the cells seen at each instant, if already computed (:func:`footprints` of
+            ``drone_xy_m``, ``sensing``, ``footprint_radius_m``).
     """
     t = np.asarray(t_s, dtype=np.float64)
     xy = np.asarray(drone_xy_m, dtype=np.float64)
     sens = np.asarray(sensing, dtype=bool)
+    if seen is None:
+        seen = footprints(geometry, xy, sens, footprint_radius_m)
     tracker = AgeTracker(cells, initial_age_s, float(t[0]) if len(t) else 0.0)
     ts, means = [], []
     tts, maxs, p95s = [], [], []
@@ -464,10 +511,10 @@ def age_efficiency(
     tail_bins = np.floor((t + _EPS_S) / tail_every_s).astype(np.int64)
     first_in_bin = np.r_[True, bins[1:] != bins[:-1]] if len(t) else np.zeros(0, bool)
     first_in_tail = np.r_[True, tail_bins[1:] != tail_bins[:-1]] if len(t) else np.zeros(0, bool)
+    so = seen.offsets
     for i in range(len(t)):
-        pts = xy[i][sens[i]]
-        if len(pts):
-            tracker.observe(t[i], footprint_cells(geometry, pts, footprint_radius_m))
+        if so[i + 1] > so[i]:
+            tracker.observe(t[i], seen.values[so[i] : so[i + 1]], sorted_unique=True)
         if first_in_bin[i] and i > 0:
             ts.append(float(t[i]))
             means.append(tracker.mean_age(float(t[i])))
@@ -482,6 +529,7 @@ def age_efficiency(
         np.asarray(tts),
         np.asarray(maxs),
         np.asarray(p95s),
+        tracker.ages(float(t[-1])) if len(t) else None,
     )
 
 

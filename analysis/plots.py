@@ -1,12 +1,16 @@
 """Figures of SwarmCity runs (matplotlib, Agg; no window, no global pyplot state).
 
 Every function takes plain arrays, draws one readable figure (title, axis units, colour bar, the
-city's road mask underneath maps) and saves it to ``out`` (PNG, SVG, PDF by suffix). Each also
-returns the :class:`matplotlib.figure.Figure` for tests or further editing.
+city's road mask underneath maps) and saves it to ``out`` (PNG, SVG, PDF, ... by suffix; see
+:func:`check_output`). A figure is written to a temporary file beside ``out`` and renamed, so an
+existing file is never half-overwritten. Each also returns the
+:class:`matplotlib.figure.Figure` for tests or further editing.
 """
 
 from __future__ import annotations
 
+import os
+import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -23,6 +27,8 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 __all__ = [
+    "check_output",
+    "image_formats",
     "plot_comparison",
     "plot_efficiency",
     "plot_map",
@@ -39,10 +45,55 @@ def _new_figure(w: float, h: float) -> Figure:
     return fig
 
 
+def image_formats() -> list[str]:
+    """File suffixes matplotlib can write (png, svg, pdf, ...)."""
+    return sorted(FigureCanvasAgg.get_supported_filetypes())
+
+
+def check_output(out: str | Path, flag: str = "--out") -> Path:
+    """Check, before any work, that a figure can be written to ``out``.
+
+    The suffix must be an image format (:func:`image_formats`), ``out`` must not be a directory,
+    and its directory must exist (or be creatable) and be writable.
+
+    Raises:
+        InputError: naming ``flag``, the value and what is expected.
+    """
+    from swarmcity.errors import InputError
+
+    p = Path(out)
+    fmt = p.suffix.lower().lstrip(".")
+    if fmt not in image_formats():
+        raise InputError(
+            f"{flag} {p}: unknown image format {p.suffix or '(no suffix)'!r}; use one of "
+            f"{', '.join('.' + f for f in image_formats())}"
+        )
+    if p.is_dir():
+        raise InputError(f"{flag} {p}: is a directory; give an image file name")
+    parent = p.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".probe", dir=parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise InputError(f"{flag} {p}: cannot write there ({exc.strerror or exc})") from None
+    return p
+
+
 def _save(fig: Figure, out: str | Path | None) -> Figure:
     if out is not None:
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out)
+        p = Path(out)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fmt = p.suffix.lower().lstrip(".") or "png"
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".{fmt}", dir=p.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fig.savefig(fh, format=fmt)
+            os.replace(tmp, p)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
     return fig
 
 
@@ -281,23 +332,42 @@ def plot_comparison(
     title: str = "",
     ci: Mapping[str, tuple[float, float]] | None = None,
 ) -> Figure:
-    """Per-group mean with 95 % t-interval error bars and the individual runs as dots."""
+    """Per-group mean with 95 % t-interval error bars and the individual runs as dots.
+
+    Each group's label says its n; a group with one run (or no finite value) says that its
+    interval cannot be computed instead of drawing a zero-width bar.
+    """
     fig = _new_figure(max(5, 1.2 * len(groups) + 2), 4.5)
     ax = fig.add_subplot()
     labels = list(groups)
+    ticks = []
     for i, g in enumerate(labels):
         vals = np.asarray(groups[g], dtype=float)
         vals = vals[np.isfinite(vals)]
+        ticks.append(f"{g}\nn = {len(vals)}")
         if not len(vals):
+            ax.annotate("no value", (i, 0), ha="center", va="bottom", fontsize=8, color="0.4")
             continue
         m = vals.mean()
         lo, hi = (ci or {}).get(g, (m, m))
         ax.bar(i, m, color="C0", alpha=0.6)
-        ax.errorbar(i, m, yerr=[[m - lo], [hi - m]], color="k", capsize=6)
+        if len(vals) > 1 and np.isfinite(lo) and np.isfinite(hi):
+            ax.errorbar(i, m, yerr=[[m - lo], [hi - m]], color="k", capsize=6)
+        else:
+            ax.annotate(
+                "n = 1: no interval",
+                (i, m),
+                xytext=(0, 4),
+                textcoords="offset points",
+                ha="center",
+                va="bottom",
+                fontsize=8,
+                color="0.3",
+            )
         ax.plot(
             np.full(len(vals), i) + np.linspace(-0.15, 0.15, len(vals)), vals, "o", color="C1", ms=4
         )
-    ax.set_xticks(range(len(labels)), labels)
+    ax.set_xticks(range(len(labels)), ticks)
     ax.set_ylabel(metric)
     ax.set_title(title or f"{metric}: mean and 95 % t-interval")
     ax.grid(axis="y", alpha=0.3)

@@ -16,10 +16,12 @@ from analysis import fields as F
 from analysis import heatmap as H
 from analysis import metrics as M
 from analysis.loader import KindData, LogData
+from bridge.log import topics as T
 from swarmcity.ages import a_min_s, initial_ages
+from swarmcity.errors import InputError
 from swarmcity.modes import Mode
 
-__all__ = ["compute_report", "format_report"]
+__all__ = ["age_series", "compute_report", "field_maps", "format_report", "heat_maps"]
 
 _FIELD_TOPICS = {"temperature": "°C", "humidity": "%RH", "pollution": "µg/m³"}
 
@@ -77,7 +79,15 @@ def _window_part(
     }
 
 
-def _heat_part(d: LogData, kind: KindData, task: str, mask_name: str, p: dict[str, float]) -> dict:
+def heat_maps(
+    d: LogData, kind: KindData, task: str, mask_name: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, str]:
+    """The maps Q_heat compares (metrics.md §3), on the search cells.
+
+    Returns:
+        (G truth density (NI, NJ), R reconstruction (NI, NJ), comparison cells (NI, NJ) bool,
+        A_M mask area per cell (NI, NJ) m², which S2 was used).
+    """
     grid = d.grid()
     mask = d.mask(mask_name)
     area, comp = H.comparison_cells(grid, mask)
@@ -90,16 +100,23 @@ def _heat_part(d: LogData, kind: KindData, task: str, mask_name: str, p: dict[st
         s2 = H.rebuild_s2(d.geometry, d.t_s, kind.detected_xy_m)
         source = "S2 rebuilt from detections (R_cars, Δt_cars defaults)"
     r = H.reconstruction(grid, s2, area)
+    return g, r, comp, area, source
+
+
+def _heat_part(d: LogData, kind: KindData, task: str, mask_name: str, p: dict[str, float]) -> dict:
+    grid = d.grid()
+    g, r, comp, _area, source = heat_maps(d, kind, task, mask_name)
     q = H.heat_score(r, g, comp)
     r_obs, _ = H.observed_density(
         grid,
-        mask,
+        d.mask(mask_name),
         d.t_s,
         d.drone_xy_m,
         d.sensing,
         p["footprint_radius_m"],
         kind.distinct_detected_xy(),
-        t_burn,
+        H.truth_burn_in_s(d.t_s),
+        seen=d.seen(p["footprint_radius_m"]),
     )
     q_obs = H.heat_score(r_obs, g, comp)
     return {
@@ -114,14 +131,17 @@ def _heat_part(d: LogData, kind: KindData, task: str, mask_name: str, p: dict[st
     }
 
 
-def _age_part(d: LogData, p: dict[str, float], mask_name: str | None) -> dict[str, Any]:
+def age_series(d: LogData, mask_name: str | None = None) -> M.AgeSeries | None:
+    """The information age of the flyable cells (or of a task mask) observed by the drones'
+    footprints over the log (metrics.md §1); None if there is nothing to compute it on."""
+    p = _params(d)
     grid = d.grid()
     cells = grid.flyable.copy()
     if mask_name is not None:
         cells &= _pad(d.mask(mask_name), grid.fine.shape)
     area = float(cells.sum()) * grid.dl_m**2
     if area == 0 or d.n_drones == 0 or len(d.t_s) == 0:
-        return {}
+        return None
     amin = a_min_s(area, p["footprint_radius_m"], p["speed_m_s"], d.n_drones)
     # The run stores its initial ages a(0) in the city_rasters attachment (``initial_age_s``),
     # the same array the swarm's pheromones and the online metric started from. Logs without
@@ -141,7 +161,7 @@ def _age_part(d: LogData, p: dict[str, float], mask_name: str | None) -> dict[st
         m = ages0[cells].mean() if cells.any() else 0.0
         ages0 = ages0 * ((amin / p["e0"]) / m) if m > 0 else ages0
     xy = _pad_xy(d.drone_xy_m)
-    s = M.age_efficiency(
+    return M.age_efficiency(
         grid.fine,
         cells,
         ages0,
@@ -150,13 +170,26 @@ def _age_part(d: LogData, p: dict[str, float], mask_name: str | None) -> dict[st
         xy,
         d.sensing & np.isfinite(d.drone_xy_m).all(-1),
         p["footprint_radius_m"],
+        seen=d.seen(p["footprint_radius_m"]) if mask_name is None else None,
     )
+
+
+def _age_part(d: LogData, p: dict[str, float], mask_name: str | None) -> dict[str, Any]:
+    s = age_series(d, mask_name)
+    if s is None:
+        return {}
+    grid = d.grid()
+    cells = grid.flyable.copy()
+    if mask_name is not None:
+        cells &= _pad(d.mask(mask_name), grid.fine.shape)
+    amin = s.a_min_s
     return {
         "a_min_s": amin,
-        "area_m2": area,
+        "area_m2": float(cells.sum()) * grid.dl_m**2,
         "E_final": _f(s.e_final()),
         "E_mean": _f(s.e_mean()),
         "t_burn_s": 5 * amin,
+        "mean_age_over_a_min": _f(s.mean_age_s[-1] / amin) if len(s.mean_age_s) else None,
         "max_age_over_a_min": _f(s.max_over_a_min()),
         "p95_age_over_a_min": _f(s.p95_over_a_min()),
         "series": {"t_s": s.t_s[::10].tolist(), "E": [_f(v) for v in s.efficiency[::10]]},
@@ -179,16 +212,29 @@ def _pad_xy(xy: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(xy), xy, -1e9)
 
 
+#: Environment fields: name -> unit.
+FIELD_UNITS = _FIELD_TOPICS
+
+
+def field_maps(d: LogData, name: str) -> tuple[T.GridSnapshot, np.ndarray, F.FieldScore] | None:
+    """(last truth snapshot, field reconstructed from the samples on its grid, score) of an
+    environment field, or None if the log has no truth or no finite samples of it."""
+    snaps = d.truth_env.get(name)
+    vals = d.env_values.get(name)
+    if not snaps or vals is None or not np.isfinite(vals).any():
+        return None
+    truth = snaps[-1]
+    est = F.reconstruct_field(truth.geometry, d.env_xy_m, vals)
+    return truth, est, F.field_score(est, np.asarray(truth.values, dtype=np.float64))
+
+
 def _field_part(d: LogData) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name, unit in _FIELD_TOPICS.items():
-        snaps = d.truth_env.get(name)
-        vals = d.env_values.get(name)
-        if not snaps or vals is None or not np.isfinite(vals).any():
+        fm = field_maps(d, name)
+        if fm is None:
             continue
-        truth = snaps[-1]
-        est = F.reconstruct_field(truth.geometry, d.env_xy_m, vals)
-        sc = F.field_score(est, np.asarray(truth.values, dtype=np.float64))
+        truth, _est, sc = fm
         out[name] = {
             "unit": unit,
             "rmse": _f(sc.rmse),
@@ -243,7 +289,16 @@ def _self_reported(d: LogData, eta_series: dict[str, Any], key: str) -> dict[str
 
 
 def compute_report(d: LogData, window_s: float = 30.0, age: bool = True) -> dict[str, Any]:
-    """All metrics of one run (metrics.md §1-§4), from the log's truth and detections."""
+    """All metrics of one run (metrics.md §1-§4), from the log's truth and detections.
+
+    The dict carries the time series each figure summarises: ``cars.series`` and
+    ``pedestrians.series`` (η per window of ``window_s``), ``age.series`` (E(t) every 10 s).
+
+    Raises:
+        InputError: ``window_s`` is not a positive finite number of seconds.
+    """
+    if not (isinstance(window_s, (int, float)) and math.isfinite(window_s) and window_s > 0):
+        raise InputError(f"window_s = {window_s!r}: the window T_w must be a positive number of s")
     p = _params(d)
     task = d.run.task
     rep: dict[str, Any] = {
@@ -258,6 +313,7 @@ def compute_report(d: LogData, window_s: float = 30.0, age: bool = True) -> dict
             "covered_to_s": d.t_end_s,
             "n_instants": len(d.t_s),
             "status": d.run_end.status if d.run_end else "truncated",
+            "window_s": float(window_s),
             **p,
         },
         "warnings": list(d.warnings),
@@ -285,30 +341,15 @@ def _fmt(v: Any, nd: int = 3) -> str:
     return str(v)
 
 
-def format_report(rep: dict[str, Any]) -> str:
-    """A readable multi-line table of a report from :func:`compute_report`."""
-    r = rep["run"]
-    lines = [
-        f"log       {r['path']}",
-        f"run       strategy={r['strategy'] or '?'} task={r['task'] or '?'} seed={r['seed']} "
-        f"drones={r['n_drones']} status={r['status']}",
-        f"covered   {_fmt(r['covered_from_s'], 1)} – {_fmt(r['covered_to_s'], 1)} s "
-        f"({r['n_instants']} sensing instants; configured {_fmt(r['configured_duration_s'], 0)} s)",
-        f"params    R_f={r['footprint_radius_m']} m  V_n={r['speed_m_s']} m/s  "
-        f"R_s={r['safety_radius_m']} m",
-        "",
-    ]
-    c, pd = rep["cars"], rep["pedestrians"]
-    # a kind that never appeared in the ground truth (e.g. no walkers simulated) gets no column
-    kinds = [
-        (name, part, w)
-        for name, part, w in (("cars", c, 10), ("pedestrians", pd, 12))
-        if part.get("mean_present")
-    ]
-    if not kinds:
-        kinds = [("cars", c, 10)]
+def _window_lines(
+    kinds: list[tuple[str, dict[str, Any], int]],
+    c: dict[str, Any],
+    pd: dict[str, Any],
+    window_s: float,
+) -> list[str]:
+    lines: list[str] = []
     lines.append(
-        f"{'window efficiency (T_w = 30 s)':34s} "
+        f"{f'window efficiency (T_w = {window_s:g} s)':34s} "
         + " ".join(f"{name:>{w}s}" for name, _, w in kinds)
     )
     rows = [
@@ -339,6 +380,36 @@ def format_report(rep: dict[str, Any]) -> str:
     ]
     if missing:
         lines.append(f"  (no {' or '.join(missing)} in this run's ground truth)")
+    return lines
+
+
+def format_report(rep: dict[str, Any]) -> str:
+    """A readable multi-line table of a report from :func:`compute_report`."""
+    r = rep["run"]
+    lines = [
+        f"log       {r['path']}",
+        f"run       strategy={r['strategy'] or '?'} task={r['task'] or '?'} seed={r['seed']} "
+        f"drones={r['n_drones']} status={r['status']}",
+        f"covered   {_fmt(r['covered_from_s'], 1)} – {_fmt(r['covered_to_s'], 1)} s "
+        f"({r['n_instants']} sensing instants; configured {_fmt(r['configured_duration_s'], 0)} s)",
+        f"params    R_f={r['footprint_radius_m']} m  V_n={r['speed_m_s']} m/s  "
+        f"R_s={r['safety_radius_m']} m",
+        "",
+    ]
+    c, pd = rep["cars"], rep["pedestrians"]
+    # a kind that never appeared in the ground truth (e.g. no walkers simulated) gets no column
+    kinds = [
+        (name, part, w)
+        for name, part, w in (("cars", c, 10), ("pedestrians", pd, 12))
+        if part.get("mean_present")
+    ]
+    if kinds:
+        lines += _window_lines(kinds, c, pd, float(r.get("window_s", 30.0)))
+    else:
+        lines.append(
+            f"no cars or pedestrians in this log's ground truth (task {r['task'] or '?'}): "
+            "no window efficiency or Q_heat"
+        )
     a = rep.get("age") or {}
     if a:
         lines += [
@@ -346,8 +417,9 @@ def format_report(rep: dict[str, Any]) -> str:
             "information age (whole area)",
             f"  a_min {_fmt(a['a_min_s'], 1)} s   E_final {_fmt(a['E_final'])}   "
             f"E_mean {_fmt(a['E_mean'])} (after {_fmt(a['t_burn_s'], 0)} s)",
-            f"  a_max/a_min {_fmt(a['max_age_over_a_min'], 2)}   "
-            f"a_95/a_min {_fmt(a['p95_age_over_a_min'], 2)}",
+            f"  age / a_min at the end: mean {_fmt(a.get('mean_age_over_a_min'), 2)}   "
+            f"95th percentile {_fmt(a['p95_age_over_a_min'], 2)}   "
+            f"max {_fmt(a['max_age_over_a_min'], 2)}",
         ]
     for name, f in rep.get("fields", {}).items():
         lines.append(
@@ -364,10 +436,11 @@ def format_report(rep: dict[str, Any]) -> str:
         f"  queued {_fmt(o['time_queued_s'], 0)} s  lost {o['drones_lost']}",
         f"  min separation {_fmt(o['min_separation_m'], 2)} m  violations (< R_s) "
         f"{o['violations']}  collisions (< 1 m) {o['collisions']}",
-        f"  detections per drone (cars) {c['detections_per_drone']}",
     ]
+    if kinds:
+        lines.append(f"  detections per drone (cars) {c['detections_per_drone']}")
     sr = rep.get("self_reported", {}).get("eta_cars")
-    if sr:
+    if sr and kinds:
         lines.append(
             f"  run's own /metrics η_cars: {sr['matched']}/{sr['windows']} windows "
             f"match, max |Δ| {_fmt(sr['max_abs_diff'], 4)}"

@@ -94,8 +94,29 @@ def footprint_cells(geometry: GridGeometry, points_m: FloatArray, radius_m: floa
         Sorted unique flat indices (into ``ravel`` of an (nx, ny) array) of covered cells.
     """
     pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
+    return footprint_cells_rows(geometry, pts, np.zeros(len(pts), np.int64), 1, radius_m)[1]
+
+
+def footprint_cells_rows(
+    geometry: GridGeometry, points_m: FloatArray, rows: IntArray, n_rows: int, radius_m: float
+) -> tuple[IntArray, IntArray]:
+    """:func:`footprint_cells` of many point sets at once (e.g. the drones of many instants).
+
+    Args:
+        geometry: the fine grid.
+        points_m: (M, 2) ground points, metres.
+        rows: (M,) set (row) of each point, in [0, n_rows).
+        n_rows: number of sets.
+        radius_m: footprint radius R_f, metres.
+
+    Returns:
+        (offsets (n_rows + 1,), cells): row r's covered cells are ``cells[offsets[r]:offsets[r+1]]``,
+        sorted and unique (flat indices into ``ravel`` of an (nx, ny) array).
+    """
+    pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
+    offsets = np.zeros(n_rows + 1, dtype=np.int64)
     if len(pts) == 0:
-        return np.zeros(0, dtype=np.int64)
+        return offsets, np.zeros(0, dtype=np.int64)
     dl = geometry.cell_m
     r = int(np.ceil(radius_m / dl)) + 1
     base = geometry.index_of(pts)  # (M, 2)
@@ -106,8 +127,11 @@ def footprint_cells(geometry: GridGeometry, points_m: FloatArray, radius_m: floa
     d2 = np.sum((centres - pts[:, None, :]) ** 2, axis=-1)
     keep = (d2 <= radius_m**2) & geometry.contains_index(cand)
     idx = cand[keep]
-    flat = idx[:, 0] * geometry.shape[1] + idx[:, 1]
-    return np.unique(flat)
+    n_cells = geometry.shape[0] * geometry.shape[1]
+    row = np.broadcast_to(np.asarray(rows, dtype=np.int64)[:, None], keep.shape)[keep]
+    keys = np.unique(row * n_cells + (idx[:, 0] * geometry.shape[1] + idx[:, 1]))
+    np.cumsum(np.bincount(keys // n_cells, minlength=n_rows)[:n_rows], out=offsets[1:])
+    return offsets, keys % n_cells
 
 
 def footprint_mask(geometry: GridGeometry, points_m: FloatArray, radius_m: float) -> BoolArray:
