@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 from typing import Any
 
@@ -84,9 +85,18 @@ def _cmd_show(args: argparse.Namespace) -> int:
     from city.model import load_city
     from city.plot import plot_city
 
-    city = load_city(_settings(args))
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.suffix.lower() != ".png":
+        raise InputError(f"--out {out}: the city map is a PNG; give a file name ending in .png")
+    if out.is_dir():
+        raise InputError(f"--out {out}: is a directory; give a .png file name")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot create its directory ({exc.strerror})") from None
+    if not os.access(out.parent, os.W_OK):
+        raise InputError(f"--out {out}: its directory is not writable")
+    city = load_city(_settings(args))
     plot_city(city, out)
     print("\n".join(summary_lines(city)))
     print(f"map          {out}")
