@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import interpolate, ndimage, stats
+from scipy import interpolate, ndimage, spatial, stats
 
 from swarmcity.grid import GridGeometry
 
@@ -52,6 +53,28 @@ def bin_samples(
     return geometry.centre_of(ij), sums / np.maximum(counts, 1)
 
 
+_TRI_CACHE: dict[bytes, tuple[Any, Any]] = {}
+
+
+def _interpolators(pts: FloatArray) -> tuple[Any, Any]:
+    """(Delaunay triangulation or None if degenerate, the points for the nearest lookup) of
+    the sampled cell centres; the fields sampled at the same cells (temperature, humidity,
+    pollution) share one triangulation. What ``griddata`` would build, built once."""
+    key = pts.tobytes()
+    hit = _TRI_CACHE.get(key)
+    if hit is None:
+        tri = None
+        if len(pts) >= 3:
+            try:
+                tri = spatial.Delaunay(pts)
+            except Exception:  # degenerate (collinear) samples: qhull fails
+                tri = None
+        hit = (tri, pts)
+        _TRI_CACHE.clear()  # one set of points at a time: the cache is for one log's fields
+        _TRI_CACHE[key] = hit
+    return hit
+
+
 def reconstruct_field(
     geometry: GridGeometry,
     xy_m: FloatArray,
@@ -68,12 +91,14 @@ def reconstruct_field(
         return np.full((nx, ny), np.nan)
     xs, ys = geometry.centres()
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    nearest = interpolate.griddata(pts, vals, (gx, gy), method="nearest")
+    tri, tree = _interpolators(pts)
+    nearest = interpolate.NearestNDInterpolator(tree, vals)((gx, gy))
     if len(pts) >= 3:
-        try:
-            lin = interpolate.griddata(pts, vals, (gx, gy), method="linear")
-        except Exception:  # degenerate (collinear) samples: qhull fails
-            lin = np.full((nx, ny), np.nan)
+        lin = (
+            interpolate.LinearNDInterpolator(tri, vals)((gx, gy))
+            if tri is not None
+            else np.full((nx, ny), np.nan)  # degenerate (collinear) samples: qhull fails
+        )
         field = np.where(np.isfinite(lin), lin, nearest)
     else:
         field = nearest

@@ -22,6 +22,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from itertools import chain
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -67,13 +68,18 @@ class KindData:
     detected_drone: Ragged
 
     def distinct_detected_xy(self) -> Ragged:
-        """n rows of the positions of the distinct objects detected at each instant."""
-        rows = []
-        for i in range(self.detected.n_rows):
-            ids = self.detected.row(i)
-            _, first = np.unique(ids, return_index=True)
-            rows.append(self.detected_xy_m.row(i)[np.sort(first)])
-        return Ragged.from_rows(rows, dtype=np.float64, width=2)
+        """n rows of the positions of the distinct objects detected at each instant (each
+        object once, at its first detection of the instant, in logged order)."""
+        ids = self.detected.values
+        if not len(ids):
+            return Ragged(self.detected.offsets.copy(), self.detected_xy_m.values[:0])
+        row = self.detected.row_index()
+        _, first = np.unique(row * (int(ids.max()) + 1) + ids, return_index=True)
+        first = np.sort(first)
+        counts = np.bincount(row[first], minlength=self.detected.n_rows)
+        offsets = np.zeros(self.detected.n_rows + 1, dtype=np.int64)
+        np.cumsum(counts, out=offsets[1:])
+        return Ragged(offsets, self.detected_xy_m.values[first].reshape(-1, 2))
 
 
 @dataclass(eq=False)
@@ -237,8 +243,34 @@ def _inside(area: BoolArray, geometry: GridGeometry, xy: FloatArray) -> BoolArra
     return out
 
 
+class _XY(NamedTuple):
+    """(k, 2) positions kept as the two JSON columns (x, y) / ``scale`` until they are needed:
+    many rows are then converted at once (:func:`_rows_xy`)."""
+
+    x: Sequence[Any]
+    y: Sequence[Any]
+    scale: float = 1.0
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> FloatArray:
+        a = np.array((self.x, self.y), dtype=np.float64).T.reshape(-1, 2)
+        return a / self.scale if self.scale != 1.0 else a
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+
 def _rows_xy(rows: Sequence[Any]) -> FloatArray:
-    """(n_total, 2) float64 of per-row (k, 2) arrays."""
+    """(n_total, 2) float64 of per-row (k, 2) positions (arrays or :class:`_XY`)."""
+    if rows and all(isinstance(r, _XY) for r in rows):
+        n = sum(len(r.x) for r in rows)
+        out = np.empty((n, 2))
+        out[:, 0] = np.fromiter(chain.from_iterable(r.x for r in rows), np.float64, n)
+        out[:, 1] = np.fromiter(chain.from_iterable(r.y for r in rows), np.float64, n)
+        scales = {r.scale for r in rows}
+        if scales != {1.0}:
+            (scale,) = scales
+            out /= scale
+        return out
     parts = [np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in rows]
     return np.concatenate(parts) if parts else np.zeros((0, 2))
 
@@ -269,16 +301,30 @@ def _kind(
     p_codes: list[int] = []
     p_len: list[int] = []
     d_codes: list[int] = []
-    d_sel: list[BoolArray] = []
+    d_sel: list[bool] = []
     d_len: list[int] = []
+    get = index.get
+    last: list[Any] = [None, None]  # the previous row's names and codes (often the same cars)
+
+    def code(names: Sequence[str]) -> list[int]:
+        if names == last[0]:
+            return last[1]  # type: ignore[no-any-return]
+        out = list(map(get, names))
+        if None in out:  # new names, coded in order of first appearance
+            for i, v in enumerate(out):
+                if v is None:
+                    out[i] = index.setdefault(names[i], len(index))
+        last[0], last[1] = names, out
+        return out  # type: ignore[return-value]
+
     for fr, d in zip(frames, dets, strict=True):
         ids = fr.vehicle_ids if car else fr.person_ids
-        p_codes += [index.setdefault(n, len(index)) for n in ids]
+        p_codes += code(ids)
         p_len.append(len(ids))
         sel = [k == kind for k in d.kind]
-        obj = [o for o, s in zip(d.object_id, sel, strict=True) if s]
-        d_codes += [index.setdefault(n, len(index)) for n in obj]
-        d_sel.append(np.asarray(sel, dtype=bool))
+        obj = [o for o, s in zip(d.object_id, sel, strict=True) if s] if d.kind else []
+        d_codes += code(obj)
+        d_sel += sel
         d_len.append(len(obj))
     p_off = _offsets(p_len)
     xy = _rows_xy([fr.vehicle_xy_m if car else fr.person_xy_m for fr in frames])
@@ -287,11 +333,9 @@ def _kind(
     present = _select(p_off, codes, keep)
     present_xy = _select(p_off, xy, keep)
     d_off = _offsets(d_len)
-    sel_all = np.concatenate(d_sel) if d_sel else np.zeros(0, bool)
+    sel_all = np.array(d_sel, dtype=bool)
     det_xy = _rows_xy([d.true_xy_m for d in dets])[sel_all]
-    drones = np.concatenate([np.asarray(d.drone, dtype=np.int64).reshape(-1) for d in dets])[
-        sel_all
-    ] if dets else np.zeros(0, np.int64)  # fmt: skip
+    drones = np.fromiter(chain.from_iterable(d.drone for d in dets), np.int64)[sel_all]
     det_drone = np.array([drone_index.get(int(x), -1) for x in drones], dtype=np.int64)
     return KindData(
         tuple(index),
@@ -303,6 +347,10 @@ def _kind(
     )
 
 
+def _ids_equal(a: Any, ids: list[int]) -> bool:
+    return (a if isinstance(a, list) else np.asarray(a).tolist()) == ids
+
+
 def _states(st: Sequence[Any], ids: IntArray) -> tuple[FloatArray, IntArray, BoolArray, FloatArray]:
     """(xy (n, N, 2), mode (n, N), sensing (n, N), charge (n, N)) of the states, by drone index
     (a drone missing from a state: NaN / -1 / False / NaN)."""
@@ -311,13 +359,14 @@ def _states(st: Sequence[Any], ids: IntArray) -> tuple[FloatArray, IntArray, Boo
     mode = np.full((n, nd), -1, dtype=np.int64)
     sens = np.zeros((n, nd), dtype=bool)
     charge = np.full((n, nd), np.nan)
-    same = [i for i, s in enumerate(st) if np.array_equal(s.drone_id, ids)]
+    id_list = ids.tolist()
+    same = [i for i, s in enumerate(st) if _ids_equal(s.drone_id, id_list)]
     if same:
         rows = np.asarray(same)
-        xy[rows] = np.stack([np.asarray(st[i].xy_m, np.float64).reshape(-1, 2) for i in same])
-        mode[rows] = np.stack([np.asarray(st[i].mode, np.int64) for i in same])
-        sens[rows] = np.stack([np.asarray(st[i].sensing, bool) for i in same])
-        charge[rows] = np.stack([np.asarray(st[i].charge, np.float64) for i in same])
+        xy[rows] = _rows_xy([st[i].xy_m for i in same]).reshape(len(same), nd, 2)
+        mode[rows] = np.array([st[i].mode for i in same], dtype=np.int64).reshape(-1, nd)
+        sens[rows] = np.array([st[i].sensing for i in same], dtype=bool).reshape(-1, nd)
+        charge[rows] = np.array([st[i].charge for i in same], dtype=np.float64).reshape(-1, nd)
     drone_index = {int(d): i for i, d in enumerate(ids)}
     for i in sorted(set(range(n)) - set(same)):
         s = st[i]
@@ -408,11 +457,7 @@ def assemble(
 
     env = list(env_samples)
     env_t = np.concatenate([np.full(len(e.drone), e.t_s) for e in env]) if env else np.zeros(0)
-    env_xy = (
-        np.concatenate([np.asarray(e.xy_m, float).reshape(-1, 2) for e in env])
-        if env
-        else np.zeros((0, 2))
-    )
+    env_xy = _rows_xy([e.xy_m for e in env])
     env_values = {
         "temperature": _cat([e.temperature_c for e in env]),
         "humidity": _cat([e.humidity_pct for e in env]),
@@ -456,6 +501,8 @@ def assemble(
 def _cat(parts: Sequence[Any]) -> FloatArray:
     if not parts:
         return np.zeros(0)
+    if all(isinstance(p, list) for p in parts):  # JSON columns: one conversion (None -> NaN)
+        return np.array(list(chain.from_iterable(parts)), dtype=np.float64).reshape(-1)
     return np.concatenate([np.asarray(p, dtype=np.float64).reshape(-1) for p in parts])
 
 
@@ -491,9 +538,9 @@ class _Frame(NamedTuple):
 
     t_s: float
     vehicle_ids: list[str]
-    vehicle_xy_m: FloatArray
+    vehicle_xy_m: _XY
     person_ids: list[str]
-    person_xy_m: FloatArray
+    person_xy_m: _XY
 
 
 class _State(NamedTuple):
@@ -501,7 +548,7 @@ class _State(NamedTuple):
 
     t_s: float
     drone_id: list[int]
-    xy_m: FloatArray
+    xy_m: _XY
     mode: list[int]
     sensing: list[bool]
     charge: list[float]
@@ -512,15 +559,14 @@ class _Env(NamedTuple):
 
     t_s: float
     drone: list[int]
-    xy_m: FloatArray
+    xy_m: _XY
     temperature_c: list[Any]
     humidity_pct: list[Any]
     pollution_ug_m3: list[Any]
 
 
-def _cols(d: Mapping[str, Any], kx: str, ky: str, scale: float = 1.0) -> FloatArray:
-    a = np.array((d[kx], d[ky]), dtype=np.float64).T.reshape(-1, 2)
-    return a / scale if scale != 1.0 else a
+def _cols(d: Mapping[str, Any], kx: str, ky: str, scale: float = 1.0) -> _XY:
+    return _XY(d[kx], d[ky], scale)
 
 
 def _frame(d: Mapping[str, Any]) -> _Frame:

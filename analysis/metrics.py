@@ -479,6 +479,7 @@ def age_efficiency(
     sample_s: float = 1.0,
     tail_every_s: float = 10.0,
     seen: Ragged | None = None,
+    tail_last_only: bool = False,
 ) -> AgeSeries:
     """Information age of ``cells`` observed by the footprints of the sensing drones.
 
@@ -495,6 +496,8 @@ def age_efficiency(
         tail_every_s: period of the max / 95th-percentile samples, seconds (O(cells) each).
         seen: the cells seen at each instant, if already computed (:func:`footprints` of
             ``drone_xy_m``, ``sensing``, ``footprint_radius_m``).
+        tail_last_only: take the max / 95th-percentile only at the last tail sample time
+            (what a summary reports), not at every one (O(cells) each).
     """
     t = np.asarray(t_s, dtype=np.float64)
     xy = np.asarray(drone_xy_m, dtype=np.float64)
@@ -511,6 +514,10 @@ def age_efficiency(
     tail_bins = np.floor((t + _EPS_S) / tail_every_s).astype(np.int64)
     first_in_bin = np.r_[True, bins[1:] != bins[:-1]] if len(t) else np.zeros(0, bool)
     first_in_tail = np.r_[True, tail_bins[1:] != tail_bins[:-1]] if len(t) else np.zeros(0, bool)
+    if tail_last_only and first_in_tail.any():
+        last = int(np.flatnonzero(first_in_tail)[-1])
+        first_in_tail[:] = False
+        first_in_tail[last] = True
     so = seen.offsets
     for i in range(len(t)):
         if so[i + 1] > so[i]:

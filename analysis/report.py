@@ -171,6 +171,7 @@ def age_series(d: LogData, mask_name: str | None = None) -> M.AgeSeries | None:
         d.sensing & np.isfinite(d.drone_xy_m).all(-1),
         p["footprint_radius_m"],
         seen=d.seen(p["footprint_radius_m"]) if mask_name is None else None,
+        tail_last_only=True,
     )
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
@@ -102,36 +103,83 @@ def footprint_cells_rows(
 ) -> tuple[IntArray, IntArray]:
     """:func:`footprint_cells` of many point sets at once (e.g. the drones of many instants).
 
+    A fine cell is covered by a point when its centre ``origin + (index + 0.5) * dl`` lies within
+    ``radius_m`` of the point (squared distance ``dx*dx + dy*dy <= radius_m**2``).
+
     Args:
         geometry: the fine grid.
-        points_m: (M, 2) ground points, metres.
+        points_m: (M, 2) ground points, metres (non-finite points cover nothing).
         rows: (M,) set (row) of each point, in [0, n_rows).
         n_rows: number of sets.
         radius_m: footprint radius R_f, metres.
 
     Returns:
-        (offsets (n_rows + 1,), cells): row r's covered cells are ``cells[offsets[r]:offsets[r+1]]``,
+        (offsets (n_rows + 1,), cells): the cells of row r are
+        ``cells[offsets[r]:offsets[r+1]]``,
         sorted and unique (flat indices into ``ravel`` of an (nx, ny) array).
     """
-    pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
+    pts = np.ascontiguousarray(np.asarray(points_m, dtype=np.float64).reshape(-1, 2))
+    rw = np.ascontiguousarray(np.asarray(rows, dtype=np.int64).reshape(-1))
+    nx, ny = geometry.shape
+    ox, oy = (float(v) for v in geometry.origin_m)
+    r = int(np.ceil(radius_m / geometry.cell_m)) + 1
+    return _footprint_rows_nb(
+        pts, rw, int(n_rows), ox, oy, float(geometry.cell_m), int(nx), int(ny), r, radius_m**2
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _footprint_rows_nb(
+    pts: FloatArray,
+    rows: IntArray,
+    n_rows: int,
+    ox: float,
+    oy: float,
+    dl: float,
+    nx: int,
+    ny: int,
+    r: int,
+    r2: float,
+) -> tuple[IntArray, IntArray]:
+    """Kernel of :func:`footprint_cells_rows`: candidate cells within ``r`` cells of each
+    point's cell, kept when their centre is within sqrt(r2); sorted unique (row, cell) keys."""
+    n_cells = nx * ny
+    w = 2 * r + 1
+    keys = np.empty(pts.shape[0] * w * w, dtype=np.int64)
+    k = 0
+    for p in range(pts.shape[0]):
+        px, py = pts[p, 0], pts[p, 1]
+        if not (np.isfinite(px) and np.isfinite(py)):
+            continue
+        bi = np.int64(np.floor((px - ox) / dl))
+        bj = np.int64(np.floor((py - oy) / dl))
+        base = rows[p] * n_cells
+        for a in range(-r, r + 1):
+            i = bi + a
+            if i < 0 or i >= nx:
+                continue
+            dx = (ox + (i + 0.5) * dl) - px
+            for b in range(-r, r + 1):
+                j = bj + b
+                if j < 0 or j >= ny:
+                    continue
+                dy = (oy + (j + 0.5) * dl) - py
+                if dx * dx + dy * dy <= r2:
+                    keys[k] = base + i * ny + j
+                    k += 1
+    keys = np.sort(keys[:k])
     offsets = np.zeros(n_rows + 1, dtype=np.int64)
-    if len(pts) == 0:
-        return offsets, np.zeros(0, dtype=np.int64)
-    dl = geometry.cell_m
-    r = int(np.ceil(radius_m / dl)) + 1
-    base = geometry.index_of(pts)  # (M, 2)
-    off = np.arange(-r, r + 1)
-    di, dj = np.meshgrid(off, off, indexing="ij")
-    cand = base[:, None, :] + np.stack([di.ravel(), dj.ravel()], axis=1)[None, :, :]  # (M, C, 2)
-    centres = geometry.centre_of(cand)
-    d2 = np.sum((centres - pts[:, None, :]) ** 2, axis=-1)
-    keep = (d2 <= radius_m**2) & geometry.contains_index(cand)
-    idx = cand[keep]
-    n_cells = geometry.shape[0] * geometry.shape[1]
-    row = np.broadcast_to(np.asarray(rows, dtype=np.int64)[:, None], keep.shape)[keep]
-    keys = np.unique(row * n_cells + (idx[:, 0] * geometry.shape[1] + idx[:, 1]))
-    np.cumsum(np.bincount(keys // n_cells, minlength=n_rows)[:n_rows], out=offsets[1:])
-    return offsets, keys % n_cells
+    cells = np.empty(k, dtype=np.int64)
+    m = 0
+    for q in range(k):
+        if q > 0 and keys[q] == keys[q - 1]:
+            continue
+        cells[m] = keys[q] % n_cells
+        offsets[keys[q] // n_cells + 1] += 1
+        m += 1
+    for q in range(n_rows):
+        offsets[q + 1] += offsets[q]
+    return offsets, cells[:m]
 
 
 def footprint_mask(geometry: GridGeometry, points_m: FloatArray, radius_m: float) -> BoolArray:

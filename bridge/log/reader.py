@@ -40,6 +40,7 @@ import mmap
 import os
 import warnings
 from collections.abc import Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -259,32 +260,50 @@ class LogReader:
             return
         lo = None if start_s is None else T.log_time_ns(start_s)
         hi = None if end_s is None else T.log_time_ns(end_s)
+        refs = [
+            ref
+            for ref in self._chunks
+            if (ref.channel_ids is None or not ref.channel_ids.isdisjoint(ids))
+            and not ((hi is not None and ref.start_ns > hi) or (lo is not None and ref.end_ns < lo))
+        ]
+        mm = self._mm
+
+        def decoded(ref: S.ChunkRef) -> bytes | S.ChunkError:
+            try:
+                return S.read_chunk(mm, ref.offset)
+            except S.ChunkError as exc:
+                return exc
+
         heap: list[tuple[int, int, str, memoryview]] = []
         seq = 0
-        mm = self._mm
-        for ref in self._chunks:
-            if ref.channel_ids is not None and ref.channel_ids.isdisjoint(ids):
-                continue
-            if (hi is not None and ref.start_ns > hi) or (lo is not None and ref.end_ns < lo):
-                continue
-            # every message of the chunks read so far that precedes this chunk's start is final
-            while heap and heap[0][0] < ref.start_ns:
-                t, _k, topic, data = heapq.heappop(heap)
-                yield topic, t, data
-            try:
-                _sch, _chs, msgs = S.chunk_messages(S.read_chunk(mm, ref.offset))
-            except S.ChunkError as exc:
-                self._warn_chunk(ref, str(exc))
-                continue
-            for cid, t, data in msgs:
-                topic = ids.get(cid)
-                if topic is None or (lo is not None and t < lo) or (hi is not None and t > hi):
+        # the next chunk is decompressed and CRC-checked in a thread (zstd and zlib release the
+        # GIL) while this one's messages are handed out
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            ahead = pool.submit(decoded, refs[0]) if refs else None
+            for k, ref in enumerate(refs):
+                assert ahead is not None
+                data = ahead.result()
+                ahead = pool.submit(decoded, refs[k + 1]) if k + 1 < len(refs) else None
+                # every message read so far that precedes this chunk's start is final
+                while heap and heap[0][0] < ref.start_ns:
+                    t, _k, topic, payload = heapq.heappop(heap)
+                    yield topic, t, payload
+                try:
+                    if isinstance(data, S.ChunkError):
+                        raise data
+                    _sch, _chs, msgs = S.chunk_messages(data)
+                except S.ChunkError as exc:
+                    self._warn_chunk(ref, str(exc))
                     continue
-                heapq.heappush(heap, (t, seq, topic, data))
-                seq += 1
+                for cid, t, payload in msgs:
+                    topic = ids.get(cid)
+                    if topic is None or (lo is not None and t < lo) or (hi is not None and t > hi):
+                        continue
+                    heapq.heappush(heap, (t, seq, topic, payload))
+                    seq += 1
         while heap:
-            t, _k, topic, data = heapq.heappop(heap)
-            yield topic, t, data
+            t, _k, topic, payload = heapq.heappop(heap)
+            yield topic, t, payload
 
     def _warn_chunk(self, ref: S.ChunkRef, why: str) -> None:
         if ref.offset in self._warned:
