@@ -105,7 +105,9 @@ def test_plain_area_report_has_the_information_age(surv: Path) -> None:
     # E(0) = E0: the series starts from the initial ages stored in the log
     assert a["series"]["E"][0] == pytest.approx(rep["run"]["e0"], rel=1e-9)
     assert a["series"]["t_s"][0] == 0.0 and len(a["series"]["E"]) == 12
-    assert 0 < a["E_final"] <= 1.5 and a["E_mean"] is not None
+    assert 0 < a["E_final"] <= 1.5
+    # E_mean averages over [5 a_min, T]: undefined for a run shorter than 5 a_min
+    assert (a["E_mean"] is None) == (a["t_burn_s"] >= DURATION_S)
     # mean <= p95 <= max of the age distribution at the end
     assert 0 < a["mean_age_over_a_min"] <= a["p95_age_over_a_min"] <= a["max_age_over_a_min"]
     assert rep["operations"]["airborne_fraction"] > 0.5
@@ -198,3 +200,16 @@ def test_pedestrian_report_and_default_map(
     code, out, err = _cli(capsys, "map", str(ped), "--out", str(png))
     assert code == 0, err
     assert out.startswith(f"wrote {png} (pedestrians:")
+
+
+def test_the_guides_notebook_example_runs(surv: Path, tmp_path: Path) -> None:
+    png = tmp_path / "nb.png"
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "docs" / "examples" / "notebook.py"), str(surv), str(png)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "E_final" in proc.stdout and png.stat().st_size > 10_000
