@@ -7,6 +7,7 @@ metrics need (truth, detections, states, the final S2 map) is logged at its defa
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import warnings
@@ -168,7 +169,11 @@ def test_a_file_that_is_not_mcap_is_a_clear_cli_error(tmp_path: Path) -> None:
 
 def test_report_and_map_commands_on_the_real_log(hour_log: Path, tmp_path: Path) -> None:
     png = tmp_path / "map.png"
-    for args in (["report", str(hour_log)], ["map", str(hour_log), "--out", str(png)]):
+    outs = []
+    for args in (
+        ["report", "--json", str(hour_log)],
+        ["map", str(hour_log), "--out", str(png)],
+    ):
         proc = subprocess.run(
             [sys.executable, "-m", "bridge.cli", *args],
             capture_output=True,
@@ -176,4 +181,12 @@ def test_report_and_map_commands_on_the_real_log(hour_log: Path, tmp_path: Path)
             cwd=ROOT,
         )
         assert proc.returncode == 0, proc.stderr
+        outs.append(proc.stdout)
     assert png.stat().st_size > 20_000
+    rep = json.loads(outs[0])
+    # the JSON carries the η series it summarises: 120 windows of 30 s in an hour
+    eta = rep["cars"]["series"]["eta"]
+    assert len(eta) == rep["cars"]["n_windows"] == 120
+    last = [v for v in eta[-20:] if v is not None]
+    assert rep["cars"]["eta_final"] == pytest.approx(sum(last) / len(last))
+    assert outs[1].startswith(f"wrote {png} (traffic: truth vs swarm map")  # default: the task

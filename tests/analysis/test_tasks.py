@@ -112,7 +112,7 @@ def test_plain_area_report_has_the_information_age(surv: Path) -> None:
     assert 0 < a["mean_age_over_a_min"] <= a["p95_age_over_a_min"] <= a["max_age_over_a_min"]
     assert rep["operations"]["airborne_fraction"] > 0.5
     text = format_report(rep)
-    assert "information age" in text and "window efficiency" not in text
+    assert "information age" in text and "η_final (last 600 s)" not in text
     assert "no cars or pedestrians" in text
 
 
