@@ -7,8 +7,14 @@ other tools can feed records without a file.
 
 Sensing instants are the times of ``/detections`` messages (one per epoch, empty ones too); the
 truth (``/truth/traffic``) and the drones (``/swarm/state``) are taken at the same instants, and an
-instant missing any of the three is dropped (a truncated log ends early). Object ids (SUMO
-strings) are coded as integers per kind, in order of first appearance.
+instant missing any of them is dropped (a truncated log ends early). A log that holds no
+``/truth/traffic`` at all (a plain-area run: no SUMO) has its instants from the detections and
+states alone, with nothing present. Object ids (SUMO strings) are coded as integers per kind, in
+order of first appearance.
+
+Speed: the log is read in one pass over its chunks (:meth:`bridge.log.reader.LogReader.raw`),
+JSON is decoded with orjson into light records holding only what the metrics use, and the
+per-instant rows are concatenated into arrays at once.
 """
 
 from __future__ import annotations
@@ -16,13 +22,15 @@ from __future__ import annotations
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from itertools import chain
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
+import orjson
 from numpy.typing import NDArray
 
-from analysis.metrics import Ragged
+from analysis.metrics import Ragged, footprints
 from bridge.log import topics as T
 from bridge.traffic.protocol import TrafficFrame
 from swarmcity.errors import InputError, LogFormatError
@@ -60,13 +68,18 @@ class KindData:
     detected_drone: Ragged
 
     def distinct_detected_xy(self) -> Ragged:
-        """n rows of the positions of the distinct objects detected at each instant."""
-        rows = []
-        for i in range(self.detected.n_rows):
-            ids = self.detected.row(i)
-            _, first = np.unique(ids, return_index=True)
-            rows.append(self.detected_xy_m.row(i)[np.sort(first)])
-        return Ragged.from_rows(rows, dtype=np.float64, width=2)
+        """n rows of the positions of the distinct objects detected at each instant (each
+        object once, at its first detection of the instant, in logged order)."""
+        ids = self.detected.values
+        if not len(ids):
+            return Ragged(self.detected.offsets.copy(), self.detected_xy_m.values[:0])
+        row = self.detected.row_index()
+        _, first = np.unique(row * (int(ids.max()) + 1) + ids, return_index=True)
+        first = np.sort(first)
+        counts = np.bincount(row[first], minlength=self.detected.n_rows)
+        offsets = np.zeros(self.detected.n_rows + 1, dtype=np.int64)
+        np.cumsum(counts, out=offsets[1:])
+        return Ragged(offsets, self.detected_xy_m.values[first].reshape(-1, 2))
 
 
 @dataclass(eq=False)
@@ -93,6 +106,8 @@ class LogData:
         metrics: the run's own ``/metrics`` records.
         run_end: the ``/run/end`` record, None if the log is truncated.
         warnings: what the reader or the loader warned about.
+        cache: values derived from the arrays and shared by the report and the map (the search
+            grid, the cells seen at each instant, ...); filled on first use.
     """
 
     path: str
@@ -117,6 +132,7 @@ class LogData:
     metrics: list[T.MetricsWindow] = field(default_factory=list)
     run_end: T.RunEnd | None = None
     warnings: list[str] = field(default_factory=list)
+    cache: dict[Any, Any] = field(default_factory=dict, repr=False)
 
     @property
     def n_drones(self) -> int:
@@ -137,6 +153,21 @@ class LogData:
 
     def grid(self) -> SearchGrid:
         """The search grid over the area raster (no-fly from a ``nofly`` raster if present)."""
+        if "grid" not in self.cache:
+            self.cache["grid"] = self._grid()
+        return self.cache["grid"]
+
+    def seen(self, footprint_radius_m: float) -> Ragged:
+        """The fine cells (flat indices on ``grid().fine``) seen by the sensing drones at each
+        instant (:func:`analysis.metrics.footprints`)."""
+        key = ("seen", float(footprint_radius_m))
+        if key not in self.cache:
+            active = self.sensing & np.isfinite(self.drone_xy_m).all(-1)
+            xy = np.where(np.isfinite(self.drone_xy_m), self.drone_xy_m, 0.0)
+            self.cache[key] = footprints(self.grid().fine, xy, active, footprint_radius_m)
+        return self.cache[key]
+
+    def _grid(self) -> SearchGrid:
         area = self.rasters.get("area")
         if area is None:
             area = np.ones(self.geometry.shape, dtype=bool)
@@ -212,39 +243,163 @@ def _inside(area: BoolArray, geometry: GridGeometry, xy: FloatArray) -> BoolArra
     return out
 
 
+class _XY(NamedTuple):
+    """(k, 2) positions kept as the two JSON columns (x, y) / ``scale`` until they are needed:
+    many rows are then converted at once (:func:`_rows_xy`)."""
+
+    x: Sequence[Any]
+    y: Sequence[Any]
+    scale: float = 1.0
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> FloatArray:
+        a = np.array((self.x, self.y), dtype=np.float64).T.reshape(-1, 2)
+        return a / self.scale if self.scale != 1.0 else a
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+
+def _rows_xy(rows: Sequence[Any]) -> FloatArray:
+    """(n_total, 2) float64 of per-row (k, 2) positions (arrays or :class:`_XY`)."""
+    if rows and all(isinstance(r, _XY) for r in rows):
+        n = sum(len(r.x) for r in rows)
+        out = np.empty((n, 2))
+        out[:, 0] = np.fromiter(chain.from_iterable(r.x for r in rows), np.float64, n)
+        out[:, 1] = np.fromiter(chain.from_iterable(r.y for r in rows), np.float64, n)
+        scales = {r.scale for r in rows}
+        if scales != {1.0}:
+            (scale,) = scales
+            out /= scale
+        return out
+    parts = [np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in rows]
+    return np.concatenate(parts) if parts else np.zeros((0, 2))
+
+
+def _offsets(lengths: Sequence[int] | IntArray) -> IntArray:
+    out = np.zeros(len(lengths) + 1, dtype=np.int64)
+    np.cumsum(np.asarray(lengths, dtype=np.int64), out=out[1:])
+    return out
+
+
+def _select(offsets: IntArray, values: np.ndarray, keep: BoolArray) -> Ragged:
+    """The entries of a ragged array (offsets, values) where ``keep`` (n_total,)."""
+    row = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    counts = np.bincount(row[keep], minlength=len(offsets) - 1)
+    return Ragged(_offsets(counts), values[keep])
+
+
 def _kind(
     kind: str,
-    frames: Sequence[TrafficFrame],
-    dets: Sequence[T.Detections],
+    frames: Sequence[Any],
+    dets: Sequence[Any],
     area: BoolArray,
     geometry: GridGeometry,
     drone_index: Mapping[int, int],
 ) -> KindData:
-    coder = _Coder()
-    pres, pres_xy, det, det_xy, det_drone = [], [], [], [], []
+    index: dict[str, int] = {}
+    car = kind == "car"
+    p_codes: list[int] = []
+    p_len: list[int] = []
+    d_codes: list[int] = []
+    d_sel: list[bool] = []
+    d_len: list[int] = []
+    get = index.get
+    last: list[Any] = [None, None]  # the previous row's names and codes (often the same cars)
+
+    def code(names: Sequence[str]) -> list[int]:
+        if names == last[0]:
+            return last[1]  # type: ignore[no-any-return]
+        out = list(map(get, names))
+        if None in out:  # new names, coded in order of first appearance
+            for i, v in enumerate(out):
+                if v is None:
+                    out[i] = index.setdefault(names[i], len(index))
+        last[0], last[1] = names, out
+        return out  # type: ignore[return-value]
+
     for fr, d in zip(frames, dets, strict=True):
-        ids, xy = (
-            (fr.vehicle_ids, fr.vehicle_xy_m) if kind == "car" else (fr.person_ids, fr.person_xy_m)
-        )
-        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        keep = _inside(area, geometry, xy)
-        codes = coder.codes(ids)
-        pres.append(codes[keep])
-        pres_xy.append(xy[keep])
-        sel = np.array([k == kind for k in d.kind], dtype=bool)
-        obj = [o for o, s in zip(d.object_id, sel, strict=True) if s]
-        det.append(coder.codes(obj))
-        det_xy.append(np.asarray(d.true_xy_m, dtype=np.float64).reshape(-1, 2)[sel])
-        drones = np.asarray(d.drone, dtype=np.int64)[sel]
-        det_drone.append(np.array([drone_index.get(int(x), -1) for x in drones], dtype=np.int64))
+        ids = fr.vehicle_ids if car else fr.person_ids
+        p_codes += code(ids)
+        p_len.append(len(ids))
+        sel = [k == kind for k in d.kind]
+        obj = [o for o, s in zip(d.object_id, sel, strict=True) if s] if d.kind else []
+        d_codes += code(obj)
+        d_sel += sel
+        d_len.append(len(obj))
+    p_off = _offsets(p_len)
+    xy = _rows_xy([fr.vehicle_xy_m if car else fr.person_xy_m for fr in frames])
+    keep = _inside(area, geometry, xy)
+    codes = np.asarray(p_codes, dtype=np.int64)
+    present = _select(p_off, codes, keep)
+    present_xy = _select(p_off, xy, keep)
+    d_off = _offsets(d_len)
+    sel_all = np.array(d_sel, dtype=bool)
+    det_xy = _rows_xy([d.true_xy_m for d in dets])[sel_all]
+    drones = np.fromiter(chain.from_iterable(d.drone for d in dets), np.int64)[sel_all]
+    det_drone = np.array([drone_index.get(int(x), -1) for x in drones], dtype=np.int64)
     return KindData(
-        coder.names,
-        Ragged.from_rows(pres),
-        Ragged.from_rows(pres_xy, dtype=np.float64, width=2),
-        Ragged.from_rows(det),
-        Ragged.from_rows(det_xy, dtype=np.float64, width=2),
-        Ragged.from_rows(det_drone),
+        tuple(index),
+        present,
+        present_xy,
+        Ragged(d_off, np.asarray(d_codes, dtype=np.int64)),
+        Ragged(d_off, det_xy.reshape(-1, 2)),
+        Ragged(d_off, det_drone),
     )
+
+
+def _ids_equal(a: Any, ids: list[int]) -> bool:
+    return (a if isinstance(a, list) else np.asarray(a).tolist()) == ids
+
+
+def _states(st: Sequence[Any], ids: IntArray) -> tuple[FloatArray, IntArray, BoolArray, FloatArray]:
+    """(xy (n, N, 2), mode (n, N), sensing (n, N), charge (n, N)) of the states, by drone index
+    (a drone missing from a state: NaN / -1 / False / NaN)."""
+    n, nd = len(st), len(ids)
+    xy = np.full((n, nd, 2), np.nan)
+    mode = np.full((n, nd), -1, dtype=np.int64)
+    sens = np.zeros((n, nd), dtype=bool)
+    charge = np.full((n, nd), np.nan)
+    id_list = ids.tolist()
+    same = [i for i, s in enumerate(st) if _ids_equal(s.drone_id, id_list)]
+    if same:
+        rows = np.asarray(same)
+        xy[rows] = _rows_xy([st[i].xy_m for i in same]).reshape(len(same), nd, 2)
+        mode[rows] = np.array([st[i].mode for i in same], dtype=np.int64).reshape(-1, nd)
+        sens[rows] = np.array([st[i].sensing for i in same], dtype=bool).reshape(-1, nd)
+        charge[rows] = np.array([st[i].charge for i in same], dtype=np.float64).reshape(-1, nd)
+    drone_index = {int(d): i for i, d in enumerate(ids)}
+    for i in sorted(set(range(n)) - set(same)):
+        s = st[i]
+        cols = np.array([drone_index.get(int(d), -1) for d in s.drone_id], dtype=np.int64)
+        ok = cols >= 0
+        xy[i, cols[ok]] = np.asarray(s.xy_m, dtype=np.float64).reshape(-1, 2)[ok]
+        mode[i, cols[ok]] = np.asarray(s.mode)[ok]
+        sens[i, cols[ok]] = np.asarray(s.sensing, dtype=bool)[ok]
+        charge[i, cols[ok]] = np.asarray(s.charge, dtype=np.float64)[ok]
+    return xy, mode, sens, charge
+
+
+class _Dets(NamedTuple):
+    """The part of a ``/detections`` record the metrics use."""
+
+    t_s: float
+    drone: Any
+    kind: Sequence[str]
+    object_id: Sequence[str]
+    true_xy_m: FloatArray
+
+
+_NO_DETECTIONS = _Dets(0.0, np.zeros(0, np.int64), (), (), np.zeros((0, 2)))
+
+
+class _NoTruth(NamedTuple):
+    """The empty ground truth of an instant of a log without ``/truth/traffic``."""
+
+    t_s: float
+    vehicle_ids: tuple[str, ...] = ()
+    vehicle_xy_m: FloatArray = np.zeros((0, 2))
+    person_ids: tuple[str, ...] = ()
+    person_xy_m: FloatArray = np.zeros((0, 2))
 
 
 def assemble(
@@ -263,48 +418,46 @@ def assemble(
     run_end: T.RunEnd | None = None,
     path: str = "",
     warnings_: Sequence[str] = (),
+    no_truth: bool = False,
 ) -> LogData:
-    """Build a :class:`LogData` from decoded records (any order within a topic is accepted)."""
+    """Build a :class:`LogData` from decoded records (any order within a topic is accepted).
+
+    Records need only the attributes the metrics use (``t_s``, ids, positions, ...), so light
+    records decoded straight from JSON do as well as :mod:`bridge.log.topics` ones.
+    ``no_truth``: the log holds no ``/truth/traffic`` at all (a plain-area run), so instants are
+    taken from the states and detections, with nothing present.
+    """
     notes = list(warnings_)
     geometry = raster_geometry or city.grid
     frames = {_ns(f.t_s): f for f in traffic}
     st = {_ns(s.t_s): s for s in states}
     dt = {_ns(d.t_s): d for d in detections}
-    common = sorted(set(frames) & set(st) & set(dt))
-    dropped = len(set(dt) | set(frames)) - len(common)
+    if frames or not no_truth:
+        common = sorted(set(frames) & set(st) & set(dt))
+        dropped = len(set(dt) | set(frames)) - len(common)
+    else:  # no ground truth in the log at all (plain-area run): detections and states
+        common = sorted(set(st) & set(dt)) if dt else sorted(st)
+        dropped = len(set(dt) | set(st)) - len(common)
     if dropped and common:
         notes.append(f"{dropped} instant(s) without all of truth, state and detections dropped")
-    t = np.array([frames[k].t_s for k in common], dtype=np.float64)
+    if frames:
+        fr = [frames[k] for k in common]
+    else:
+        fr = [_NoTruth(st[k].t_s) for k in common]
+    t = np.array([f.t_s for f in fr], dtype=np.float64)
     area = np.asarray(rasters.get("area", np.ones(geometry.shape, bool)), dtype=bool)
 
     ids = np.asarray(st[common[0]].drone_id, dtype=np.int64) if common else np.zeros(0, np.int64)
     drone_index = {int(d): i for i, d in enumerate(ids)}
-    n, nd = len(common), len(ids)
-    xy = np.full((n, nd, 2), np.nan)
-    mode = np.full((n, nd), -1, dtype=np.int64)
-    sens = np.zeros((n, nd), dtype=bool)
-    charge = np.full((n, nd), np.nan)
-    for i, k in enumerate(common):
-        s = st[k]
-        cols = np.array([drone_index.get(int(d), -1) for d in s.drone_id], dtype=np.int64)
-        ok = cols >= 0
-        xy[i, cols[ok]] = np.asarray(s.xy_m, dtype=np.float64).reshape(-1, 2)[ok]
-        mode[i, cols[ok]] = np.asarray(s.mode)[ok]
-        sens[i, cols[ok]] = np.asarray(s.sensing, dtype=bool)[ok]
-        charge[i, cols[ok]] = np.asarray(s.charge, dtype=np.float64)[ok]
+    xy, mode, sens, charge = _states([st[k] for k in common], ids)
 
-    fr = [frames[k] for k in common]
-    de = [dt[k] for k in common]
+    de = [dt.get(k) or _NO_DETECTIONS for k in common]
     cars = _kind("car", fr, de, area, geometry, drone_index)
     peds = _kind("pedestrian", fr, de, area, geometry, drone_index)
 
     env = list(env_samples)
     env_t = np.concatenate([np.full(len(e.drone), e.t_s) for e in env]) if env else np.zeros(0)
-    env_xy = (
-        np.concatenate([np.asarray(e.xy_m, float).reshape(-1, 2) for e in env])
-        if env
-        else np.zeros((0, 2))
-    )
+    env_xy = _rows_xy([e.xy_m for e in env])
     env_values = {
         "temperature": _cat([e.temperature_c for e in env]),
         "humidity": _cat([e.humidity_pct for e in env]),
@@ -348,6 +501,8 @@ def assemble(
 def _cat(parts: Sequence[Any]) -> FloatArray:
     if not parts:
         return np.zeros(0)
+    if all(isinstance(p, list) for p in parts):  # JSON columns: one conversion (None -> NaN)
+        return np.array(list(chain.from_iterable(parts)), dtype=np.float64).reshape(-1)
     return np.concatenate([np.asarray(p, dtype=np.float64).reshape(-1) for p in parts])
 
 
@@ -366,15 +521,94 @@ def load_log(path: str | Path) -> LogData:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         data = _read(LogReader, p)
-    for w in caught:
+    seen: set[str] = set()
+    for w in reversed(caught):
         msg = str(w.message)
+        if msg in seen:
+            continue
+        seen.add(msg)
         data.warnings.insert(0, msg)
+    for msg in data.warnings[: len(seen)]:
         warnings.warn(msg, stacklevel=2)
     return data
 
 
+class _Frame(NamedTuple):
+    """The part of a ``/truth/traffic`` frame the metrics use."""
+
+    t_s: float
+    vehicle_ids: list[str]
+    vehicle_xy_m: _XY
+    person_ids: list[str]
+    person_xy_m: _XY
+
+
+class _State(NamedTuple):
+    """The part of a ``/swarm/state`` record the metrics use."""
+
+    t_s: float
+    drone_id: list[int]
+    xy_m: _XY
+    mode: list[int]
+    sensing: list[bool]
+    charge: list[float]
+
+
+class _Env(NamedTuple):
+    """The part of an ``/environment/samples`` record the metrics use."""
+
+    t_s: float
+    drone: list[int]
+    xy_m: _XY
+    temperature_c: list[Any]
+    humidity_pct: list[Any]
+    pollution_ug_m3: list[Any]
+
+
+def _cols(d: Mapping[str, Any], kx: str, ky: str, scale: float = 1.0) -> _XY:
+    return _XY(d[kx], d[ky], scale)
+
+
+def _frame(d: Mapping[str, Any]) -> _Frame:
+    return _Frame(
+        d["t_s"],
+        d["veh_id"],
+        _cols(d, "veh_x_cm", "veh_y_cm", 100.0),
+        d["ped_id"],
+        _cols(d, "ped_x_cm", "ped_y_cm", 100.0),
+    )
+
+
+def _state(d: Mapping[str, Any]) -> _State:
+    return _State(d["t_s"], d["id"], _cols(d, "x", "y"), d["mode"], d["sensing"], d["charge"])
+
+
+def _dets(d: Mapping[str, Any]) -> _Dets:
+    return _Dets(d["t_s"], d["drone"], d["kind"], d["object_id"], _cols(d, "x", "y"))
+
+
+def _env(d: Mapping[str, Any]) -> _Env:
+    return _Env(
+        d["t_s"],
+        d["drone"],
+        _cols(d, "x", "y"),
+        d["temperature_c"],
+        d["humidity_pct"],
+        d["pollution_ug_m3"],
+    )
+
+
+#: Topic -> light decoder of its JSON (the other topics are decoded by the reader).
+_LIGHT = {
+    T.TRUTH_TRAFFIC: _frame,
+    T.STATE: _state,
+    T.DETECTIONS: _dets,
+    T.ENV_SAMPLES: _env,
+}
+
+
 def _read(reader_cls: Any, p: Path) -> LogData:
-    """Adapter from :class:`bridge.log.reader.LogReader` to :func:`assemble`."""
+    """One pass over the log with :class:`bridge.log.reader.LogReader`, into :func:`assemble`."""
     with reader_cls(p) as r:
         run, city = r.run, r.city
         try:
@@ -394,11 +628,21 @@ def _read(reader_cls: Any, p: Path) -> LogData:
             T.TRUTH_ENV_PREFIX + "*",
             T.FINAL_MAPS_PREFIX + "*",
         ]
-        for m in r.messages(topics):
-            if isinstance(m.record, T.GridSnapshot):
-                grids.append(m.record)
-            else:
-                recs.setdefault(m.topic, []).append(m.record)
+        bad: dict[str, int] = {}
+        loads = orjson.loads
+        for topic, t_ns, payload in r.raw(topics):
+            try:
+                light = _LIGHT.get(topic)
+                if light is not None:
+                    recs.setdefault(topic, []).append(light(loads(payload)))
+                elif topic.startswith((T.TRUTH_ENV_PREFIX, T.FINAL_MAPS_PREFIX)):
+                    grids.append(r.grid(topic, t_ns, payload))
+                else:
+                    recs.setdefault(topic, []).append(r.decode(topic, t_ns, payload))
+            except (orjson.JSONDecodeError, KeyError, TypeError, ValueError, LogFormatError):
+                bad[topic] = bad.get(topic, 0) + 1
+        no_truth = r.topics().get(T.TRUTH_TRAFFIC, 0) == 0
+    notes = [f"{n} undecodable message(s) on {t} skipped" for t, n in sorted(bad.items())]
     ends = recs.get(T.RUN_END, [])
     return assemble(
         run=run,
@@ -414,4 +658,6 @@ def _read(reader_cls: Any, p: Path) -> LogData:
         metrics=recs.get(T.METRICS, []),
         run_end=ends[-1] if ends else None,
         path=str(p),
+        warnings_=notes,
+        no_truth=no_truth,
     )
