@@ -26,6 +26,7 @@ examples:
   swarmcity run --drones 0 --out out/traffic-only.mcap  # the traffic alone (speed baseline)
   swarmcity run --net my.net.xml --routes my.rou.xml    # your own SUMO network
   swarmcity run --set run.traffic_source=replay --set run.replay_log=out/run.mcap
+  swarmcity run --live --realtime 10                    # watch it in Foxglove, 10x real time
 
 then:
   swarmcity report OUT.mcap          swarmcity map OUT.mcap --out map.png
@@ -56,7 +57,34 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--routes", metavar="ROUTES", help="route file for --net (optional)")
     add_set_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_live_options(p)
     p.set_defaults(func=run_command)
+
+
+def add_live_options(p: argparse.ArgumentParser) -> None:
+    """``--live [HOST:]PORT`` and ``--realtime FACTOR`` (bridge/live.py)."""
+    p.add_argument(
+        "--live", nargs="?", const="127.0.0.1:8765", metavar="[HOST:]PORT",
+        help="serve the run to Foxglove over WebSocket while it runs (default 127.0.0.1:8765; "
+        "in Foxglove: Open connection -> Foxglove WebSocket); the log is written as usual",
+    )  # fmt: skip
+    p.add_argument(
+        "--realtime", type=float, metavar="FACTOR",
+        help="pace the simulation: FACTOR simulated s per wall s (1 = real time; "
+        "default: as fast as it goes)",
+    )  # fmt: skip
+
+
+def live_options(args: argparse.Namespace) -> Any:
+    """The :class:`bridge.live.LiveOptions` of ``--live``/``--realtime``, or None."""
+    if args.live is None and args.realtime is None:
+        return None
+    from bridge.live import LiveOptions, Pacer, parse_endpoint
+
+    if args.realtime is not None:
+        Pacer(args.realtime)  # validates the factor (> 0)
+    host, port = parse_endpoint(args.live) if args.live is not None else ("", 0)
+    return LiveOptions(host, port, args.realtime or 0.0, serve=args.live is not None)
 
 
 def add_set_option(
@@ -112,7 +140,7 @@ def run_command(args: argparse.Namespace) -> int:
         f"swarmcity run: {r.task}, {r.drones} drones, strategy {r.strategy}, "
         f"{r.duration_s:g} s, seed {r.seed} ({where})"
     )
-    result = run_scenario(scenario, progress=not args.no_progress)
+    result = run_scenario(scenario, progress=not args.no_progress, live=live_options(args))
     print(summary_text(result, scenario))
     return 0
 

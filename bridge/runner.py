@@ -16,9 +16,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from bridge import live as live_view
 from bridge.clock import Clock
+from bridge.live import LiveOptions
 from bridge.log import topics as T
-from bridge.log.writer import LogWriter, software_versions
+from bridge.log.geo import geo_frame_for, log_writer
+from bridge.log.writer import software_versions
 from bridge.scenario import Scenario, scenario_toml_text
 from bridge.sim import CoSimulation, RunStats
 from bridge.traffic.protocol import TrafficSource
@@ -144,13 +147,18 @@ def load_city_for(scenario: Scenario) -> Any:
 
 
 def run_scenario(
-    scenario: Scenario, *, progress: bool = True, handle_signals: bool = True
+    scenario: Scenario,
+    *,
+    progress: bool = True,
+    handle_signals: bool = True,
+    live: LiveOptions | None = None,
 ) -> RunResult:
     """Run one scenario to completion (or until interrupted) and write its log.
 
     The log is finished properly whatever happens: on Ctrl-C/SIGTERM ``/run/end`` says
     ``interrupted`` and the ``KeyboardInterrupt`` propagates after the file is closed; on a
     SUMO abort or any other error it says ``error`` and the exception propagates.
+    ``live``: serve the run to Foxglove and/or pace it (``--live``, ``--realtime``, bridge/live.py).
     """
     run = scenario.run
     streams = Streams.from_seed(run.seed)
@@ -206,7 +214,9 @@ def run_scenario(
         T.scenario_toml(scenario_toml_text(scenario)),
     ]
     traffic: TrafficSource | None = None
-    writer = LogWriter(
+    server = live_view.start(live)  # a port in use stops here, before the log is created
+    writer = log_writer(
+        geo_frame_for(scenario, city),
         out,
         scenario.log,
         info,
@@ -214,6 +224,7 @@ def run_scenario(
         attachments,
         footprint_radius_m=r_f,
         handle_signals=handle_signals,
+        mirror=server,
     )
     status = "completed"
     sim: CoSimulation | None = None
@@ -236,7 +247,7 @@ def run_scenario(
                 initial_age_s=ages0,
                 a_min_s=a_min,
             )
-            sim.run(on_epoch=bar.update if bar is not None else None)
+            sim.run(on_epoch=live_view.epoch_callback(live, bar.update if bar else None))
     except KeyboardInterrupt:
         status = "interrupted"
         raise
@@ -248,6 +259,8 @@ def run_scenario(
             traffic.close()
         if bar is not None:
             bar.close()
+        if server is not None:
+            server.stop()
     stats = sim.stats if sim is not None else RunStats()
     return RunResult(out, status, stats, out.stat().st_size, dict(writer.message_counts))
 

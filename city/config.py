@@ -67,8 +67,15 @@ class CityConfig:
     cache_dir: str = param(
         "", doc="build cache directory; '' = $SWARMCITY_CACHE or ~/.cache/swarmcity"
     )
+    origin_lat_lon: tuple[float, ...] = param(
+        (), doc="[lat, lon] (degrees, WGS84) of the world origin, for geo topics when the net "
+        "has no projection of its own (bridge/log/geo.py); empty = none",
+    )
 
     def validate(self) -> None:
+        o = self.origin_lat_lon
+        if o and (len(o) != 2 or not (-90 <= o[0] <= 90 and -180 <= o[1] <= 180)):
+            raise ConfigError("", "origin_lat_lon", f"expected [lat, lon] in degrees, got {o!r}")
         if self.routes and not self.net:
             raise ConfigError("", "routes", "a route file needs 'net' (your own network) as well")
         for i, b in enumerate(self.bases):

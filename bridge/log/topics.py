@@ -94,6 +94,13 @@ METRICS = "/metrics"
 EVENTS = "/events"
 DECISIONS = "/decisions"
 RUN_END = "/run/end"
+# geo-referenced topics (bridge/log/geo.py; only when the city has a geographic projection)
+GEO_DRONE_PREFIX = "/geo/drones/"  # + drone id: foxglove.LocationFix
+GEO_BASES = "/geo/bases"  # foxglove.GeoJSON, once
+GEO_FOOTPRINTS = "/geo/footprints"  # foxglove.GeoJSON, with /swarm/scene
+GEO_TRAFFIC = "/geo/maps/traffic"  # foxglove.GeoJSON, coarse traffic-map cells, with /maps
+#: Topics whose last message a late live viewer gets at once (bridge/live.py; plus /maps/*).
+LIVE_STATIC_TOPICS = frozenset({GEO_BASES, GEO_TRAFFIC})
 
 ENV_FIELDS = ("temperature", "humidity", "pollution")
 #: Default mode names (index = mode int); the run records its own table in RunInfo.mode_names.

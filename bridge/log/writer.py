@@ -98,6 +98,8 @@ class LogWriter:
         attachments: files to store (``city_rasters_npz(...)``, ``scenario_toml(...)``).
         footprint_radius_m, altitude_m: drawing of the drones in ``/swarm/scene``.
         handle_signals: install SIGINT/SIGTERM handlers inside the context (main thread only).
+        mirror: a :class:`bridge.live.LiveServer` (``--live``): it wraps the MCAP writer and
+            serves every schema, channel and message of the log to Foxglove viewers.
     """
 
     def __init__(
@@ -111,7 +113,9 @@ class LogWriter:
         footprint_radius_m: float = 10.0,
         altitude_m: float = 20.0,
         handle_signals: bool = True,
+        mirror: Any = None,
     ) -> None:
+        self._mirror = mirror  # a bridge.live.LiveServer: serves the log's own bytes live
         self.path = Path(path)
         self.settings = settings or LogSettings()
         run = run or T.RunInfo()
@@ -170,6 +174,8 @@ class LogWriter:
             chunk_size=s.chunk_size_bytes,
             compression=_COMPRESSION[s.compression],
         )
+        if self._mirror is not None:
+            self._mcap = self._mirror.tee(self._mcap)
         self._mcap.start(profile="", library="swarmcity bridge.log")
         self._mcap.add_metadata("swarmcity", self.run.to_metadata())
         self._mcap.add_metadata("city", self.city.to_metadata())
