@@ -68,7 +68,8 @@ class CityConfig:
         "", doc="build cache directory; '' = $SWARMCITY_CACHE or ~/.cache/swarmcity"
     )
     origin_lat_lon: tuple[float, ...] = param(
-        (), doc="[lat, lon] (degrees, WGS84) of the world origin, for geo topics when the net "
+        (),
+        doc="[lat, lon] (degrees, WGS84) of the world origin, for geo topics when the net "
         "has no projection of its own (bridge/log/geo.py); empty = none",
     )
 

@@ -61,9 +61,7 @@ class Client:
             gone = set(msg["channelIds"])
             self.channels = {t: c for t, c in self.channels.items() if c["id"] not in gone}
 
-    def pump(
-        self, until: Any, timeout_s: float = 30.0
-    ) -> list[tuple[str, int, bytes]]:
+    def pump(self, until: Any, timeout_s: float = 30.0) -> list[tuple[str, int, bytes]]:
         """Receive until ``until(received)`` is true; returns (topic, log_time_ns, payload)."""
         got: list[tuple[str, int, bytes]] = []
         end = time.monotonic() + timeout_s
@@ -260,7 +258,7 @@ def test_run_live_serves_scene_and_metrics_to_a_websocket_client(tmp_path: Path)
     assert sum(e.id.startswith("drone/") for e in scenes[-1].entities) == 4
     assert metrics[0]["t_end_s"] == pytest.approx(30.0 * (metrics[0]["window"] + 1))
     logged = _log_messages(out)
-    assert [p for t, _, p in got if t == T.METRICS][0] in [d for _, d in logged[T.METRICS]]
+    assert next(p for t, _, p in got if t == T.METRICS) in [d for _, d in logged[T.METRICS]]
     end = json.loads(logged[T.RUN_END][-1][1])
     assert end["status"] == "completed" and end["t_s"] == pytest.approx(90.0, abs=1.0)
     assert "done: 90 simulated s" in rest
