@@ -1,4 +1,4 @@
-"""Sub-commands of the ``city`` package: ``swarmcity city build`` and ``swarmcity city show``."""
+"""Sub-commands of the ``city`` package: ``swarmcity city build``, ``show`` and ``import``."""
 
 from __future__ import annotations
 
@@ -93,6 +93,34 @@ def _cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+IMPORT_HELP = """\
+Bring your own city from OpenStreetMap in one command: netconvert the OSM file (sidewalks,
+crossings and traffic lights guessed, ramps, isolated pieces removed, geometry and the UTM
+projection kept, so logs of the city carry geo topics for Foxglove's Map panel), place the bases
+on reachable open ground, write DIR/city.net.xml and a scenario DIR/scenario.toml for that city,
+and print the city summary. DIR must be new or empty.
+"""
+
+
+def _cmd_import(args: argparse.Namespace) -> int:
+    from city.osm_import import demand_for, import_osm
+
+    r = import_osm(args.osm, args.out)
+    lines = summary_lines(r.city)
+    lines[0] = f"network      {r.net_file}"
+    lines[2] = f"build        netconvert {r.netconvert_s:.2f} s"
+    cars, walkers = demand_for(r.city)
+    lines[-1] = (
+        f"demand       {cars} cars over {len(r.city.demand.car_edges)} edges, "
+        f"{walkers} walkers at the daily peak (scenario)"
+    )
+    print("\n".join(lines))
+    print(f"scenario     {r.scenario_file}")
+    print(f"next:        swarmcity run {r.scenario_file}")
+    print(f"             swarmcity run --net {r.net_file} --duration 600")
+    return 0
+
+
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "scenario", nargs="?", default=None, metavar="SCENARIO.toml",
@@ -122,3 +150,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     _common(s)
     s.add_argument("--out", default="city.png", help="output PNG (directories are created)")
     s.set_defaults(func=_cmd_show)
+    i = csub.add_parser("import", help="build a city from an OpenStreetMap file",
+                        description=IMPORT_HELP, formatter_class=fmt,
+                        epilog="example:\n  swarmcity city import map.osm --out mycity\n"
+                        "  swarmcity run mycity/scenario.toml --live")  # fmt: skip
+    i.add_argument("osm", metavar="FILE.osm[.gz]", help="OpenStreetMap XML (e.g. an export)")
+    i.add_argument("--out", required=True, metavar="DIR", help="new or empty directory")
+    i.set_defaults(func=_cmd_import)
