@@ -280,3 +280,42 @@ def test_run_on_a_port_in_use_stops_before_the_log_is_written(tmp_path: Path) ->
     assert f"--live 127.0.0.1:{busy.port}: cannot serve" in proc.stderr
     assert "Traceback" not in proc.stderr
     assert not out.exists()
+
+
+# --- the layout shipped for Foxglove ----------------------------------------------------------
+
+
+def _panels(node: Any) -> list[str]:
+    if isinstance(node, str):
+        return [node]
+    return _panels(node["first"]) + _panels(node["second"])
+
+
+def test_layout_has_the_panels_on_the_logs_topics() -> None:
+    layout = json.loads((ROOT / "docs" / "foxglove-layout.json").read_text())
+    shown = _panels(layout["layout"])
+    assert sorted(shown) == sorted(layout["configById"])  # every configured panel is placed
+    kinds = sorted(p.split("!")[0] for p in shown)
+    assert kinds == ["3D", "Map", "Plot", "Plot", "RawMessages"]
+    cfg = layout["configById"]
+    three_d = cfg["3D!swarm"]
+    assert three_d["topics"][T.SCENE]["visible"]
+    assert three_d["topics"][T.topic_map("traffic", "L2")]["visible"]
+    assert three_d["layers"]["grid"]["layerId"] == "foxglove.Grid"
+    geo = {T.GEO_BASES, T.GEO_FOOTPRINTS, T.GEO_TRAFFIC}
+    assert set(cfg["Map!city"]["topicColors"]) == geo
+    assert cfg["Map!city"]["followTopic"].startswith(T.GEO_DRONE_PREFIX)
+    assert cfg["RawMessages!events"]["topicPath"] == T.EVENTS
+    # plot paths name fields of the logged schemas
+    paths = [p["value"] for k in ("Plot!efficiency", "Plot!charges") for p in cfg[k]["paths"]]
+    described = set(
+        re.findall(r"\w+", T.MetricsWindow.SCHEMA["properties"]["values"]["description"])
+    )
+    for path in paths:
+        topic, _, field = path.partition(".")
+        if topic == T.METRICS:
+            key = field.removeprefix("values.")
+            assert key in described
+        else:
+            assert topic == T.STATE and field.split("[")[0] in T.SwarmState.SCHEMA["properties"]
+    assert any(p.endswith(".E") for p in paths) and any(".charge[" in p for p in paths)
