@@ -20,7 +20,7 @@ from bridge import live as live_view
 from bridge.clock import Clock
 from bridge.live import LiveOptions
 from bridge.log import topics as T
-from bridge.log.geo import geo_frame_for, log_writer
+from bridge.log.geo import geo_frame_for, log_writer, street_codes
 from bridge.log.writer import software_versions
 from bridge.scenario import Scenario, scenario_toml_text
 from bridge.sim import CoSimulation, RunStats
@@ -225,6 +225,7 @@ def run_scenario(
         footprint_radius_m=r_f,
         handle_signals=handle_signals,
         mirror=server,
+        streets=(street_codes(rasters["road"], rasters["ped"]), grid.fine) if city else None,
     )
     status = "completed"
     sim: CoSimulation | None = None

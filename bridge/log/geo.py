@@ -1,6 +1,9 @@
-"""Geo-referenced topics: the run on the city's real map (Foxglove's Map panel).
+"""The city on the map: its streets, and geo-referenced topics for Foxglove's Map panel.
 
-When the city has a geographic projection, :class:`GeoLogWriter` adds to the usual log:
+For a SUMO city, :class:`GeoLogWriter` writes ``/city/streets`` once at the start (a uint8
+``foxglove.Grid`` on the fine grid: 0 open ground, 1 pedestrian way, 2 road; static, so that a 3D
+panel, and a live viewer that connects late, shows the streets). When the city has a geographic
+projection it also writes:
 
 - ``/geo/drones/<id>``, ``foxglove.LocationFix``: each drone's true position (WGS84 lat/lon,
   altitude = flight altitude), at the ``/swarm/scene`` rate;
@@ -252,23 +255,45 @@ def traffic_layer(layers: dict[tuple[str, str], Any]) -> Any | None:
 # --- writer -----------------------------------------------------------------------------------
 
 
+def street_codes(road: Any, ped: Any) -> NDArray[np.uint8]:
+    """(nx, ny) codes of ``/city/streets``: 0 = open ground, 1 = pedestrian way, 2 = road."""
+    road_b = np.asarray(road, dtype=bool)
+    return np.where(road_b, 2, np.where(np.asarray(ped, dtype=bool), 1, 0)).astype(np.uint8)
+
+
 class GeoLogWriter(LogWriter):
-    """A :class:`LogWriter` that also writes the geo topics (module docstring) through ``geo``.
+    """A :class:`LogWriter` that also writes the city's streets and, with a projection, the geo
+    topics (module docstring).
 
     Args:
-        geo: the run's projection. Other arguments: :class:`LogWriter`.
+        geo: the run's projection, or None (no geo topics).
+        streets: ((nx, ny) :func:`street_codes`, their grid geometry), written once at t = 0 on
+            ``/city/streets`` (a uint8 ``foxglove.Grid``, scale in ``/maps/meta``), or None.
+        Other arguments: :class:`LogWriter`.
     """
 
-    def __init__(self, *args: Any, geo: GeoFrame, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        *args: Any,
+        geo: GeoFrame | None,
+        streets: tuple[Any, GridGeometry] | None = None,
+        **kwargs: Any,
+    ) -> None:
         super().__init__(*args, **kwargs)
         self.geo = geo
+        self._streets = streets
 
     def open(self) -> None:
         super().open()
-        if len(self.city.bases_m):
+        if self._streets is not None:
+            codes, geometry = self._streets
+            self._write_grid(T.CITY_STREETS, 0.0, codes, geometry, "uint8", 1)
+        if self.geo is not None and len(self.city.bases_m):
             self._write_proto(T.GEO_BASES, 0.0, bases_geojson(self.geo, self.city.bases_m))
 
     def write_state(self, state: T.SwarmState, *, force: bool = False) -> bool:
+        if self.geo is None:
+            return super().write_state(state, force=force)
         scene_due = force or self.due("scene", state.t_s)
         wrote = super().write_state(state, force=force)
         if scene_due and len(np.asarray(state.drone_id)):
@@ -276,6 +301,7 @@ class GeoLogWriter(LogWriter):
         return wrote
 
     def _write_geo_state(self, state: T.SwarmState) -> None:
+        assert self.geo is not None
         t_s = state.t_s
         for topic, fix in location_fixes(
             self.geo, t_s, state.drone_id, state.xy_m, self._altitude_m
@@ -302,15 +328,21 @@ class GeoLogWriter(LogWriter):
         force: bool = False,
     ) -> bool:
         wrote = super().write_maps(t_s, layers, geometry, force=force)
-        if wrote:
+        if wrote and self.geo is not None:
             values = traffic_layer(dict(layers))
             if values is not None:
                 self._write_proto(T.GEO_TRAFFIC, t_s, traffic_geojson(self.geo, values, geometry))
         return wrote
 
 
-def log_writer(geo: GeoFrame | None, *args: Any, **kwargs: Any) -> LogWriter:
-    """A :class:`GeoLogWriter` when the run has a projection, else a plain :class:`LogWriter`."""
-    if geo is None:
+def log_writer(
+    geo: GeoFrame | None,
+    *args: Any,
+    streets: tuple[Any, GridGeometry] | None = None,
+    **kwargs: Any,
+) -> LogWriter:
+    """A :class:`GeoLogWriter` when there are streets or a projection, else a plain
+    :class:`LogWriter`."""
+    if geo is None and streets is None:
         return LogWriter(*args, **kwargs)
-    return GeoLogWriter(*args, geo=geo, **kwargs)
+    return GeoLogWriter(*args, geo=geo, streets=streets, **kwargs)

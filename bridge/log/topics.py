@@ -35,6 +35,9 @@ field, "epoch" = every epoch, 0.5 s = 2 Hz):
   losses, avoidance, goal exchanges.
 - ``/decisions`` [as they occur, optional], swarmcity.Decision: decision records (algorithm §11).
 - ``/run/end`` [once], swarmcity.RunEnd: completed | interrupted | error, simulated and wall s.
+- ``/city/streets`` [once, SUMO cities], foxglove.Grid uint8: 0 open, 1 pedestrian way, 2 road.
+- ``/geo/...`` [when the city has a projection]: LocationFix per drone and GeoJSON of bases,
+  footprints and the traffic map (:mod:`bridge.log.geo`).
 
 MCAP metadata: ``"swarmcity"`` (:class:`RunInfo`: format version, software versions, seed,
 strategy, task, duration, mode names, log settings, resolved scenario as JSON) and ``"city"``
@@ -99,8 +102,9 @@ GEO_DRONE_PREFIX = "/geo/drones/"  # + drone id: foxglove.LocationFix
 GEO_BASES = "/geo/bases"  # foxglove.GeoJSON, once
 GEO_FOOTPRINTS = "/geo/footprints"  # foxglove.GeoJSON, with /swarm/scene
 GEO_TRAFFIC = "/geo/maps/traffic"  # foxglove.GeoJSON, coarse traffic-map cells, with /maps
+CITY_STREETS = "/city/streets"  # foxglove.Grid uint8 (0 open, 1 pedestrian, 2 road), once
 #: Topics whose last message a late live viewer gets at once (bridge/live.py; plus /maps/*).
-LIVE_STATIC_TOPICS = frozenset({GEO_BASES, GEO_TRAFFIC})
+LIVE_STATIC_TOPICS = frozenset({CITY_STREETS, GEO_BASES, GEO_TRAFFIC})
 
 ENV_FIELDS = ("temperature", "humidity", "pollution")
 #: Default mode names (index = mode int); the run records its own table in RunInfo.mode_names.

@@ -13,9 +13,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from foxglove_schemas_protobuf.Grid_pb2 import Grid
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
+from bridge.log import LogReader
 from bridge.log import topics as T
 from bridge.log.geo import (
     GeoFrame,
@@ -24,6 +26,7 @@ from bridge.log.geo import (
     log_writer,
     net_geo_frame,
     net_location,
+    street_codes,
     traffic_geojson,
 )
 from bridge.log.writer import LogWriter
@@ -145,6 +148,7 @@ def test_writer_writes_geo_topics_only_with_a_frame(tmp_path: Path) -> None:
     for name, f in (("geo", frame), ("plain", None)):
         log = log_writer(f, tmp_path / f"{name}.mcap", run=T.RunInfo(), city=city)
         assert isinstance(log, GeoLogWriter) == (f is not None) and isinstance(log, LogWriter)
+        assert log.message_counts == {}
         with log:
             for k in range(4):
                 log.write_state(_state(0.5 * k, [[5.0 + k, 5.0], [50.0, 60.0 - k]]))
@@ -162,6 +166,25 @@ def test_writer_writes_geo_topics_only_with_a_frame(tmp_path: Path) -> None:
     fp = json.loads(got[T.GEO_FOOTPRINTS][-1][1].geojson)["features"]
     assert [f["properties"]["drone"] for f in fp] == [0, 1]
     assert len(got[T.GEO_TRAFFIC]) == 1
+
+
+def test_streets_grid_round_trips(tmp_path: Path) -> None:
+    geom = GridGeometry((0.0, 0.0), 2.0, (6, 4))
+    road = np.zeros((6, 4), bool)
+    road[2, :] = True
+    ped = np.zeros((6, 4), bool)
+    ped[1, :] = ped[2, :] = True  # a road cell that is also walkable counts as road
+    codes = street_codes(road, ped)
+    assert codes[:, 0].tolist() == [0, 1, 2, 0, 0, 0]
+    log = log_writer(None, tmp_path / "s.mcap", run=T.RunInfo(), streets=(codes, geom))
+    with log:
+        pass
+    with LogReader(log.path) as r:
+        (grid_msg,) = list(r.read(T.CITY_STREETS))  # raw bytes: not one of the decoded topics
+        (scale,) = r.read(T.GRID_SCALE)
+    g, arr, dtype = T.grid_from_message(Grid.FromString(grid_msg))
+    assert dtype == "uint8" and g.shape == (6, 4)
+    np.testing.assert_allclose(T.dequantise(arr, scale.scale, scale.offset, scale.nan_code), codes)
 
 
 @pytest.mark.sumo

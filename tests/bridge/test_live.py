@@ -27,7 +27,7 @@ from websockets.sync.client import connect
 
 from bridge.live import LiveServer, Pacer, is_static, parse_endpoint
 from bridge.log import topics as T
-from bridge.log.writer import LogWriter
+from bridge.log.geo import log_writer, street_codes
 from swarmcity.errors import ConfigError, InputError
 from swarmcity.grid import GridGeometry
 
@@ -172,7 +172,11 @@ def test_viewer_gets_the_logs_own_bytes_and_a_late_viewer_the_static_topics(
     server = LiveServer("127.0.0.1", 0)
     geo = GridGeometry((0.0, 0.0), 2.0, (20, 10))
     out = tmp_path / "live.mcap"
-    log = LogWriter(out, run=T.RunInfo(), city=T.CityInfo(bases_m=((5.0, 5.0),)), mirror=server)
+    streets = street_codes(np.eye(20, 10, dtype=bool), np.eye(20, 10, 1, dtype=bool))
+    log = log_writer(
+        None, out, run=T.RunInfo(), city=T.CityInfo(bases_m=((5.0, 5.0),)),
+        streets=(streets, geo), mirror=server,
+    )  # fmt: skip
     early = Client(server.url)
     try:
         with log:
@@ -190,10 +194,11 @@ def test_viewer_gets_the_logs_own_bytes_and_a_late_viewer_the_static_topics(
             late = Client(server.url)
             grid_topic = T.topic_map("traffic", "L1")
             late.pump(lambda g: grid_topic in late.channels, 10)
-            late.subscribe([grid_topic, T.GRID_SCALE])
+            late.subscribe([grid_topic, T.GRID_SCALE, T.CITY_STREETS])
             time.sleep(0.3)
             log.write_state(_state(3.0))  # the next write of the run sends them
-            late_got = late.pump(lambda g: {grid_topic, T.GRID_SCALE} <= {t for t, _, _ in g}, 10)
+            wanted = {grid_topic, T.GRID_SCALE, T.CITY_STREETS}
+            late_got = late.pump(lambda g: wanted <= {t for t, _, _ in g}, 10)
             early.close()  # a viewer leaving does not disturb the run
             log.write_state(_state(3.5))
             late.close()
@@ -207,9 +212,13 @@ def test_viewer_gets_the_logs_own_bytes_and_a_late_viewer_the_static_topics(
     metrics = [early.decode(T.METRICS, p) for topic, _, p in got if topic == T.METRICS]
     assert metrics[-1]["values"]["eta_cars"] == 0.25
     late_topics = {t for t, _, _ in late_got}
-    assert {grid_topic, T.GRID_SCALE} <= late_topics
+    assert {grid_topic, T.GRID_SCALE, T.CITY_STREETS} <= late_topics
     grid = late.decode(grid_topic, next(p for t, _, p in late_got if t == grid_topic))
     assert (grid.column_count, grid.row_stride // grid.cell_stride) == (20, 20)
+    st = late.decode(T.CITY_STREETS, next(p for t, _, p in late_got if t == T.CITY_STREETS))
+    assert st.column_count == 20 and len(st.data) == streets.size  # uint8, one per cell
+    scales = [late.decode(T.GRID_SCALE, p) for t, _, p in late_got if t == T.GRID_SCALE]
+    assert {sc["topic"] for sc in scales} == {grid_topic, T.CITY_STREETS}
     # every channel the viewers saw is a log channel, with the log's schema name
     with open(out, "rb") as fh:
         summary = make_reader(fh).get_summary()
@@ -299,7 +308,7 @@ def test_layout_has_the_panels_on_the_logs_topics() -> None:
     assert kinds == ["3D", "Map", "Plot", "Plot", "RawMessages"]
     cfg = layout["configById"]
     three_d = cfg["3D!swarm"]
-    assert three_d["topics"][T.SCENE]["visible"]
+    assert three_d["topics"][T.SCENE]["visible"] and three_d["topics"][T.CITY_STREETS]["visible"]
     assert three_d["topics"][T.topic_map("traffic", "L2")]["visible"]
     assert three_d["layers"]["grid"]["layerId"] == "foxglove.Grid"
     geo = {T.GEO_BASES, T.GEO_FOOTPRINTS, T.GEO_TRAFFIC}
