@@ -133,6 +133,7 @@ def run_command(args: argparse.Namespace) -> int:
     from bridge.runner import run_scenario
     from bridge.scenario import load_scenario
 
+    live = live_options(args)
     scenario = load_scenario(args.scenario, args.overrides, cli_overrides(args))
     r = scenario.run
     where = args.scenario or "built-in defaults"
@@ -140,7 +141,7 @@ def run_command(args: argparse.Namespace) -> int:
         f"swarmcity run: {r.task}, {r.drones} drones, strategy {r.strategy}, "
         f"{r.duration_s:g} s, seed {r.seed} ({where})"
     )
-    result = run_scenario(scenario, progress=not args.no_progress, live=live_options(args))
+    result = run_scenario(scenario, progress=not args.no_progress, live=live)
     print(summary_text(result, scenario))
     return 0
 

@@ -328,3 +328,20 @@ def test_layout_has_the_panels_on_the_logs_topics() -> None:
         else:
             assert topic == T.STATE and field.split("[")[0] in T.SwarmState.SCHEMA["properties"]
     assert any(p.endswith(".E") for p in paths) and any(".charge[" in p for p in paths)
+
+
+def test_bad_live_options_are_exit_2_before_anything_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from bridge.cli import main
+
+    out = tmp_path / "never.mcap"
+    for args, expected in (
+        (["--realtime", "0"], "--realtime: must be > 0"),
+        (["--live", "localhost:http"], "--live: expected [HOST:]PORT"),
+    ):
+        assert main(["run", "--out", str(out), *args]) == 2
+        captured = capsys.readouterr()
+        assert expected in captured.err and "Traceback" not in captured.err
+        assert captured.out == ""  # stopped before the run was even announced
+    assert not out.exists()

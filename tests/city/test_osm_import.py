@@ -6,6 +6,7 @@ streets written by hand (tests/data/few_streets.osm); the flight is a real ``swa
 
 from __future__ import annotations
 
+import gzip
 import json
 import subprocess
 import sys
@@ -77,9 +78,12 @@ def test_existing_output_is_never_touched(tmp_path: Path, capsys: pytest.Capture
     assert (out / "notes.txt").read_text() == "keep me"
 
 
-def test_drivable_ways_follow_the_type_map() -> None:
+def test_drivable_ways_follow_the_type_map(tmp_path: Path) -> None:
     # few_streets: 1 primary + 2 + 4 residential carry cars, the footway does not
     assert check_osm(FEW) == 7
+    gz = tmp_path / "few_streets.osm.gz"
+    gz.write_bytes(gzip.compress(FEW.read_bytes()))
+    assert check_osm(gz) == 7  # .osm.gz is read as well
 
 
 def test_few_streets_city(imported: dict[str, object]) -> None:
