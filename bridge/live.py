@@ -14,10 +14,10 @@ Costs: with ``--live`` off nothing of this module is imported or called. With ``
 no viewer, each message costs one extra Python call and one foxglove ``log`` (which returns at once
 when nobody subscribed); ``benchmarks/bench_live.py`` measures it.
 
-Late viewers: the last message of each *static* topic (bases on the map, the latest pheromone and
-truth grids, their ``/maps/meta`` scales, the geo traffic map) is kept; when a viewer subscribes
-to one of them, they are sent again with the next message the run writes (at most one epoch
-later), so the viewer need not wait for the next snapshot.
+Late viewers: the last message of each *static* topic (the streets, bases on the map, the latest
+pheromone and truth grids with their ``/maps/meta`` scales, the geo traffic map) is kept; when a
+viewer subscribes to one of them it is sent again at once (from the server's subscribe
+callback), so the viewer need not wait for the next snapshot.
 
 ``--realtime FACTOR`` (:class:`Pacer`) paces the simulation against the wall clock: simulated
 time ``t_s`` is reached no earlier than ``t_s / FACTOR`` wall seconds after the start.
@@ -85,15 +85,20 @@ def is_static(topic: str) -> bool:
 
 
 class _Listener:
-    """foxglove ``ServerListener``: records that a static channel was subscribed (called on the
-    server's thread; it only sets a flag, the run thread does the sending)."""
+    """foxglove ``ServerListener``: a viewer subscribing to a static channel is sent its last
+    message at once (called on the server's thread; foxglove channels are thread-safe)."""
 
     def __init__(self, server: LiveServer) -> None:
         self._server = server
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
-        if is_static(str(channel.topic)):
-            self._server.replay_due = True
+        topic = str(channel.topic)
+        if is_static(topic):
+            for t in list(self._server._tees):
+                t.replay(topic)
+
+    def on_unsubscribe(self, client: Any, channel: Any) -> None:
+        pass
 
 
 class LiveServer:
@@ -112,7 +117,7 @@ class LiveServer:
 
         self._foxglove = foxglove
         self.context = foxglove.Context()
-        self.replay_due = False
+        self._tees: list[_Tee] = []
         try:
             self._server = foxglove.start_server(
                 name=name or "swarmcity",
@@ -128,7 +133,6 @@ class LiveServer:
             ) from None
         self.host = host
         self.port: int = int(self._server.port)
-        self._tees: list[_Tee] = []
 
     @property
     def url(self) -> str:
@@ -161,9 +165,11 @@ class _Tee:
         self._schemas: dict[int, Any] = {}
         self._channels: dict[int, Any] = {}
         self._static: dict[int, bool] = {}
-        self._latched: dict[tuple[int, ...], tuple[int, int, bytes]] = {}
+        self._topic: dict[int, str] = {}
+        self._latched: dict[int, tuple[int, bytes]] = {}  # channel -> last (log_time, data)
+        self._latched_meta: dict[int, tuple[int, bytes]] = {}  # grid channel -> its scale
         self._meta_ch = -1
-        self._pending_meta: tuple[int, int, bytes] | None = None
+        self._pending_meta: tuple[int, bytes] | None = None
         self._enabled = True
 
     def __getattr__(self, name: str) -> Any:
@@ -191,6 +197,7 @@ class _Tee:
             context=self._server.context,
         )
         self._static[ch] = is_static(topic)
+        self._topic[ch] = topic
         if topic == T.GRID_SCALE:
             self._meta_ch = ch
         return ch
@@ -210,8 +217,6 @@ class _Tee:
             self._channels[channel_id].log(data, log_time=log_time)
             if self._static[channel_id]:
                 self._latch(channel_id, log_time, data)
-            if self._server.replay_due:
-                self._replay()
         except Exception as exc:  # the live view must never harm the log
             self._enabled = False
             _log.warning("live view stopped (the log goes on): %s", exc)
@@ -220,18 +225,35 @@ class _Tee:
         """Keep the last message of a static channel; a /maps/meta scale is kept with the grid
         that follows it (the writer writes the scale, then its grid, at the same time)."""
         if ch == self._meta_ch:
-            self._pending_meta = (ch, log_time, data)
+            self._pending_meta = (log_time, data)
             return
         meta = self._pending_meta
-        if meta is not None and meta[1] == log_time:
-            self._latched[(ch, 0)] = meta
+        if meta is not None and meta[0] == log_time:
+            self._latched_meta[ch] = meta
         self._pending_meta = None
-        self._latched[(ch, 1)] = (ch, log_time, data)
+        self._latched[ch] = (log_time, data)
 
-    def _replay(self) -> None:
-        self._server.replay_due = False
-        for ch, log_time, data in list(self._latched.values()):
-            self._channels[ch].log(data, log_time=log_time)
+    def replay(self, topic: str) -> None:
+        """Send the kept messages of ``topic`` again (to the viewer that just subscribed)."""
+        if not self._enabled:
+            return
+        try:
+            if topic == T.GRID_SCALE:
+                meta = self._channels.get(self._meta_ch)
+                for log_time, data in list(self._latched_meta.values()):
+                    if meta is not None:
+                        meta.log(data, log_time=log_time)
+                return
+            for ch, name in list(self._topic.items()):
+                if name != topic or ch not in self._latched:
+                    continue
+                scale = self._latched_meta.get(ch)
+                if scale is not None and self._meta_ch in self._channels:
+                    self._channels[self._meta_ch].log(scale[1], log_time=scale[0])
+                log_time, data = self._latched[ch]
+                self._channels[ch].log(data, log_time=log_time)
+        except Exception as exc:  # pragma: no cover - never harm the run
+            _log.warning("live view: could not resend %s: %s", topic, exc)
 
     def close_channels(self) -> None:
         for c in self._channels.values():

@@ -195,10 +195,10 @@ def test_viewer_gets_the_logs_own_bytes_and_a_late_viewer_the_static_topics(
             grid_topic = T.topic_map("traffic", "L1")
             late.pump(lambda g: grid_topic in late.channels, 10)
             late.subscribe([grid_topic, T.GRID_SCALE, T.CITY_STREETS])
-            time.sleep(0.3)
-            log.write_state(_state(3.0))  # the next write of the run sends them
+            # ... at once: the run writes nothing while the viewer waits for them
             wanted = {grid_topic, T.GRID_SCALE, T.CITY_STREETS}
             late_got = late.pump(lambda g: wanted <= {t for t, _, _ in g}, 10)
+            log.write_state(_state(3.0))
             early.close()  # a viewer leaving does not disturb the run
             log.write_state(_state(3.5))
             late.close()
