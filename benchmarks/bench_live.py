@@ -4,9 +4,11 @@ Each run is a separate ``swarmcity run`` process (libsumo: one SUMO per process)
 two configurations alternate (plain, live, plain, live, ...) so that a slow phase of the machine
 hits both alike. The figure compared is the simulation's own wall time (the ``done: ... s wall``
 line: the run loop with SUMO, the swarm and the log, without process start and city load), and
-also the whole process. Target: live / plain <= 1.10.
+also the whole process. Target: live / plain <= 1.10. First, in this process, the cost per
+message of the live tee (no viewer) against the plain MCAP write of the same message.
 
-Usage: ``python benchmarks/bench_live.py [--duration 600] [--repeat 3] [--net NET.xml]``
+Usage: ``python benchmarks/bench_live.py [--duration 600] [--repeat 3] [--net NET.xml]
+[--micro-only]``
 (``--net`` e.g. the Braunschweig net of the eclipse-sumo wheel, which also writes geo topics).
 """
 
@@ -20,6 +22,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 _DONE = re.compile(r"done: [\d.]+ simulated s in ([\d.]+) s wall")
@@ -41,6 +44,37 @@ def run(args: list[str]) -> tuple[float, float]:
     return float(m.group(1)), wall
 
 
+def per_message_cost_us(n: int = 20000, size: int = 2000) -> tuple[float, float]:
+    """(µs per message written to an MCAP file, µs per message through the live tee with no
+    viewer), in this process: the same messages, alternating rounds, best of 5."""
+    import io
+
+    from mcap.writer import Writer
+
+    from bridge.live import LiveServer
+
+    data = bytes(range(256)) * (size // 256)
+    server = LiveServer("127.0.0.1", 0)
+    best = {"plain": float("inf"), "live": float("inf")}
+    try:
+        for _ in range(5):
+            for key in best:
+                w: Any = Writer(io.BytesIO())
+                if key == "live":
+                    w = server.tee(w)
+                w.start()
+                sid = w.register_schema("s", "jsonschema", b"{}")
+                ch = w.register_channel("/t", "json", sid)
+                t0 = time.perf_counter()
+                for i in range(n):
+                    w.add_message(ch, i, data, i)
+                best[key] = min(best[key], (time.perf_counter() - t0) / n * 1e6)
+                w.finish()
+    finally:
+        server.stop()
+    return best["plain"], best["live"]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=600.0, help="simulated seconds")
@@ -48,7 +82,15 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--repeat", type=int, default=3, help="runs per configuration")
     ap.add_argument("--net", help="a SUMO net instead of the built-in SwarmCity")
+    ap.add_argument("--micro-only", action="store_true", help="only the per-message figure")
     a = ap.parse_args()
+    plain_us, live_us = per_message_cost_us()
+    print(
+        f"per message (2 kB): MCAP write {plain_us:.2f} µs, through the live tee with no viewer "
+        f"{live_us:.2f} µs (+{live_us - plain_us:.2f} µs)"
+    )
+    if a.micro_only:
+        return
     common = ["--duration", str(a.duration), "--drones", str(a.drones), "--seed", str(a.seed)]
     if a.net:
         common += ["--net", a.net]
