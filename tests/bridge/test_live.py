@@ -185,11 +185,17 @@ def test_viewer_gets_the_logs_own_bytes_and_a_late_viewer_the_static_topics(
             log.write_metrics(T.MetricsWindow(30.0, 0, 0.0, 30.0, {"eta_cars": 0.5}))
             early.pump(lambda got: {T.SCENE, T.METRICS} <= set(early.channels), 10)
             early.subscribe([T.SCENE, T.METRICS])
-            time.sleep(0.3)  # the subscription reaches the server
-            for k in range(1, 6):
+            # the run goes on (an epoch at a time) until the subscription has taken effect
+            got: list[tuple[str, int, bytes]] = []
+            for k in range(1, 400):
                 log.write_state(_state(0.5 * k))
-            log.write_metrics(T.MetricsWindow(60.0, 1, 30.0, 60.0, {"eta_cars": 0.25}))
-            got = early.pump(lambda g: any(t == T.METRICS for t, _, _ in g), 10)
+                log.write_metrics(
+                    T.MetricsWindow(30.0 * k, k, 30.0 * (k - 1), 30.0 * k, {"eta_cars": 1 / k})
+                )
+                got += early.pump(lambda g: bool(g), 0.05)
+                if {T.SCENE, T.METRICS} <= {t for t, _, _ in got}:
+                    break
+            got += early.pump(lambda g: False, 0.2)
             # a viewer connecting late subscribes to a grid and its scale: it gets the last ones
             late = Client(server.url)
             grid_topic = T.topic_map("traffic", "L1")
@@ -210,7 +216,7 @@ def test_viewer_gets_the_logs_own_bytes_and_a_late_viewer_the_static_topics(
     sc = early.decode(T.SCENE, scenes[-1][1])
     assert {e.id for e in sc.entities} >= {"drone/0", "drone/1", "drone/2", "base/0"}
     metrics = [early.decode(T.METRICS, p) for topic, _, p in got if topic == T.METRICS]
-    assert metrics[-1]["values"]["eta_cars"] == 0.25
+    assert metrics and all(m["values"]["eta_cars"] == 1 / m["window"] for m in metrics)
     late_topics = {t for t, _, _ in late_got}
     assert {grid_topic, T.GRID_SCALE, T.CITY_STREETS} <= late_topics
     grid = late.decode(grid_topic, next(p for t, _, p in late_got if t == grid_topic))
