@@ -17,8 +17,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from bridge import live as live_view
 from bridge.clock import Clock
+from bridge.live import LiveOptions
 from bridge.log import topics as T
+from bridge.log.geo import geo_frame_for, log_writer, street_codes
 from bridge.log.output import OUT_FIELD, LogOutput
 from bridge.log.writer import LogWriter, RunInterrupted, interrupt_signals, software_versions
 from bridge.scenario import Scenario, scenario_toml_text
@@ -191,7 +194,11 @@ def check_output(scenario: Scenario) -> LogOutput:
 
 
 def run_scenario(
-    scenario: Scenario, *, progress: bool = True, handle_signals: bool = True
+    scenario: Scenario,
+    *,
+    progress: bool = True,
+    handle_signals: bool = True,
+    live: LiveOptions | None = None,
 ) -> RunResult:
     """Run one scenario to completion (or until interrupted) and write its log.
 
@@ -205,17 +212,20 @@ def run_scenario(
     is; on a SUMO abort or any other error it says ``error`` and the exception propagates. A
     failed write (disk full) keeps the partial file and raises one
     :class:`~swarmcity.errors.LogWriteError`.
+    ``live``: serve the run to Foxglove and/or pace it (``--live``, ``--realtime``, bridge/live.py).
     """
     with interrupt_signals(handle_signals):
         try:
-            return _run_scenario(scenario, progress, handle_signals)
+            return _run_scenario(scenario, progress, handle_signals, live)
         except KeyboardInterrupt as exc:
             if isinstance(exc, RunInterrupted):
                 raise
             raise RunInterrupted("SIGINT") from None
 
 
-def _run_scenario(scenario: Scenario, progress: bool, handle_signals: bool) -> RunResult:
+def _run_scenario(
+    scenario: Scenario, progress: bool, handle_signals: bool, live: LiveOptions | None
+) -> RunResult:
     run = scenario.run
     streams = Streams.from_seed(run.seed)
     sw = scenario.swarm
@@ -231,6 +241,7 @@ def _run_scenario(scenario: Scenario, progress: bool, handle_signals: bool) -> R
         if replay is not None:
             replay.close()
         raise
+    server = None
     try:
         for aside in moved:
             print(
@@ -239,9 +250,12 @@ def _run_scenario(scenario: Scenario, progress: bool, handle_signals: bool) -> R
                 "complete chunk)",
                 file=sys.stderr,
             )
-        writer, sim = _set_up(scenario, clock, streams, output, replay, handle_signals)
+        server = live_view.start(live)  # a port in use stops here, before the log is written
+        writer, sim = _set_up(scenario, clock, streams, output, replay, handle_signals, server)
         traffic = sim.traffic
     except BaseException as exc:
+        if server is not None:
+            server.stop()
         output.abandon()
         if traffic is not None:
             traffic.close()
@@ -252,7 +266,7 @@ def _run_scenario(scenario: Scenario, progress: bool, handle_signals: bool) -> R
     try:
         with writer as log:
             assert log is writer
-            sim.run(on_epoch=bar.update if bar is not None else None)
+            sim.run(on_epoch=live_view.epoch_callback(live, bar.update if bar else None))
     except LogWriteError:
         raise
     except BaseException as exc:
@@ -268,6 +282,8 @@ def _run_scenario(scenario: Scenario, progress: bool, handle_signals: bool) -> R
             traffic.close()
         if bar is not None:
             bar.close()
+        if server is not None:
+            server.stop()
     out = writer.final_path or output.out
     return RunResult(out, "completed", sim.stats, out.stat().st_size, writer.message_counts)
 
@@ -279,6 +295,7 @@ def _set_up(
     output: LogOutput,
     replay: ReplaySource | None,
     handle_signals: bool,
+    server: live_view.LiveServer | None = None,
 ) -> tuple[LogWriter, CoSimulation]:
     """City, world, swarm, traffic source, an unopened writer on ``output``, the co-simulation."""
     run = scenario.run
@@ -338,7 +355,8 @@ def _set_up(
         T.city_rasters_npz(rasters, grid.fine),
         T.scenario_toml(scenario_toml_text(scenario)),
     ]
-    writer = LogWriter(
+    writer = log_writer(
+        geo_frame_for(scenario, city),
         output.out,
         scenario.log,
         info,
@@ -347,6 +365,8 @@ def _set_up(
         footprint_radius_m=r_f,
         handle_signals=handle_signals,
         output=output,
+        mirror=server,
+        streets=(street_codes(rasters["road"], rasters["ped"]), grid.fine) if city else None,
     )
     traffic: TrafficSource | None = replay
     if scenario.uses_sumo and traffic is None:

@@ -129,6 +129,10 @@ class LogWriter:
             acquires one when it opens (warning about a left-over partial file it moved aside).
 
     After :meth:`close`, :attr:`final_path` is where the log is: ``path``, or the partial file
+        mirror: a :class:`bridge.live.LiveServer` (``--live``): it wraps the MCAP writer and
+            serves every schema, channel and message of the log to Foxglove viewers.
+
+    After :meth:`close`, :attr:`final_path` is where the log is: ``path``, or the partial file
     if it could not be finished (a failed write).
     """
 
@@ -144,7 +148,9 @@ class LogWriter:
         altitude_m: float = 20.0,
         handle_signals: bool = True,
         output: LogOutput | None = None,
+        mirror: Any = None,
     ) -> None:
+        self._mirror = mirror  # a bridge.live.LiveServer: serves the log's own bytes live
         self.path = Path(path)
         self.output = output if output is not None else LogOutput(self.path)
         self.final_path: Path | None = None
@@ -224,6 +230,8 @@ class LogWriter:
                 chunk_size=s.chunk_size_bytes,
                 compression=_COMPRESSION[s.compression],
             )
+            if self._mirror is not None:
+                self._mcap = self._mirror.tee(self._mcap)
             self._mcap.start(profile="", library="swarmcity bridge.log")
             self._mcap.add_metadata("swarmcity", self.run.to_metadata())
             self._mcap.add_metadata("city", self.city.to_metadata())
