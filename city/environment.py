@@ -64,7 +64,7 @@ def box_blur_numpy(a: FloatArray, r: int, passes: int = 3) -> FloatArray:
     return num / den
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False)
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 def _box_line_nb(line: FloatArray, r: int, cs: FloatArray) -> None:
     """One box sum of half-width ``r`` along a 1-D ``line`` (a row or a column), in place.
 
@@ -84,7 +84,7 @@ def _box_line_nb(line: FloatArray, r: int, cs: FloatArray) -> None:
         line[k] = cs[k + 2 * r + 1] - cs[k]
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False)
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 def _box_passes_nb(a: FloatArray, r: int, passes: int) -> FloatArray:
     """``passes`` box sums of half-width ``r`` cells along axis 0 then axis 1 of (nx, ny) ``a``
     (:func:`_box_line_nb` per column, then per row), equal to the numpy passes bit for bit.
@@ -115,7 +115,7 @@ def _blur_norm(shape: tuple[int, ...], r: int, passes: int) -> FloatArray:
 _BLUR_NORM: dict[tuple[tuple[int, ...], int, int], FloatArray] = {}
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False)
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 def _bilinear_nb(
     stack: FloatArray,
     ox: float,
@@ -176,7 +176,7 @@ def _bilinear_stack(
     return out.reshape(*x.shape, st.shape[2])
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False)
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 def _point_fields_nb(lu: FloatArray, car: FloatArray, k: FloatArray, out: FloatArray) -> None:
     """Temperature (°C), humidity (%) and NOx (µg/m³) at P points into ``out`` (3, P).
 

@@ -44,20 +44,17 @@ by the swarm (velocity 0 at the pad); LOST agents are removed.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmcity import fastbattery as _fb
+from swarmcity import energy as _en
 from swarmcity.config import param
 from swarmcity.modes import LANDED as _LANDED
-from swarmcity.modes import LOST as _LOST
 from swarmcity.modes import QUEUED as _QUEUED
 from swarmcity.modes import RETURN as _RETURN
-from swarmcity.modes import SURVEY as _SURVEY
 from swarmcity.modes import TAKEOFF as _TAKEOFF
 
 FloatArray = NDArray[np.float64]
@@ -172,17 +169,25 @@ def drain(
         airborne: (N,) bool, only these draw energy.
         speed_m_s: (N,) |v| over the tick (model_a only).
         dpsi_rad: (N,) heading change |Δψ| made this tick, 0 if none (model_a only).
+
+    The formulas are :func:`swarmcity.energy.energy_use_time` / ``energy_use_model_a``.
     """
     charge = np.asarray(charge, dtype=np.float64)
     air = np.asarray(airborne, dtype=bool)
-    if params.model == "time":
-        use = np.full_like(charge, dt_s / params.endurance_s)
-    else:  # excerpt Eqs. 12.16-12.18, hovering costs cruise power (spec §9)
-        e_max = params.alpha_ed_per_m * v_nominal_m_s * params.endurance_s
-        dist = np.maximum(np.asarray(speed_m_s, dtype=np.float64), v_nominal_m_s) * dt_s
-        turn = params.alpha_dpsi * np.abs(np.asarray(dpsi_rad, dtype=np.float64)) / math.pi
-        use = (params.alpha_ed_per_m * dist + turn) / e_max
-    return np.where(air, charge - use, charge)
+    speed = np.broadcast_to(np.asarray(speed_m_s, dtype=np.float64), charge.shape)
+    dpsi = np.broadcast_to(np.asarray(dpsi_rad, dtype=np.float64), charge.shape)
+    out = charge.copy()
+    e_max = params.alpha_ed_per_m * v_nominal_m_s * params.endurance_s
+    for i in np.flatnonzero(air).tolist():
+        if params.model == "time":
+            out[i] = charge[i] - _en.energy_use_time(dt_s, params.endurance_s)
+        else:
+            use = _en.energy_use_model_a(
+                speed[i], dpsi[i], dt_s, v_nominal_m_s, params.alpha_ed_per_m,
+                params.alpha_dpsi, e_max,
+            )  # fmt: skip
+            out[i] = charge[i] - use
+    return out
 
 
 def remaining_time_s(charge: FloatArray, params: BatteryParams) -> FloatArray:
@@ -212,10 +217,18 @@ def needs_return(
     v_nominal_m_s: float,
     params: BatteryParams,
 ) -> BoolArray:
-    """(N,) bool return trigger: e·T_end ≤ t_res + (1 + m)·d_b/V_n, d_b to the nearest base."""
-    d_b = _base_distances(positions_m, bases_m).min(axis=1)
-    need_s = params.reserve_s + (1.0 + params.margin) * d_b / v_nominal_m_s
-    return remaining_time_s(charge, params) <= need_s
+    """(N,) bool return trigger: e·T_end ≤ t_res + (1 + m)·d_b/V_n, d_b to the nearest base
+    (:func:`swarmcity.energy.return_due`, :func:`swarmcity.energy.nearest_base_m`)."""
+    c = np.asarray(charge, dtype=np.float64)
+    p = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)
+    b = np.ascontiguousarray(bases_m, dtype=np.float64).reshape(-1, 2)
+    out = np.zeros(len(c), dtype=bool)
+    for i in range(len(c)):
+        d_b = _en.nearest_base_m(p[i, 0], p[i, 1], b)
+        out[i] = _en.return_due(
+            c[i], d_b, params.endurance_s, params.reserve_s, 1.0 + params.margin, v_nominal_m_s
+        )
+    return out
 
 
 def choose_base(
@@ -307,8 +320,6 @@ def battery_step(
     v_nominal_m_s: float,
     params: BatteryParams,
     base_load: IntArray | None = None,
-    *,
-    fast: bool = True,
 ) -> BatteryUpdate:
     """One control tick of energy and of the mode logic of spec §9, for all agents at once.
 
@@ -325,119 +336,16 @@ def battery_step(
     A transition happens at most once per agent per tick (except LANDED -> SURVEY when
     takeoff_s = 0, which is one transition).
 
-    ``fast``: exact fast path for the common tick where every agent is in SURVEY or LOST and
-    none starts a return: only the drain (the later stages cannot change anything); with
-    numba, every tick runs the fused kernel :func:`swarmcity.fastbattery.battery_tick` (same
-    float operations, see :func:`_battery_step_kernel`). ``False`` always runs the full numpy
-    logic (the reference; tests compare both).
+    The whole tick is :func:`swarmcity.energy.battery_tick` (one numba kernel).
     """
-    if fast and _fb.AVAILABLE:
-        up = _battery_step_kernel(
-            mode, state, positions_m, speed_m_s, dpsi_rad, t_s, dt_s, bases_m,
-            v_nominal_m_s, params, base_load,
-        )  # fmt: skip
-        if up is not None:
-            return up
-    mode = np.asarray(mode, dtype=np.int8).copy()
-    b = np.asarray(bases_m, dtype=np.float64)
-    p = np.asarray(positions_m, dtype=np.float64)
-    n = len(mode)
-    air = is_airborne(mode)
-    charge = drain(state.charge, air, speed_m_s, dpsi_rad, dt_s, v_nominal_m_s, params)
-    target = state.target_base.copy()
-    queue_t = state.queue_t_s.copy()
-    timer = state.timer_s.copy()
-    done = np.zeros(n, dtype=bool)
-
-    lost = air & (charge <= 0.0)
-    mode[lost] = _LOST
-    charge = np.maximum(charge, 0.0)
-    done |= lost
-    if fast and np.all((mode == _SURVEY) | (mode == _LOST)):
-        survey = (mode == _SURVEY) & ~done
-        start = survey & needs_return(charge, p, b, v_nominal_m_s, params)
-        if not start.any():
-            z = np.zeros(n, dtype=bool)
-            return BatteryUpdate(
-                mode=mode,
-                state=BatteryState(charge, target, queue_t, timer),
-                started_return=z,
-                queued=z.copy(),
-                landed=z.copy(),
-                resumed=z.copy(),
-                resumed_base=np.full(n, -1, dtype=np.int64),
-                lost=lost,
-            )
-
-    survey = (mode == _SURVEY) & ~done
-    start = survey & needs_return(charge, p, b, v_nominal_m_s, params)
-    if start.any():
-        target[start] = choose_base(p[start], b, v_nominal_m_s, params, _rows(base_load, start))
-        mode[start] = _RETURN
-    done |= start
-
-    dist = np.full(n, np.inf)
-    has = target >= 0
-    dist[has] = _norm_last(p[has] - b[target[has]])
-
-    arrive = (mode == _RETURN) & ~done & (dist <= params.queue_ring_m)
-    mode[arrive] = _QUEUED
-    queue_t[arrive] = t_s
-    done |= arrive
-
-    # landing: the head of a free pad's queue, within land_radius_m of the pad
-    land = (mode == _QUEUED) & ~done & (dist <= params.land_radius_m)
-    if land.any():  # only then can the pad assignment matter (exact skip otherwise)
-        inter = BatteryState(charge, target, queue_t, timer)
-        _, to_pad = queue_targets(mode, inter, p, b, params)
-        land &= to_pad
-    if land.any():  # at most one per base (the head), by construction of to_pad
-        mode[land] = _LANDED
-        timer[land] = params.exchange_s
-        queue_t[land] = np.inf
-    done |= land
-
-    landed = (mode == _LANDED) & ~done
-    timer[landed] -= dt_s
-    exchanged = landed & (timer <= 1e-9)
-    charge[exchanged] = 1.0
-    resumed = np.zeros(n, dtype=bool)
-    if params.takeoff_s > 0.0:
-        mode[exchanged] = _TAKEOFF
-        timer[exchanged] = params.takeoff_s
-        climbing = (mode == _TAKEOFF) & ~done & ~exchanged
-        timer[climbing] -= dt_s
-        resumed = climbing & (timer <= 1e-9)
-    else:
-        resumed = exchanged
-    mode[resumed] = _SURVEY
-    timer[resumed] = 0.0
-    resumed_base = np.where(resumed, target, -1)
-    target[resumed] = -1
-    queue_t[resumed] = np.inf
-    return BatteryUpdate(
-        mode=mode,
-        state=BatteryState(charge, target, queue_t, timer),
-        started_return=start,
-        queued=arrive,
-        landed=land,
-        resumed=resumed,
-        resumed_base=resumed_base,
-        lost=lost,
-    )
-
-
-def _rows(load: IntArray | None, rows: BoolArray) -> IntArray | None:
-    if load is None:
-        return None
-    arr = np.asarray(load)
-    return arr[rows] if arr.ndim == 2 else arr
+    return _battery_step_kernel(
+        mode, state, positions_m, speed_m_s, dpsi_rad, t_s, dt_s, bases_m,
+        v_nominal_m_s, params, base_load,
+    )  # fmt: skip
 
 
 _EMPTY = np.zeros(0)
 _NO_LOAD = np.zeros((1, 1))
-_F64 = np.dtype(np.float64)
-_I64 = np.dtype(np.int64)
 
 
 def _battery_step_kernel(
@@ -452,48 +360,32 @@ def _battery_step_kernel(
     v_nominal_m_s: float,
     params: BatteryParams,
     base_load: IntArray | None,
-) -> BatteryUpdate | None:
-    """:func:`battery_step` by the numba kernel, or None where it does not apply.
-
-    Applies to N ≥ 1 agents, B ≥ 1 bases, state arrays of the dtypes of
-    :func:`initial_battery` (float64, target int64) and a ``least_eta`` load of shape (B,) or
-    (N, B); otherwise the numpy path runs (it also raises the reference's errors). The scalars
-    are formed by the same Python expressions as in :func:`drain` / :func:`needs_return`.
-    """
-    m = np.asarray(mode, dtype=np.int8)
-    b = np.asarray(bases_m, dtype=np.float64)
-    p = np.asarray(positions_m, dtype=np.float64)
+) -> BatteryUpdate:
+    """:func:`battery_step` by the numba kernel: inputs converted to its dtypes (float64,
+    target int64, mode int8), a ``least_eta`` load of shape (B,) or (N, B)."""
+    m = np.ascontiguousarray(mode, dtype=np.int8).reshape(-1)
+    b = np.ascontiguousarray(bases_m, dtype=np.float64).reshape(-1, 2)
     n = m.shape[0]
+    p = np.ascontiguousarray(positions_m, dtype=np.float64).reshape(n, 2)
     nb = b.shape[0]
-    st = state
-    if (
-        n == 0
-        or nb == 0
-        or m.ndim != 1
-        or b.shape != (nb, 2)
-        or p.shape != (n, 2)
-        or st.charge.dtype != _F64
-        or st.target_base.dtype != _I64
-        or st.queue_t_s.dtype != _F64
-        or st.timer_s.dtype != _F64
-        or st.charge.shape != (n,)
-        or st.target_base.shape != (n,)
-        or st.queue_t_s.shape != (n,)
-        or st.timer_s.shape != (n,)
-    ):
-        return None
+    if n and nb == 0:
+        raise ValueError("battery_step needs at least one base (bases_m is empty)")
+
+    def _f(x: FloatArray) -> FloatArray:
+        return np.ascontiguousarray(x, dtype=np.float64).reshape(n)
+
+    charge, target = _f(state.charge), np.ascontiguousarray(state.target_base, dtype=np.int64)
+    queue_t, timer = _f(state.queue_t_s), _f(state.timer_s)
     model_a = params.model != "time"
     if model_a:
-        speed = np.asarray(speed_m_s, dtype=np.float64)
-        dpsi = np.asarray(dpsi_rad, dtype=np.float64)
-        if speed.shape != (n,) or dpsi.shape != (n,):
-            return None
+        speed = np.ascontiguousarray(np.broadcast_to(speed_m_s, (n,)), dtype=np.float64)
+        dpsi = np.ascontiguousarray(np.broadcast_to(dpsi_rad, (n,)), dtype=np.float64)
         e_max = params.alpha_ed_per_m * v_nominal_m_s * params.endurance_s
         use = 0.0
     else:
         speed = dpsi = _EMPTY
         e_max = 0.0
-        use = dt_s / params.endurance_s
+        use = _en.energy_use_time(dt_s, params.endurance_s)
     load = _NO_LOAD
     least = params.base_choice != "nearest" and base_load is not None
     per_row = False
@@ -504,7 +396,7 @@ def _battery_step_kernel(
         elif load.shape == (n, nb):
             per_row = True
         else:
-            return None
+            raise ValueError(f"base_load must be ({nb},) or ({n}, {nb}), got {load.shape}")
     consts = np.array(
         [
             use,
@@ -530,8 +422,8 @@ def _battery_step_kernel(
     fout = np.empty((3, n))
     iout = np.empty((2, n), dtype=np.int64)
     bout = np.empty((5, n), dtype=bool)
-    _fb.battery_tick(
-        m, st.charge, st.target_base, st.queue_t_s, st.timer_s, p, speed, dpsi, b, load,
+    _en.battery_tick(
+        m, charge, target, queue_t, timer, p, speed, dpsi, b, load,
         consts, new_mode, fout, iout, bout,
     )  # fmt: skip
     return BatteryUpdate(

@@ -24,10 +24,10 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
-__all__ = ["Knowledge", "suppress", "suppress_recent_nb"]
+__all__ = ["Knowledge", "neighbour_table", "suppress", "suppress_recent_nb"]
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False)
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 def _suppress_nb(cand: FloatArray, hist: FloatArray, r2: float, acc: BoolArray) -> None:
     """Greedy suppression of candidates (K, 2) against history points (H, 2), metres.
 
@@ -64,7 +64,7 @@ def _suppress_nb(cand: FloatArray, hist: FloatArray, r2: float, acc: BoolArray) 
         n_pts += 1
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False)
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 def suppress_recent_nb(
     cand: FloatArray,
     hist_t: FloatArray,
@@ -90,7 +90,7 @@ def suppress_recent_nb(
     _suppress_nb(cand, hist, r2, acc)
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False)
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 def _receive_nb(
     t_s: float,
     delivered: BoolArray,
@@ -130,6 +130,40 @@ def _receive_nb(
                 nb_base[r, s] = base[s]
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+def neighbour_table(
+    nb_xy: FloatArray,
+    nb_v: FloatArray,
+    nb_t: FloatArray,
+    nb_mode: NDArray[np.int8],
+    nb_next: IntArray,
+    agents: IntArray,
+    t_s: float,
+    t_stale: float,
+    extrap: float,
+    q: FloatArray,
+    ok: BoolArray,
+    nxt: IntArray,
+) -> None:
+    """The neighbour tables of ``agents`` (D,) at ``t_s`` into buffers (spec §6.2): q (D, N, 2)
+    = x_b + v_b min(t - t_b, extrap) (0 where not finite: never heard), ok (D, N) fresh
+    (t - t_b <= T_stale), airborne (not LANDED / LOST) and not self, nxt (D, N, 2) next cells."""
+    n = nb_t.shape[1]
+    for r in range(agents.shape[0]):
+        a = agents[r]
+        for b in range(n):
+            age = t_s - nb_t[a, b]
+            m = age if (age <= extrap or age != age) else extrap  # np.minimum (NaN first)
+            qx = nb_xy[a, b, 0] + nb_v[a, b, 0] * m
+            qy = nb_xy[a, b, 1] + nb_v[a, b, 1] * m
+            q[r, b, 0] = qx if np.isfinite(qx) else 0.0
+            q[r, b, 1] = qy if np.isfinite(qy) else 0.0
+            md = nb_mode[a, b]
+            ok[r, b] = age <= t_stale and md != _LANDED and md != _LOST and b != a
+            nxt[r, b, 0] = nb_next[a, b, 0]
+            nxt[r, b, 1] = nb_next[a, b, 1]
+
+
 def suppress(
     t_s: float,
     cand_xy_m: FloatArray,
@@ -155,27 +189,6 @@ def suppress(
 
 
 _NO_BASE = np.zeros(0, dtype=np.int64)  # placeholder base (N,) when receive gets none
-
-
-def _receive_ok(
-    delivered: BoolArray,
-    xy_m: FloatArray,
-    v_m_s: FloatArray,
-    next_cell: IntArray,
-    exch_cell: IntArray,
-    mode: NDArray[np.int8],
-    base: IntArray | None,
-) -> bool:
-    """Whether the message arrays have the dtypes of the tables (the kernel's exact case)."""
-    return (
-        delivered.dtype == np.bool_
-        and xy_m.dtype == np.float64
-        and v_m_s.dtype == np.float64
-        and next_cell.dtype == np.int64
-        and exch_cell.dtype == np.int64
-        and mode.dtype == np.int8
-        and (base is None or base.dtype == np.int64)
-    )
 
 
 class Knowledge:
@@ -208,8 +221,6 @@ class Knowledge:
             [np.zeros((0, 2)), np.zeros((0, 2))] for _ in range(n)
         ]
         self.coarse: dict[str, FloatArray] = layers.coarse  # kept by layers.epoch_update
-        #: store messages with the pair-by-pair kernel (same tables; False: numpy)
-        self.fast_receive = True
 
     def receiver_of(self, owner: int) -> int:
         """An agent whose deliveries define owner ``owner``'s map (agent 0 for the shared map)."""
@@ -235,26 +246,19 @@ class Knowledge:
             next_cell, exch_cell: (N, 2) int next_cell / exchanged_next_cell (-1 invalid).
             mode: (N,) int8 modes; base: (N,) int target base (-1 none; spec §6.2).
         """
-        if self.fast_receive and _receive_ok(
-            delivered, xy_m, v_m_s, next_cell, exch_cell, mode, base
-        ):
-            _receive_nb(
-                float(t_s), delivered, xy_m, v_m_s, next_cell, exch_cell, mode,
-                _NO_BASE if base is None else base, base is not None,
-                self.nb_t, self.nb_xy, self.nb_v, self.nb_next, self.nb_exch, self.nb_mode,
-                self.nb_base,
-            )  # fmt: skip
-            return
-        rec = delivered.T  # [receiver, sender]
-        self.nb_t[rec] = t_s
-        r, s = np.nonzero(rec)
-        self.nb_xy[r, s] = xy_m[s]
-        self.nb_v[r, s] = v_m_s[s]
-        self.nb_next[r, s] = next_cell[s]
-        self.nb_exch[r, s] = exch_cell[s]
-        self.nb_mode[r, s] = mode[s]
-        if base is not None:
-            self.nb_base[r, s] = base[s]
+        _receive_nb(
+            float(t_s),
+            np.ascontiguousarray(delivered, dtype=np.bool_),
+            np.ascontiguousarray(xy_m, dtype=np.float64),
+            np.ascontiguousarray(v_m_s, dtype=np.float64),
+            np.ascontiguousarray(next_cell, dtype=np.int64),
+            np.ascontiguousarray(exch_cell, dtype=np.int64),
+            np.ascontiguousarray(mode, dtype=np.int8),
+            _NO_BASE if base is None else np.ascontiguousarray(base, dtype=np.int64),
+            base is not None,
+            self.nb_t, self.nb_xy, self.nb_v, self.nb_next, self.nb_exch, self.nb_mode,
+            self.nb_base,
+        )  # fmt: skip
 
     def base_load(self, t_s: float, t_stale_s: float, n_bases: int) -> IntArray:
         """(N, B) agents each agent knows (fresh entries, self excluded) to be returning to,
@@ -277,13 +281,16 @@ class Knowledge:
         q_k = x_k + v_k min(t - t_k, extrap) (spec §6.2); entries older than T_stale dropped;
         only airborne neighbours (SURVEY/RETURN/QUEUED/TAKEOFF), self excluded.
         """
-        age = t_s - self.nb_t[agents]
-        q = self.nb_xy[agents] + self.nb_v[agents] * np.minimum(age, extrap_s)[..., None]
-        m = self.nb_mode[agents]
-        airborne = (m != _LANDED) & (m != _LOST)
-        ok = (age <= t_stale_s) & airborne
-        ok[np.arange(len(agents)), agents] = False
-        return np.where(np.isfinite(q), q, 0.0), ok, self.nb_next[agents]
+        agents = np.ascontiguousarray(agents, dtype=np.int64)
+        d, n = len(agents), self.n
+        q = np.empty((d, n, 2))
+        ok = np.empty((d, n), dtype=bool)
+        nxt = np.empty((d, n, 2), dtype=np.int64)
+        neighbour_table(
+            self.nb_xy, self.nb_v, self.nb_t, self.nb_mode, self.nb_next, agents, float(t_s),
+            float(t_stale_s), float(extrap_s), q, ok, nxt,
+        )  # fmt: skip
+        return q, ok, nxt
 
     def refresh_coarse(self) -> None:
         """Recompute the search-cell means Phi (M, NI, NJ) of every layer (spec §4).

@@ -17,103 +17,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from swarmcity.grid import SearchGrid
 from swarmcity.params import LayerParams, RoadTaskParams
 from swarmcity.pheromone import FtcsOperator, block_means, face_diffusion
-
-try:  # pragma: no cover - exercised when numba is present
-    import numba
-
-    @numba.njit(cache=True, nogil=True)
-    def _split_blocks_nb(
-        fk: IntArray,
-        prev: IntArray,
-        entry: bool,
-        ny: int,
-        k: int,
-        n_blocks_j: int,
-        n_blocks: int,
-        h: IntArray,
-        touched: IntArray,
-        bi: IntArray,
-        bj: IntArray,
-    ) -> tuple[int, int, int]:
-        """One merge pass of the sorted unique flat cells ``fk`` (F_k) and ``prev`` (F_{k-1}):
-        h = fk & prev and touched = fk & ~prev (``entry``) or fk, both sorted (the cells of
-        :func:`_split_sorted`), and the distinct search-cell blocks (bi, bj) of the touched
-        cells (those of :func:`_blocks_of`, in order of first appearance). Writes the buffers
-        (each at least len(fk) long); returns (len h, len touched, number of blocks).
-        """
-        mark = np.zeros(n_blocks, dtype=np.bool_)
-        n_prev = prev.shape[0]
-        j = 0
-        nh = 0
-        nt = 0
-        nb = 0
-        for i in range(fk.shape[0]):
-            c = fk[i]
-            while j < n_prev and prev[j] < c:
-                j += 1
-            inside = j < n_prev and prev[j] == c
-            if inside:
-                h[nh] = c
-                nh += 1
-                if entry:
-                    continue
-            touched[nt] = c
-            nt += 1
-            b = (c // ny) // k * n_blocks_j + (c % ny) // k
-            if not mark[b]:
-                mark[b] = True
-                bi[nb] = b // n_blocks_j
-                bj[nb] = b % n_blocks_j
-                nb += 1
-        return nh, nt, nb
-
-    @numba.njit(cache=True, nogil=True)
-    def _take_zero_nb(flat: FloatArray, idx: IntArray, saved: FloatArray) -> None:
-        """saved = flat[idx]; flat[idx] = 0 (idx unique)."""
-        for i in range(idx.shape[0]):
-            saved[i] = flat[idx[i]]
-            flat[idx[i]] = 0.0
-
-    @numba.njit(cache=True, nogil=True)
-    def _put_nb(flat: FloatArray, idx: IntArray, vals: FloatArray) -> None:
-        """flat[idx] = vals."""
-        for i in range(idx.shape[0]):
-            flat[idx[i]] = vals[i]
-
-    @numba.njit(cache=True, nogil=True)
-    def _consume_nb(flat: FloatArray, idx: IntArray, zero: bool, factor: float) -> None:
-        """flat[idx] = 0 (``zero``) or flat[idx] *= factor (idx unique)."""
-        for i in range(idx.shape[0]):
-            if zero:
-                flat[idx[i]] = 0.0
-            else:
-                flat[idx[i]] *= factor
-
-    @numba.njit(cache=True, nogil=True)
-    def _add_sources_nb(s2: FloatArray, cells: IntArray, stencil: IntArray, v: float) -> None:
-        """s2[c + o] += v for each cell c of ``cells`` (K, 2), then each offset o of
-        ``stencil`` (9, 2), inside the grid: the order of ``np.add.at`` in :func:`add_sources`."""
-        nx = s2.shape[0]
-        ny = s2.shape[1]
-        for r in range(cells.shape[0]):
-            for o in range(stencil.shape[0]):
-                i = cells[r, 0] + stencil[o, 0]
-                j = cells[r, 1] + stencil[o, 1]
-                if i >= 0 and i < nx and j >= 0 and j < ny:
-                    s2[i, j] += v
-
-    _NUMBA = True
-except ImportError:  # pragma: no cover - exercised when numba is absent
-    _NUMBA = False
-
-#: Use the numba bookkeeping kernels of :func:`epoch_update` (same values; False: numpy).
-FAST_BOOKKEEPING = True
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -126,6 +36,88 @@ TASKS: tuple[str, ...] = ("environment", "traffic", "pedestrians")
 
 #: 3x3 stencil of a detection source (spec §4.2: s_car/9 at c* and its 8 neighbours).
 _STENCIL = np.array([[di, dj] for di in (-1, 0, 1) for dj in (-1, 0, 1)], dtype=np.int64)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _split_blocks_nb(
+    fk: IntArray,
+    prev: IntArray,
+    entry: bool,
+    ny: int,
+    k: int,
+    n_blocks_j: int,
+    n_blocks: int,
+    h: IntArray,
+    touched: IntArray,
+    bi: IntArray,
+    bj: IntArray,
+) -> tuple[int, int, int]:
+    """One merge pass of the sorted unique flat cells ``fk`` (F_k) and ``prev`` (F_{k-1}):
+    h = fk & prev and touched = fk & ~prev (``entry``) or fk, both sorted, and the distinct
+    search-cell blocks (bi, bj) of the touched cells, in order of first appearance (block
+    (I, J) holds fine cells [kI, kI+k) x [kJ, kJ+k), spec §2). Writes the buffers
+    (each at least len(fk) long); returns (len h, len touched, number of blocks).
+    """
+    mark = np.zeros(n_blocks, dtype=np.bool_)
+    n_prev = prev.shape[0]
+    j = 0
+    nh = 0
+    nt = 0
+    nb = 0
+    for i in range(fk.shape[0]):
+        c = fk[i]
+        while j < n_prev and prev[j] < c:
+            j += 1
+        inside = j < n_prev and prev[j] == c
+        if inside:
+            h[nh] = c
+            nh += 1
+            if entry:
+                continue
+        touched[nt] = c
+        nt += 1
+        b = (c // ny) // k * n_blocks_j + (c % ny) // k
+        if not mark[b]:
+            mark[b] = True
+            bi[nb] = b // n_blocks_j
+            bj[nb] = b % n_blocks_j
+            nb += 1
+    return nh, nt, nb
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _take_zero_nb(flat: FloatArray, idx: IntArray, saved: FloatArray) -> None:
+    """saved = flat[idx]; flat[idx] = 0 (idx unique)."""
+    for i in range(idx.shape[0]):
+        saved[i] = flat[idx[i]]
+        flat[idx[i]] = 0.0
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _put_nb(flat: FloatArray, idx: IntArray, vals: FloatArray) -> None:
+    """flat[idx] = vals."""
+    for i in range(idx.shape[0]):
+        flat[idx[i]] = vals[i]
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _consume_nb(flat: FloatArray, idx: IntArray, zero: bool, factor: float) -> None:
+    """flat[idx] = 0 (``zero``) or flat[idx] *= factor (idx unique)."""
+    for i in range(idx.shape[0]):
+        if zero:
+            flat[idx[i]] = 0.0
+        else:
+            flat[idx[i]] *= factor
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _add_sources_nb(s2: FloatArray, cells: IntArray, stencil: IntArray, v: float) -> None:
+    """s2[c + o] += v for each cell c of ``cells`` (K, 2), then each offset o of
+    ``stencil`` (9, 2), inside the grid: the order of ``np.add.at`` in :func:`add_sources`."""
+    nx = s2.shape[0]
+    ny = s2.shape[1]
+    for r in range(cells.shape[0]):
+        for o in range(stencil.shape[0]):
+            i = cells[r, 0] + stencil[o, 0]
+            j = cells[r, 1] + stencil[o, 1]
+            if i >= 0 and i < nx and j >= 0 and j < ny:
+                s2[i, j] += v
 
 
 @dataclass(frozen=True, eq=False)
@@ -284,14 +276,7 @@ def add_sources(s2: FloatArray, cells: IntArray, s_obj_per_s: float = 1.0) -> No
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     if cells.size == 0:
         return
-    if FAST_BOOKKEEPING and _NUMBA:
-        _add_sources_nb(s2, np.ascontiguousarray(cells), _STENCIL, s_obj_per_s / 9.0)
-        return
-    allc = (cells[:, None, :] + _STENCIL[None, :, :]).reshape(-1, 2)
-    nx, ny = s2.shape
-    ok = (allc[:, 0] >= 0) & (allc[:, 0] < nx) & (allc[:, 1] >= 0) & (allc[:, 1] < ny)
-    allc = allc[ok]
-    np.add.at(s2, (allc[:, 0], allc[:, 1]), s_obj_per_s / 9.0)
+    _add_sources_nb(s2, np.ascontiguousarray(cells), _STENCIL, s_obj_per_s / 9.0)
 
 
 def _index_lists(f_k: BoolArray | Sequence[IntArray], n_owners: int) -> list[IntArray]:
@@ -299,24 +284,6 @@ def _index_lists(f_k: BoolArray | Sequence[IntArray], n_owners: int) -> list[Int
     if isinstance(f_k, np.ndarray):
         return [np.flatnonzero(f_k[m]) for m in range(n_owners)]
     return [np.asarray(x, dtype=np.int64) for x in f_k]
-
-
-def _split_sorted(fk: IntArray, prev: IntArray) -> tuple[IntArray, IntArray]:
-    """(cells of ``fk`` also in ``prev``, cells of ``fk`` not in ``prev``) for sorted unique
-    ``fk`` and ``prev``: ``intersect1d`` and ``setdiff1d`` (assume_unique) by one search."""
-    if prev.size == 0 or fk.size == 0:
-        return fk[:0], fk
-    pos = np.searchsorted(prev, fk)
-    np.minimum(pos, prev.size - 1, out=pos)
-    inside = prev[pos] == fk
-    return fk[inside], fk[~inside]
-
-
-def _blocks_of(cells: IntArray, ny: int, k: int) -> tuple[IntArray, IntArray]:
-    """Unique search-cell blocks (bi, bj) holding flat fine cells ``cells``."""
-    nbj = ny // k
-    b = np.unique((cells // ny) // k * nbj + (cells % ny) // k)
-    return b // nbj, b % nbj
 
 
 def epoch_update(
@@ -337,7 +304,7 @@ def epoch_update(
     Steps: 1. integrate with S_eff = S (1 - H), H = F_{k-1} & F_k; 2. consume on entry
     E = F_k & ~F_{k-1} (or continuously under F_k); 3. add sources to S2; 4. store F_k.
 
-    Sparse implementation (bit-identical to the dense masks): S^eff is S with the H cells
+    Sparse implementation (the values of the dense masks): S^eff is S with the H cells
     temporarily set to 0 (S * 0 = 0 exactly), the FTCS kernel runs in place with sources and
     evaporation fused and writes the search-cell means; consumption touches only the E (or
     F_k) cells and the means of their blocks are recomputed in the same summation order.
@@ -347,10 +314,7 @@ def epoch_update(
     ny = layers.shape[1]
     k = layers.k
     fac = float(np.exp(-layers.k_delta_1_s * epoch_s))
-    if FAST_BOOKKEEPING and _NUMBA:
-        _owner_updates_nb(layers, cur, ny, k, fac)
-    else:
-        _owner_updates_np(layers, cur, ny, k, fac)
+    _owner_updates(layers, cur, ny, k, fac)
     for name, s2 in layers.s2.items():
         lam = layers.lambda_s.get(name, 0.0)
         if lam > 0:
@@ -361,41 +325,11 @@ def epoch_update(
     layers.f_idx = cur
 
 
-def _owner_updates_np(layers: LayerSet, cur: list[IntArray], ny: int, k: int, fac: float) -> None:
-    """Steps 1-2 of :func:`epoch_update` for every owner (numpy bookkeeping)."""
-    for m in range(len(cur)):
-        prev, fk = layers.f_idx[m], cur[m]
-        h, entered = _split_sorted(fk, prev)  # F_{k-1} & F_k, F_k & ~F_{k-1} (sorted)
-        touched = entered if layers.consumption == "entry" else fk
-        blocks = _blocks_of(touched, ny, k) if touched.size else None
-        for d in layers.defs:
-            phi = layers.phi[d.name][m]
-            src = layers.s2[d.s2_name][m] if d.s2_name is not None else d.source
-            assert src is not None
-            flat = src.reshape(-1)
-            saved = flat[h]
-            flat[h] = 0.0  # S^eff = S (1 - H)
-            means = layers.coarse[d.name][m]
-            d.op.advance(phi, src, k, means)
-            flat[h] = saved
-            if blocks is None:
-                continue
-            pf = phi.reshape(-1)
-            if layers.consumption == "entry":
-                if d.delta >= 1.0:
-                    pf[touched] = 0.0
-                elif d.delta > 0.0:
-                    pf[touched] *= 1.0 - d.delta
-                else:
-                    continue
-            else:
-                pf[touched] *= fac
-            block_means(phi, k, means, blocks[0], blocks[1])
-
-
-def _owner_updates_nb(layers: LayerSet, cur: list[IntArray], ny: int, k: int, fac: float) -> None:
-    """Steps 1-2 of :func:`epoch_update` for every owner with the numba bookkeeping kernels:
-    the same cells, values and block-mean summation order as :func:`_owner_updates_np`."""
+def _owner_updates(layers: LayerSet, cur: list[IntArray], ny: int, k: int, fac: float) -> None:
+    """Steps 1-2 of :func:`epoch_update` for every owner: split F_k into H = F_{k-1} & F_k and
+    the touched cells (E = F_k & ~F_{k-1} on entry, F_k when continuous), integrate with
+    S^eff = S (1 - H) (the H cells of S zeroed for the FTCS call, then restored), consume the
+    touched cells (:func:`_consume_nb`) and recompute the search-cell means of their blocks."""
     entry = layers.consumption == "entry"
     nbj = ny // k
     n_blocks = (layers.shape[0] // k) * nbj

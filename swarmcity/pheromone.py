@@ -11,16 +11,15 @@ coefficients by the harmonic mean of the two adjacent cells (excerpt Eq. 12.9; u
 Arrays: a layer ``phi`` is (nx, ny) float64 (or a stack (M, nx, ny) of M maps that share D, S);
 face arrays ``Dx`` (nx+1, ny) and ``Dy`` (nx, ny+1) in m^2/s with zero boundary faces.
 
-Two backends give bit-for-bit comparable results (tested to round-off): a vectorised numpy path and
-a fused numba loop (default when numba imports; ~an order of magnitude faster on 400x400 grids).
-Set ``SWARMCITY_PHEROMONE_BACKEND=numpy`` to force the fallback.
+One implementation: the cell update :func:`ftcs_cell` (the formula), called row by row by the
+in-place numba kernel that also fuses the search-cell means of the last sub-step.
 """
 
 from __future__ import annotations
 
 import math
-import os
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -28,12 +27,12 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 __all__ = [
-    "BACKEND",
     "FtcsOperator",
     "StabilityError",
     "block_means",
     "consume",
     "face_diffusion",
+    "ftcs_cell",
     "integrate",
     "n_substeps",
     "stable_dt_s",
@@ -42,245 +41,159 @@ __all__ = [
 #: Safety factor c_s of the sub-step rule (spec §5.2, design choice).
 C_S = 0.9
 
-#: Threads of the row-chunk parallel FTCS kernel (bit-identical to the serial one); 1 = serial.
-#: Opt-in with ``SWARMCITY_FTCS_THREADS=2``: it gains ~25 % of the FTCS on an idle 2-core box,
-#: but under contention (other runs, tuning workers = CPU count) a parallel region waits for
-#: its slowest thread and a run became several times slower, so the default is serial.
-PARALLEL_THREADS = int(os.environ.get("SWARMCITY_FTCS_THREADS", "1"))
-
 
 class StabilityError(ValueError):
     """A time step above the FTCS positivity limit was requested with checking on."""
 
 
-try:  # pragma: no cover - exercised when numba is present
-    if os.environ.get("SWARMCITY_PHEROMONE_BACKEND", "").lower() == "numpy":
-        raise ImportError
-    import numba
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", inline="always")
+def ftcs_cell(
+    p: float,
+    east: float,
+    west: float,
+    north: float,
+    south: float,
+    cx_east: float,
+    cx_west: float,
+    cy_north: float,
+    cy_south: float,
+    src: float,
+    dt: float,
+    lose: float,
+) -> float:
+    """One FTCS step of one cell (spec §5.1; excerpt Eqs. 12.6-12.7): the formula.
 
-    @numba.njit(cache=True, nogil=True, boundscheck=False)
-    def _ftcs_nb(
-        a: FloatArray,
-        b: FloatArray,
-        cx: FloatArray,
-        cy: FloatArray,
-        src: FloatArray,
-        dt: float,
-        lose: float,
-        n_steps: int,
-    ) -> None:
-        """n_steps FTCS steps alternating between (nx, ny) buffers ``a`` -> ``b`` -> ``a`` ...
+    phi' = phi + [cx_e (phi_e - phi) - cx_w (phi - phi_w) + cy_n (phi_n - phi) - cy_s (phi -
+    phi_s)] + (S^eff dt - rho dt phi), where cx_*, cy_* = D_face dt/dl^2 of the four faces
+    (harmonic means, Eq. 12.9; 0 on the area edge: Neumann, Eq. 12.11), ``east``/``west`` the
+    neighbours along x (i+1, i-1), ``north``/``south`` along y (j+1, j-1), ``src`` S^eff in
+    1/s and ``lose`` = rho dt. Every FTCS kernel of the package calls this function.
+    """
+    acc = (
+        cx_east * (east - p)
+        - cx_west * (p - west)
+        + cy_north * (north - p)
+        - cy_south * (p - south)
+    )
+    return p + acc + (src * dt - lose * p)
 
-        The result is in ``a`` for even n_steps, else in ``b``. cx, cy are D*dt/dl^2 on the faces
-        (boundary faces 0, so the clamped edge neighbours contribute exactly 0); ``src`` is S^eff
-        per second; ``lose`` = rho*dt. Separate, non-aliased buffers let LLVM vectorise.
-        """
-        nx, ny = a.shape
-        for _ in range(n_steps):
-            for i in range(nx):
-                im = max(i - 1, 0)
-                ip = min(i + 1, nx - 1)
-                for j in range(ny):
-                    jm = max(j - 1, 0)
-                    jp = min(j + 1, ny - 1)
-                    p = a[i, j]
-                    acc = (
-                        cx[i + 1, j] * (a[ip, j] - p)
-                        - cx[i, j] * (p - a[im, j])
-                        + cy[i, j + 1] * (a[i, jp] - p)
-                        - cy[i, j] * (p - a[i, jm])
-                    )
-                    b[i, j] = p + acc + (src[i, j] * dt - lose * p)
-            a, b = b, a
 
-    @numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
-    def _ftcs_row(
-        a: FloatArray,
-        i: int,
-        up: FloatArray,
-        cur: FloatArray,
-        down: FloatArray,
-        cx: FloatArray,
-        cy: FloatArray,
-        src: FloatArray,
-        dt: float,
-        lose: float,
-        row: FloatArray,
-    ) -> None:
-        """Row ``i`` of one FTCS step, in place: ``cur`` (ny + 2) holds the original row i with
-        ghost cells, ``up`` (padded) the original row i-1, ``down`` (ny) the original row i+1
-        (the arithmetic of :func:`_ftcs_nb`, term for term)."""
-        ny = a.shape[1]
-        for j in range(ny):
-            cur[j + 1] = a[i, j]
-        cur[0] = cur[1]
-        cur[ny + 1] = cur[ny]
-        cxi, cxn, cyi, si = cx[i], cx[i + 1], cy[i], src[i]
-        for j in range(ny):
-            p = cur[j + 1]
-            acc = (
-                cxn[j] * (down[j] - p)
-                - cxi[j] * (p - up[j + 1])
-                + cyi[j + 1] * (cur[j + 2] - p)
-                - cyi[j] * (p - cur[j])
-            )
-            row[j] = p + acc + (si[j] * dt - lose * p)
-        for j in range(ny):
-            a[i, j] = row[j]
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", inline="always")
+def _ftcs_row(
+    a: FloatArray,
+    i: int,
+    up: FloatArray,
+    cur: FloatArray,
+    down: FloatArray,
+    cx: FloatArray,
+    cy: FloatArray,
+    src: FloatArray,
+    dt: float,
+    lose: float,
+    row: FloatArray,
+) -> None:
+    """Row ``i`` of one FTCS step, in place: ``cur`` (ny + 2) holds the original row i with
+    ghost cells, ``up`` (padded) the original row i-1, ``down`` (ny) the original row i+1;
+    each cell by :func:`ftcs_cell`. The ghost cells equal their neighbour, and the edge faces
+    are 0, so they contribute exactly 0 (zero flux)."""
+    ny = a.shape[1]
+    for j in range(ny):
+        cur[j + 1] = a[i, j]
+    cur[0] = cur[1]
+    cur[ny + 1] = cur[ny]
+    cxi, cxn, cyi, si = cx[i], cx[i + 1], cy[i], src[i]
+    for j in range(ny):
+        row[j] = ftcs_cell(
+            cur[j + 1], down[j], up[j + 1], cur[j + 2], cur[j],
+            cxn[j], cxi[j], cyi[j + 1], cyi[j], si[j], dt, lose,
+        )  # fmt: skip
+    for j in range(ny):
+        a[i, j] = row[j]
 
-    @numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
-    def _add_row_to_means(a: FloatArray, i: int, k: int, means: FloatArray) -> None:
-        """Add row ``i`` of ``a`` to the k x k block sums in ``means`` (row-major order).
 
-        Four blocks at a time with one accumulator each (independent add chains instead of
-        one chain of k adds per block); each block's additions keep their order, so the sums
-        are bit-identical to one block at a time.
-        """
-        mrow = means[i // k]
-        ai = a[i]
-        nb = a.shape[1] // k
-        bj = 0
-        while bj + 4 <= nb:
-            o = bj * k
-            s0, s1, s2, s3 = mrow[bj], mrow[bj + 1], mrow[bj + 2], mrow[bj + 3]
-            for t in range(k):
-                s0 += ai[o + t]
-                s1 += ai[o + k + t]
-                s2 += ai[o + 2 * k + t]
-                s3 += ai[o + 3 * k + t]
-            mrow[bj], mrow[bj + 1], mrow[bj + 2], mrow[bj + 3] = s0, s1, s2, s3
-            bj += 4
-        while bj < nb:
-            s = mrow[bj]
-            for jj in range(bj * k, bj * k + k):
-                s += ai[jj]
-            mrow[bj] = s
-            bj += 1
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", inline="always")
+def _add_row_to_means(a: FloatArray, i: int, k: int, means: FloatArray) -> None:
+    """Add row ``i`` of ``a`` to the k x k block sums in ``means`` (row-major order).
 
-    @numba.njit(cache=True, nogil=True, boundscheck=False)
-    def _ftcs_inplace_nb(
-        a: FloatArray,
-        cx: FloatArray,
-        cy: FloatArray,
-        src: FloatArray,
-        dt: float,
-        lose: float,
-        n_steps: int,
-        k: int,
-        means: FloatArray,
-    ) -> None:
-        """n_steps FTCS steps of (nx, ny) ``a`` in place, sources and evaporation fused.
+    Four blocks at a time with one accumulator each (independent add chains instead of
+    one chain of k adds per block); each block's additions keep their order, so the sums
+    are those of :func:`_block_means_nb`.
+    """
+    mrow = means[i // k]
+    ai = a[i]
+    nb = a.shape[1] // k
+    bj = 0
+    while bj + 4 <= nb:
+        o = bj * k
+        s0, s1, s2, s3 = mrow[bj], mrow[bj + 1], mrow[bj + 2], mrow[bj + 3]
+        for t in range(k):
+            s0 += ai[o + t]
+            s1 += ai[o + k + t]
+            s2 += ai[o + 2 * k + t]
+            s3 += ai[o + 3 * k + t]
+        mrow[bj], mrow[bj + 1], mrow[bj + 2], mrow[bj + 3] = s0, s1, s2, s3
+        bj += 4
+    while bj < nb:
+        s = mrow[bj]
+        for jj in range(bj * k, bj * k + k):
+            s += ai[jj]
+        mrow[bj] = s
+        bj += 1
 
-        Same arithmetic, term for term, as :func:`_ftcs_nb` (bit-identical results): the
-        original values of rows i-1 and i are kept in two ghost-padded row buffers, so no
-        second grid and no copy back are needed. If ``means`` is (nx/k, ny/k), the last step
-        also writes the k x k block means of the result into it (row-major summation order,
-        the same as :func:`_block_means_nb`); pass a (0, 0) array to skip.
-        """
-        nx, ny = a.shape
-        prev = np.empty(ny + 2)
-        cur = np.empty(ny + 2)
-        row = np.empty(ny)
-        do_means = means.shape[0] > 0
-        kk = float(k * k)
-        for step in range(n_steps):
-            last = do_means and step == n_steps - 1
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+def _ftcs_inplace_nb(
+    a: FloatArray,
+    cx: FloatArray,
+    cy: FloatArray,
+    src: FloatArray,
+    dt: float,
+    lose: float,
+    n_steps: int,
+    k: int,
+    means: FloatArray,
+) -> None:
+    """n_steps FTCS steps of (nx, ny) ``a`` in place, sources and evaporation fused.
+
+    The original values of rows i-1 and i are kept in two ghost-padded row buffers, so no
+    second grid and no copy back are needed. If ``means`` is (nx/k, ny/k), the last step
+    also writes the k x k block means of the result into it (row-major summation order,
+    the same as :func:`_block_means_nb`); pass a (0, 0) array to skip.
+    """
+    nx, ny = a.shape
+    prev = np.empty(ny + 2)
+    cur = np.empty(ny + 2)
+    row = np.empty(ny)
+    do_means = means.shape[0] > 0
+    kk = float(k * k)
+    for step in range(n_steps):
+        last = do_means and step == n_steps - 1
+        if last:
+            means[:, :] = 0.0
+        for i in range(nx):
+            up = prev if i > 0 else cur
+            _ftcs_row(a, i, up, cur, a[min(i + 1, nx - 1)], cx, cy, src, dt, lose, row)
             if last:
-                means[:, :] = 0.0
-            for i in range(nx):
-                up = prev if i > 0 else cur
-                _ftcs_row(a, i, up, cur, a[min(i + 1, nx - 1)], cx, cy, src, dt, lose, row)
-                if last:
-                    _add_row_to_means(a, i, k, means)
-                prev, cur = cur, prev
-        if do_means:
-            for bi in range(nx // k):
-                for bj in range(ny // k):
-                    means[bi, bj] = means[bi, bj] / kk
+                _add_row_to_means(a, i, k, means)
+            prev, cur = cur, prev
+    if do_means:
+        for bi in range(nx // k):
+            for bj in range(ny // k):
+                means[bi, bj] = means[bi, bj] / kk
 
-    @numba.njit(cache=True, parallel=True, boundscheck=False)
-    def _ftcs_chunks_nb(
-        a: FloatArray,
-        cx: FloatArray,
-        cy: FloatArray,
-        src: FloatArray,
-        dt: float,
-        lose: float,
-        n_steps: int,
-        k: int,
-        means: FloatArray,
-        starts: NDArray[np.int64],
-    ) -> None:
-        """:func:`_ftcs_inplace_nb` run in parallel over row chunks [starts[c], starts[c+1]).
 
-        Same arithmetic term for term (bit-identical): before each step the original rows
-        next to every chunk edge are saved, so each chunk reads the old neighbours of its first
-        and last rows. Chunk starts must be multiples of ``k`` when ``means`` is written (each
-        block row then belongs to one chunk).
-        """
-        nx, ny = a.shape
-        nc = starts.shape[0] - 1
-        above = np.empty((nc, ny + 2))  # padded original row starts[c] - 1
-        below = np.empty((nc, ny))  # original row starts[c + 1]
-        do_means = means.shape[0] > 0
-        kk = float(k * k)
-        for step in range(n_steps):
-            last = do_means and step == n_steps - 1
-            for c in range(nc):
-                i0, i1 = starts[c], starts[c + 1]
-                if i0 > 0:
-                    for j in range(ny):
-                        above[c, j + 1] = a[i0 - 1, j]
-                    above[c, 0] = above[c, 1]
-                    above[c, ny + 1] = above[c, ny]
-                if i1 < nx:
-                    for j in range(ny):
-                        below[c, j] = a[i1, j]
-            for c in numba.prange(nc):
-                i0, i1 = starts[c], starts[c + 1]
-                prev = np.empty(ny + 2)
-                cur = np.empty(ny + 2)
-                row = np.empty(ny)
-                if i0 > 0:
-                    for j in range(ny + 2):
-                        prev[j] = above[c, j]
-                if last:
-                    for bi in range(i0 // k, (i1 + k - 1) // k):
-                        for bj in range(ny // k):
-                            means[bi, bj] = 0.0
-                for i in range(i0, i1):
-                    up = prev if i > 0 else cur
-                    ip = min(i + 1, nx - 1)
-                    down = a[ip] if (ip < i1 or ip == i) else below[c]
-                    _ftcs_row(a, i, up, cur, down, cx, cy, src, dt, lose, row)
-                    if last:
-                        _add_row_to_means(a, i, k, means)
-                    prev, cur = cur, prev
-                if last:
-                    for bi in range(i0 // k, (i1 + k - 1) // k):
-                        for bj in range(ny // k):
-                            means[bi, bj] = means[bi, bj] / kk
-
-    @numba.njit(cache=True, nogil=True, boundscheck=False)
-    def _block_means_nb(
-        a: FloatArray, k: int, means: FloatArray, bi: NDArray[np.int64], bj: NDArray[np.int64]
-    ) -> None:
-        """k x k block means of (nx, ny) ``a`` at blocks (bi, bj) into ``means``, row-major."""
-        kk = float(k * k)
-        for n in range(bi.shape[0]):
-            s = 0.0
-            for i in range(bi[n] * k, bi[n] * k + k):
-                for j in range(bj[n] * k, bj[n] * k + k):
-                    s += a[i, j]
-            means[bi[n], bj[n]] = s / kk
-
-    BACKEND = "numba"
-except ImportError:  # pragma: no cover - exercised when numba is absent
-    _ftcs_nb = None
-    _ftcs_inplace_nb = None
-    _ftcs_chunks_nb = None
-    _block_means_nb = None
-    BACKEND = "numpy"
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+def _block_means_nb(
+    a: FloatArray, k: int, means: FloatArray, bi: NDArray[np.int64], bj: NDArray[np.int64]
+) -> None:
+    """k x k block means of (nx, ny) ``a`` at blocks (bi, bj) into ``means``, row-major."""
+    kk = float(k * k)
+    for n in range(bi.shape[0]):
+        s = 0.0
+        for i in range(bi[n] * k, bi[n] * k + k):
+            for j in range(bj[n] * k, bj[n] * k + k):
+                s += a[i, j]
+        means[bi[n], bj[n]] = s / kk
 
 
 def face_diffusion(d_m2_s: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -340,7 +253,6 @@ class FtcsOperator:
         rho_1_s: evaporation rate rho, 1/s.
         check: refuse (raise :class:`StabilityError`) when dt exceeds the positivity limit
             1/(4 D_max/dl^2 + rho); ``False`` runs anyway (used to show the instability).
-        backend: "numpy", "numba" or None (module default :data:`BACKEND`).
     """
 
     def __init__(
@@ -353,7 +265,6 @@ class FtcsOperator:
         rho_1_s: float = 0.0,
         *,
         check: bool = True,
-        backend: str | None = None,
     ) -> None:
         d_max = _max_face(dx_m2_s, dy_m2_s)
         if n_sub is None:
@@ -375,10 +286,6 @@ class FtcsOperator:
         self.lose = rho_1_s * self.dt_s
         self.shape = (self.cx.shape[0] - 1, self.cx.shape[1])
         self._zero_src = np.zeros(self.shape)
-        use = backend or BACKEND
-        self.backend = "numpy" if (use == "numba" and _ftcs_nb is None) else use
-        self._buf = np.empty(self.shape)
-        self._starts: dict[tuple[int, int], NDArray[np.int64]] = {}
 
     def __call__(self, phi: FloatArray, source_per_s: FloatArray | None = None) -> FloatArray:
         """Advance ``phi`` (nx, ny) or (M, nx, ny) by ``duration_s`` in place; return it.
@@ -392,17 +299,11 @@ class FtcsOperator:
         src3 = src if src.ndim == 3 else src[None]
         for m in range(stack.shape[0]):
             s_m = np.ascontiguousarray(src3[m if src3.shape[0] > 1 else 0])
-            if self.backend == "numba":
-                a = stack[m]
-                if not a.flags.c_contiguous:
-                    a = np.ascontiguousarray(a)
-                _ftcs_nb(a, self._buf, self.cx, self.cy, s_m, self.dt_s, self.lose, self.n_sub)
-                if self.n_sub % 2 == 1:
-                    stack[m] = self._buf
-                elif a is not stack[m]:
-                    stack[m] = a
-            else:
-                _ftcs_numpy(stack[m], self.cx, self.cy, s_m, self.dt_s, self.lose, self.n_sub)
+            row = stack[m]
+            a = row if row.flags.c_contiguous else np.ascontiguousarray(row)
+            self.advance(a, s_m)
+            if a is not row:
+                row[...] = a
         return phi
 
     def advance(
@@ -412,45 +313,16 @@ class FtcsOperator:
 
         ``source_per_s``: (nx, ny) S^eff, 1/s. With ``k`` > 0 and ``means`` (nx/k, ny/k), the
         k x k block means (search-cell means Phi, spec §4) of the result are written into
-        ``means`` (numba: fused into the last sub-step, summation order of
-        :func:`block_means`). Bit-identical to ``self(phi, source_per_s)``.
+        ``means`` (fused into the last sub-step, summation order of :func:`block_means`).
         """
         if self.duration_s <= 0:
             if means is not None and k > 0:
                 block_means(phi, k, means)
             return
-        if self.backend == "numba":
-            m = means if (means is not None and k > 0) else _NO_MEANS
-            starts = self._chunk_starts(max(k, 1))
-            if starts is None:
-                _ftcs_inplace_nb(
-                    phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub, k, m
-                )
-            else:
-                _ftcs_chunks_nb(
-                    phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub, k, m,
-                    starts,
-                )  # fmt: skip
-        else:
-            _ftcs_numpy(phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub)
-            if means is not None and k > 0:
-                block_means(phi, k, means)
-
-    def _chunk_starts(self, k: int) -> NDArray[np.int64] | None:
-        """Row-chunk starts (C + 1,) for the parallel kernel, multiples of k; None = serial.
-
-        Parallel when :data:`PARALLEL_THREADS` > 1 and the grid has at least 64 rows per chunk.
-        """
-        n_thr = PARALLEL_THREADS
-        nx = self.shape[0]
-        if n_thr <= 1 or nx < 64 * n_thr or nx % k:
-            return None
-        key = (k, n_thr)
-        if key not in self._starts:
-            blocks = nx // k
-            edges = np.linspace(0, blocks, n_thr + 1).round().astype(np.int64) * k
-            self._starts[key] = np.ascontiguousarray(edges)
-        return self._starts[key]
+        m = means if (means is not None and k > 0) else _NO_MEANS
+        _ftcs_inplace_nb(
+            phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub, k, m
+        )
 
 
 _NO_MEANS = np.zeros((0, 0))
@@ -466,22 +338,16 @@ def block_means(
     """k x k block means of an (nx, ny) map into ``out`` (nx/k, ny/k), in place; returns out.
 
     Only blocks (bi, bj) (each (B,) int) when given, else all. Row-major summation order, the
-    same in both backends' hot paths, so incremental and full recomputation agree bit for bit.
+    same as the fused means of the FTCS kernel, so incremental and full recomputation agree
+    bit for bit.
     """
     if bi is None or bj is None:
         ni, nj = out.shape
         g = np.meshgrid(np.arange(ni), np.arange(nj), indexing="ij")
         bi, bj = g[0].ravel(), g[1].ravel()
-    if _block_means_nb is not None:
-        _block_means_nb(
-            phi, k, out, np.ascontiguousarray(bi, np.int64), np.ascontiguousarray(bj, np.int64)
-        )
-    else:
-        for a, b in zip(bi.tolist(), bj.tolist(), strict=True):
-            s = 0.0
-            for v in phi[a * k : a * k + k, b * k : b * k + k].ravel().tolist():
-                s += v
-            out[a, b] = s / float(k * k)
+    _block_means_nb(
+        phi, k, out, np.ascontiguousarray(bi, np.int64), np.ascontiguousarray(bj, np.int64)
+    )
     return out
 
 
@@ -496,35 +362,10 @@ def integrate(
     rho_1_s: float = 0.0,
     *,
     check: bool = True,
-    backend: str | None = None,
 ) -> FloatArray:
     """One-shot :class:`FtcsOperator` call: integrate ``phi`` in place over ``duration_s``."""
-    op = FtcsOperator(
-        dx_m2_s, dy_m2_s, dl_m, duration_s, n_sub, rho_1_s, check=check, backend=backend
-    )
+    op = FtcsOperator(dx_m2_s, dy_m2_s, dl_m, duration_s, n_sub, rho_1_s, check=check)
     return op(phi, source_per_s)
-
-
-def _ftcs_numpy(
-    phi: FloatArray,
-    cx: FloatArray,
-    cy: FloatArray,
-    src: FloatArray,
-    dt: float,
-    lose: float,
-    n: int,
-) -> None:
-    """Vectorised numpy FTCS, same association order as the numba kernel (equality tests)."""
-    nx, ny = phi.shape
-    pad = np.zeros((nx + 2, ny + 2))
-    s_dt = src * dt
-    for _ in range(n):
-        pad[1:-1, 1:-1] = phi
-        c = pad[1:-1, 1:-1]
-        acc = cx[1:, :] * (pad[2:, 1:-1] - c) - cx[:-1, :] * (c - pad[:-2, 1:-1])
-        acc += cy[:, 1:] * (pad[1:-1, 2:] - c)
-        acc -= cy[:, :-1] * (c - pad[1:-1, :-2])
-        phi[...] = c + acc + (s_dt - lose * c)
 
 
 def consume(phi: FloatArray, mask: BoolArray, delta: float) -> FloatArray:

@@ -175,56 +175,14 @@ def decode_soc(code: IntArray) -> FloatArray:
     return np.asarray(code, dtype=np.float64) / SOC_STEPS
 
 
-try:  # pragma: no cover - exercised when numba is present
-    import numba
-
-    @numba.njit(cache=True, nogil=True)
-    def _quantise_nb(x: FloatArray, step: float, lo: float, hi: float, out: FloatArray) -> bool:
-        """out = float(int64(clip(rint(x / step), lo, hi))) * step for flat ``x`` (the float
-        operations of encode + decode, +0.0 for -0.0 as the int round trip gives); False
-        (out unusable) as soon as some x / step is not finite."""
-        for i in range(x.shape[0]):
-            v = x[i] / step
-            if not np.isfinite(v):
-                return False
-            q = np.rint(v)
-            if q < lo:
-                q = lo
-            elif q > hi:
-                q = hi
-            out[i] = np.float64(np.int64(q)) * step
-        return True
-
-    _NUMBA = True
-except ImportError:  # pragma: no cover - exercised when numba is absent
-    _NUMBA = False
-
-#: Quantise (N, 2) arrays with the numba kernel (same values; False: numpy).
-FAST_QUANTISE = True
-
-
-def _quantise_fast(x: FloatArray, step: float, lo: int, hi: int) -> FloatArray | None:
-    """decode(encode(x)) by the kernel for C-contiguous float64 (N, 2) ``x``, or None."""
-    if not (FAST_QUANTISE and _NUMBA and isinstance(x, np.ndarray)):
-        return None
-    if x.dtype != np.float64 or x.ndim != 2 or not x.flags.c_contiguous:
-        return None
-    out = np.empty_like(x)
-    if _quantise_nb(x.reshape(-1), step, float(lo), float(hi), out.reshape(-1)):
-        return out
-    return None
-
-
 def quantise_position(xy_m: FloatArray) -> FloatArray:
-    """Positions (..., 2) m as every receiver decodes them."""
-    out = _quantise_fast(xy_m, POS_STEP_M, _I16_LO, _I16_HI)
-    return decode_position(encode_position(xy_m)) if out is None else out
+    """Positions (..., 2) m as every receiver decodes them (spec §6.3: 0.05 m steps)."""
+    return decode_position(encode_position(xy_m))
 
 
 def quantise_velocity(v_m_s: FloatArray) -> FloatArray:
-    """Velocities (..., 2) m/s as decoded."""
-    out = _quantise_fast(v_m_s, VEL_STEP_M_S, _I16_LO, _I16_HI)
-    return decode_velocity(encode_velocity(v_m_s)) if out is None else out
+    """Velocities (..., 2) m/s as decoded (spec §6.3: 0.01 m/s steps)."""
+    return decode_velocity(encode_velocity(v_m_s))
 
 
 def quantise_altitude(z_m: FloatArray) -> FloatArray:

@@ -37,13 +37,10 @@ from swarmcity.ages import a_min_s
 from swarmcity.ages import initial_ages as _initial_ages
 from swarmcity.avoidance import (
     ExchangeState,
-    avoidance_force,
-    capture_goals,
     clear_lists,
     exchange_init,
     horizon_s,
     resolution_radius_m,
-    resolve_coincident,
 )
 from swarmcity.battery import (
     BatteryState,
@@ -63,7 +60,7 @@ from swarmcity.control import (
     pid_reset,
 )
 from swarmcity.grid import MOORE, SearchGrid
-from swarmcity.knowledge import Knowledge, suppress, suppress_recent_nb
+from swarmcity.knowledge import Knowledge, suppress_recent_nb
 from swarmcity.layers import TASKS, build_layers, epoch_update
 from swarmcity.models import PointMass, VehicleModel, VehicleState, hold, make_vehicle
 from swarmcity.modes import LANDED as _LANDED
@@ -123,8 +120,7 @@ class Detections:
         return cls(np.zeros(0, np.int64), np.zeros(0, np.int8), np.zeros((0, 2)))
 
 
-#: Exact fast paths (skips of work that provably changes nothing); False runs the full path
-#: everywhere (tests compare the two bit for bit).
+#: Read by swarmcity.strategies only (to be removed with that reader); nothing here reads it.
 FAST_PATHS = True
 
 _MODE_NAMES = {int(m): m.name for m in Mode}
@@ -297,8 +293,7 @@ class Swarm:
             float(ap.mu_c),
         )
         self._fast_tick_ok = (
-            _ticks.AVAILABLE
-            and not self._waypoints
+            not self._waypoints
             and isinstance(self._model, PointMass)
             and p.battery.model == "time"
             and self.world.bases_xy_m.shape[0] > 0
@@ -451,32 +446,21 @@ class Swarm:
         v_n = p.motion.speed_m_s
         r_r = resolution_radius_m(p.avoidance, v_n, self.epoch_s)
         ext = p.knowledge.extrapolate_max_s
-        if FAST_PATHS and _ticks.AVAILABLE:  # the same test in the fused kernel
-            rows_mask = np.empty(n, dtype=bool)
-            _ticks.avoid_gate(
-                kn.nb_xy,
-                kn.nb_v,
-                kn.nb_t,
-                kn.nb_mode,
-                np.ascontiguousarray(est, dtype=np.float64),
-                float(self.t_s),
-                float(p.knowledge.t_stale_s),
-                float(r_r),
-                float(ext),
-                float(2.0 * p.control.speed_cap * v_n * self.epoch_s),
-                rows_mask,
-            )
-            self._avoid_rows = np.flatnonzero(rows_mask)
-            return
-        usable = (self.t_s - kn.nb_t <= p.knowledge.t_stale_s) & (kn.nb_mode != _LANDED)
-        usable &= kn.nb_mode != _LOST
-        np.fill_diagonal(usable, False)
-        d = np.linalg.norm(kn.nb_xy - est[:, None, :], axis=-1)
-        vb = np.linalg.norm(kn.nb_v, axis=-1)
-        reach = r_r + ext * vb + 2.0 * p.control.speed_cap * v_n * self.epoch_s + 1.0
-        pair = usable & (d <= reach)
-        rows = pair.any(axis=1) | pair.any(axis=0)
-        self._avoid_rows = np.flatnonzero(rows)
+        rows_mask = np.empty(n, dtype=bool)
+        _ticks.avoid_gate(
+            kn.nb_xy,
+            kn.nb_v,
+            kn.nb_t,
+            kn.nb_mode,
+            np.ascontiguousarray(est, dtype=np.float64),
+            float(self.t_s),
+            float(p.knowledge.t_stale_s),
+            float(r_r),
+            float(ext),
+            float(2.0 * p.control.speed_cap * v_n * self.epoch_s),
+            rows_mask,
+        )
+        self._avoid_rows = np.flatnonzero(rows_mask)
 
     def _goal_exchange(self, delivered: BoolArray) -> None:
         """Goal-cell exchange after message processing, SURVEY agents only (spec §8.3)."""
@@ -487,109 +471,39 @@ class Swarm:
             return
         p = self.params
         kn = self.knowledge
-        grid = self.world.grid
-        n = self.n_drones
         surv = self.mode == _SURVEY
         if not surv.any():  # (no SURVEY agent: surv.sum() < 1)
             return
         est = self.est_xy_m
         r_r = resolution_radius_m(ap, p.motion.speed_m_s, self.epoch_s)
-        if (
-            FAST_PATHS
-            and _ticks.AVAILABLE
-            and _ticks.exchange_idle(
-                np.ascontiguousarray(delivered, dtype=bool),
-                np.ascontiguousarray(surv),
-                np.ascontiguousarray(self.goal_cell, dtype=np.int64),
-                np.ascontiguousarray(self._exch.coincide_since_s, dtype=np.float64),
-                kn.nb_next,
-                kn.nb_xy,
-                kn.nb_v,
-                kn.nb_t,
-                kn.nb_mode,
-                np.ascontiguousarray(est, dtype=np.float64),
-                float(self.t_s),
-                float(p.knowledge.t_stale_s),
-                float(p.knowledge.extrapolate_max_s),
-                float(r_r),
-            )
-        ):
-            return  # the exact skip below, fused (no neighbour arrays built)
-        if FAST_PATHS and _ticks.AVAILABLE:
-            self._exchange_fast(delivered, surv, est, r_r)
-            return
-        all_ = np.arange(n)
-        q, ok, nxt = kn.neighbours(
-            self.t_s, all_, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
-        )
-        # coincident goals, from this epoch's messages (rules 1-2)
-        old = self.goal_cell.copy()
-        if FAST_PATHS:
-            # Exact skip: with no delivered coincident goal and no running T_c timer the
-            # coincident-goal rules change nothing; with no SURVEY agent having a usable
-            # neighbour within R_r there is no conflict, hence no capture (spec §8.3).
-            rec = delivered.T & surv[:, None]
-            np.fill_diagonal(rec, False)  # own message (the rules ignore the diagonal)
-            same = rec & np.all(nxt == self.goal_cell[:, None, :], axis=-1)
-            idle = not same.any() and bool(np.isnan(self._exch.coincide_since_s).all())
-            near = ok & surv[:, None] & (np.linalg.norm(q - est[:, None, :], axis=-1) <= r_r)
-            if idle and not near.any():
-                return
-        listed_before = self._exch.exchanged.copy()
-        co = resolve_coincident(
-            self.goal_cell, nxt, kn.nb_exch, delivered.T, self._exch, surv, self.t_s, ap
-        )
-        self._exch = co.state
-        for a in np.flatnonzero(co.took):
-            self._set_goal_from_p(int(a), co.goal[a], est[a])
-            new_partner = np.flatnonzero(co.state.exchanged[a] & ~listed_before[a])
-            b = int(new_partner[0]) if new_partner.size else -1
-            self._emit_exchange(int(a), "take", b, old[a], co.goal[a])
-        red = np.flatnonzero(co.redecide & surv)
-        if red.size:
-            self._decide(red, centre=grid.cell_of(est[red]), exclude=self.goal_cell[red].copy())
-            for a in red:
-                self._emit_exchange(int(a), "redecide", -1, old[a], self.goal_cell[a])
-        # capture (rules 1-4), with this epoch's forecast
-        _, fc = avoidance_force(
-            est,
-            self.vel_m_s,
-            q,
+        if _ticks.exchange_idle(
+            np.ascontiguousarray(delivered, dtype=bool),
+            np.ascontiguousarray(surv),
+            np.ascontiguousarray(self.goal_cell, dtype=np.int64),
+            np.ascontiguousarray(self._exch.coincide_since_s, dtype=np.float64),
+            kn.nb_next,
+            kn.nb_xy,
             kn.nb_v,
-            ok,
-            p.motion.speed_m_s,
-            self.epoch_s,
-            grid.cell_m,
-            ap,
-            surv & ~co.took & ~co.redecide,
-        )
-        cap = capture_goals(
-            est,
-            self.goal_cell,
-            q,
-            nxt,
-            ok,
-            fc,
-            self._exch,
-            surv & ~co.took & ~co.redecide,
-            grid.coarse,
-            p.sensing.footprint_radius_m,
-            p.motion.speed_m_s,
-            ap,
-        )
-        self._exch = cap.state
-        for a in np.flatnonzero(cap.captured):
-            prev_goal = self.goal_cell[a].copy()
-            self._set_goal_from_p(int(a), cap.goal[a], est[a])
-            self._emit_exchange(int(a), "capture", int(cap.partner[a]), prev_goal, cap.goal[a])
+            kn.nb_t,
+            kn.nb_mode,
+            np.ascontiguousarray(est, dtype=np.float64),
+            float(self.t_s),
+            float(p.knowledge.t_stale_s),
+            float(p.knowledge.extrapolate_max_s),
+            float(r_r),
+        ):
+            # with no delivered coincident goal and no running T_c timer the coincident-goal
+            # rules change nothing; with no SURVEY agent having a usable neighbour within R_r
+            # there is no conflict, hence no capture (spec §8.3)
+            return
+        self._exchange_rules(delivered, surv, est, r_r)
 
-    def _exchange_fast(
+    def _exchange_rules(
         self, delivered: BoolArray, surv: BoolArray, est: FloatArray, r_r: float
     ) -> None:
-        """The non-idle goal exchange of ``_goal_exchange`` in the fused kernels
-        (swarmcity.ticks ``coincident_rules``, ``capture_rules``): the same goals, lists,
-        timers, decisions and events as ``resolve_coincident`` + ``avoidance_force`` +
-        ``capture_goals`` (spec §8.3). delivered (N, N) ``[sender, receiver]``, surv (N,),
+        """The goal exchange rules (spec §8.3) in the fused kernels (swarmcity.ticks
+        ``coincident_rules``, then ``capture_rules`` with this epoch's forecast): goals, lists,
+        timers, redecisions and events. delivered (N, N) ``[sender, receiver]``, surv (N,),
         est (N, 2) m, r_r = R_r, m."""
         p = self.params
         ap = p.avoidance
@@ -597,13 +511,7 @@ class Swarm:
         kn = self.knowledge
         grid = self.world.grid
         n = self.n_drones
-        q = np.empty((n, n, 2))
-        ok = np.empty((n, n), dtype=bool)
-        nxt = np.empty((n, n, 2), dtype=np.int64)
-        _ticks.neighbours(
-            kn.nb_xy, kn.nb_v, kn.nb_t, kn.nb_mode, kn.nb_next, np.arange(n), float(self.t_s),
-            float(kp.t_stale_s), float(kp.extrapolate_max_s), q, ok, nxt,
-        )  # fmt: skip
+        q, ok, nxt = kn.neighbours(self.t_s, np.arange(n), kp.t_stale_s, kp.extrapolate_max_s)
         ex = self._exch
         old = self.goal_cell.copy()
         co_goal = np.empty((n, 2), dtype=np.int64)
@@ -689,32 +597,8 @@ class Swarm:
         n = self.n_drones
         out: list[list[IntArray]] = [[np.zeros((0, 2), np.int64)] * n for _ in range(2)]
         grid = self.world.grid
-        kn = self.knowledge
-        if len(det.drone) and FAST_PATHS:
-            self._suppress_fast(det, est)
-        elif len(det.drone):
-            sensing = self.sensing  # the modes do not change in this loop
-            for kind, task in (
-                (0, self.params.layers.traffic),
-                (1, self.params.layers.pedestrians),
-            ):
-                sel = det.kind == kind
-                for s in np.unique(det.drone[sel]):
-                    if not sensing[s]:
-                        continue
-                    rows = sel & (det.drone == s)
-                    xy = est[s] + det.rel_xy_m[rows]
-                    h_t, h_xy = kn.sup_t[s][kind], kn.sup_xy[s][kind]
-                    if len(h_t) and not h_t[0] > self.t_s - task.dt_cars_s:
-                        # drop the entries that have left the window (times only grow, so
-                        # suppress would never look at them again)
-                        live = h_t > self.t_s - task.dt_cars_s
-                        h_t, h_xy = h_t[live], h_xy[live]
-                    acc = suppress(self.t_s, xy, h_t, h_xy, task.dt_cars_s, task.r_cars_m)
-                    xy = xy[acc]
-                    kn.sup_t[s][kind] = np.concatenate([h_t, np.full(len(xy), self.t_s)])
-                    kn.sup_xy[s][kind] = np.concatenate([h_xy, xy])
-                    self._pending[s][kind].extend((float(a), float(b)) for a, b in xy)
+        if len(det.drone):
+            self._suppress(det, est)
         for s in range(n):
             car, ped = self._pending[s]
             if not (car or ped) or self.mode[s] == _LOST:
@@ -730,11 +614,11 @@ class Swarm:
                 out[kind][s] = cells[grid.fine.contains_index(cells)]
         return out
 
-    def _suppress_fast(self, det: Detections, est: FloatArray) -> None:
-        """The suppression part of ``_accept_sources`` (same values, same order): each kind's
+    def _suppress(self, det: Detections, est: FloatArray) -> None:
+        """The suppression part of ``_accept_sources`` (spec §4.2, §6.2): each kind's
         detections grouped by sender with one stable sort (the rows of each sender in their
-        order), the window and the suppression in one kernel, no new history arrays when
-        nothing is accepted."""
+        order); entries that left the window dropped; a detection is accepted unless a source
+        lies within R_cars in the last Δt_cars (``knowledge.suppress_recent_nb``)."""
         kn = self.knowledge
         t_s = self.t_s
         sensing = self.sensing.tolist()  # the modes do not change in this loop
@@ -785,9 +669,10 @@ class Swarm:
     # --- control tick (spec §10) ---
     def step(self) -> None:
         """Advance all drones one control tick: decisions, tracking, avoidance, vehicle, battery."""
-        if FAST_PATHS and self._fast_tick_ok and self._step_fast():
-            return
-        self._step_full()
+        if self._fast_tick_ok:
+            self._step_fast()
+        else:
+            self._step_full()
 
     def _step_fast(self) -> bool:
         """The tick in fused kernels (swarmcity.ticks), bit-identical to _step_full.
@@ -1033,7 +918,6 @@ class Swarm:
             p.motion.speed_m_s,
             bp,
             load,
-            fast=FAST_PATHS,
         )
         self._dpsi = np.zeros(self.n_drones)
         old = self.mode
@@ -1100,34 +984,12 @@ class Swarm:
         Runs on the closed subset of agents that can be within R_r this epoch (_avoid_gate);
         returns (rows (R,), F_A); with fewer than 2 rows, F_A is empty and nothing is added.
         """
-        p = self.params
-        kn = self.knowledge
         rows = self._avoid_rows
         conf = np.zeros(self.n_drones, dtype=bool)
         f_a = np.zeros((0, 2))
         if rows.size >= 2:
-            any_conflict = True
-            if FAST_PATHS and _ticks.AVAILABLE and p.avoidance.mu_c in _ticks.EXACT_POWERS:
-                f_a, conflict, n_conf = self._pair_forces(rows, est, active)
-                any_conflict = n_conf > 0
-            else:
-                q, ok, _ = kn.neighbours(
-                    self.t_s, rows, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
-                )
-                sub = np.ix_(np.arange(rows.size), rows)
-                f_a, fc = avoidance_force(
-                    est[rows],
-                    self.vel_m_s[rows],
-                    q[sub],
-                    kn.nb_v[np.ix_(rows, rows)],
-                    ok[sub],
-                    p.motion.speed_m_s,
-                    self.epoch_s,
-                    self.world.grid.cell_m,
-                    p.avoidance,
-                    active[rows],
-                )
-                conflict = fc.conflict
+            f_a, conflict, n_conf = self._pair_forces(rows, est, active)
+            any_conflict = n_conf > 0
             if any_conflict:  # (otherwise conf stays all False and there is no onset)
                 busy = conflict.any(axis=1)
                 conf[rows] = busy
@@ -1193,35 +1055,13 @@ class Swarm:
         redecide = centre is not None
         agents = np.asarray(agents, dtype=np.int64)
         goal = self.goal_cell[agents] if centre is None else np.asarray(centre, np.int64)
-        fast = FAST_PATHS and _ticks.AVAILABLE
-        if fast:
-            if centre is not None:  # own C-contiguous copy: the commit kernel writes goal_cell
-                goal = np.array(goal, dtype=np.int64, order="C")
-            cand, valid, c_goal, c_cand, q, ok, nxt = self._decide_inputs(agents, goal, exclude)
-            u = np.empty((len(agents), 9))
-            rng_dec = self._rng_dec
-            for r, a in enumerate(agents.tolist()):  # the same 9 draws per agent, in order
-                rng_dec[a].random(out=u[r])
-        else:
-            cand = goal[:, None, :] + MOORE[None, :, :]
-            ni, nj = grid.shape
-            inb = (
-                (cand[..., 0] >= 0)
-                & (cand[..., 0] < ni)
-                & (cand[..., 1] >= 0)
-                & (cand[..., 1] < nj)
-            )
-            valid = (
-                inb & grid.valid[np.clip(cand[..., 0], 0, ni - 1), np.clip(cand[..., 1], 0, nj - 1)]
-            )
-            if exclude is not None:
-                valid &= np.any(cand != np.asarray(exclude)[:, None, :], axis=-1)
-            c_goal = grid.cell_centre(goal)
-            c_cand = grid.cell_centre(cand)
-            u = np.stack([self._rng_dec[a].random(9) for a in agents])
-            q, ok, nxt = kn.neighbours(
-                self.t_s, agents, p.knowledge.t_stale_s, p.knowledge.extrapolate_max_s
-            )
+        if centre is not None:  # own C-contiguous copy: the commit kernel writes goal_cell
+            goal = np.array(goal, dtype=np.int64, order="C")
+        cand, valid, c_goal, c_cand, q, ok, nxt = self._decide_inputs(agents, goal, exclude)
+        u = np.empty((len(agents), 9))
+        rng_dec = self._rng_dec
+        for r, a in enumerate(agents.tolist()):  # the same 9 draws per agent, in order
+            rng_dec[a].random(out=u[r])
         prev = self.prev_cell[agents]
         has_prev = self.has_prev[agents]
         ctx = DecisionContext(
@@ -1248,41 +1088,19 @@ class Swarm:
         )
         ch = self._strategy.choose(self, ctx, u[:, 8])
         self._decision_records(agents, ctx, ch, has_prev, redecide)
-        if fast:
-            self._commit_fast(agents, ch.idx, ctx, redecide)
-            return
-        rows = np.flatnonzero(ch.idx >= 0)
-        if not rows.size:
-            return
-        aa = agents[rows]
-        ks = ch.idx[rows]
-        est = self.est_xy_m
-        # cell centres are elementwise, so the gathered rows equal the per-agent centres
-        old_dir = grid.cell_centre(self.goal_cell[aa]) - self.leg_start_m[aa]
-        self.prev_cell[aa] = goal[rows]
-        self.goal_cell[aa] = cand[rows, ks]
-        self.has_prev[aa] = True
-        self.leg_start_m[aa] = est[aa] if redecide else ctx.c_goal_m[rows]
-        new_dir = ctx.c_cand_m[rows, ks] - self.leg_start_m[aa]
-        self._new_leg[aa] = True
-        turn = np.any(old_dir != 0, axis=1) & np.any(new_dir != 0, axis=1)
-        for r in np.flatnonzero(turn).tolist():  # scalar arctan2 as before (no SIMD variant)
-            od, nd = old_dir[r], new_dir[r]
-            dpsi = np.arctan2(nd[0], nd[1]) - np.arctan2(od[0], od[1])
-            self._dpsi[aa[r]] = abs((dpsi + np.pi) % (2 * np.pi) - np.pi)
+        self._commit(agents, ch.idx, ctx, redecide)
 
     def _decide_inputs(
         self, agents: IntArray, goal: IntArray, exclude: IntArray | None
     ) -> tuple[IntArray, BoolArray, FloatArray, FloatArray, FloatArray, BoolArray, IntArray]:
-        """Candidates and neighbour tables of a decision round in the fused kernels
-        (swarmcity.ticks; the same values as the numpy path of ``_decide``).
+        """Candidates (valid cells of N8(goal), spec §3.1) and neighbour tables of a decision
+        round (``ticks.decide_prep``, ``Knowledge.neighbours``).
 
         agents (D,), goal (D, 2) centre cells, exclude (D, 2) or None. Returns cand (D, 8, 2),
         valid (D, 8), c_goal (D, 2) m, c_cand (D, 8, 2) m, q (D, N, 2) m, ok (D, N),
         nxt (D, N, 2).
         """
         d = len(agents)
-        n = self.n_drones
         kn = self.knowledge
         kp = self.params.knowledge
         cand = np.empty((d, 8, 2), dtype=np.int64)
@@ -1300,19 +1118,14 @@ class Swarm:
             goal_c, excl, has_excl, self._valid_cells, _MOORE_C, ox, oy, cell,
             cand, valid, c_goal, c_cand,
         )  # fmt: skip
-        q = np.empty((d, n, 2))
-        ok = np.empty((d, n), dtype=bool)
-        nxt = np.empty((d, n, 2), dtype=np.int64)
-        _ticks.neighbours(
-            kn.nb_xy, kn.nb_v, kn.nb_t, kn.nb_mode, kn.nb_next, agents, float(self.t_s),
-            float(kp.t_stale_s), float(kp.extrapolate_max_s), q, ok, nxt,
-        )  # fmt: skip
+        q, ok, nxt = kn.neighbours(self.t_s, agents, kp.t_stale_s, kp.extrapolate_max_s)
         return cand, valid, c_goal, c_cand, q, ok, nxt
 
-    def _commit_fast(
+    def _commit(
         self, agents: IntArray, idx: IntArray, ctx: DecisionContext, redecide: bool
     ) -> None:
-        """Post-choice state updates of ``_decide`` in the fused kernel (the same values)."""
+        """Post-choice state updates of ``_decide`` (g⁻ ← g, g ← the chosen cell, the new leg;
+        ``ticks.decide_commit``) and the heading change |Δψ| of each turning leg (model_a)."""
         d = len(agents)
         old_dir = np.empty((d, 2))
         new_dir = np.empty((d, 2))
@@ -1391,48 +1204,16 @@ class Swarm:
             events.append(rec)
 
 
-_STENCIL_CACHE: dict[int, tuple[IntArray, IntArray]] = {}
 #: (id(fine), R_f) -> (fine, the scalar arguments of ticks.footprint_union)
 _FOOTPRINT_CONSTS: dict[
     tuple[int, float], tuple[Any, tuple[float, float, float, int, int, int, float]]
 ] = {}
 
 
-def _footprints(fine: Any, points_m: FloatArray, radius_m: float) -> tuple[IntArray, BoolArray]:
-    """Footprints of every drone at once: flat fine-cell indices (N, C) and keep mask (N, C).
-
-    Same cells as :func:`swarmcity.grid.footprint_cells` per point (centres within R_f, inside
-    the grid), vectorised over drones (spec §2 footprint stencil, §5.3 F_k).
-    """
-    pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
-    r = int(np.ceil(radius_m / fine.cell_m)) + 1
-    if r not in _STENCIL_CACHE:
-        off = np.arange(-r, r + 1)
-        di, dj = np.meshgrid(off, off, indexing="ij")
-        _STENCIL_CACHE[r] = (di.ravel(), dj.ravel())
-    di, dj = _STENCIL_CACHE[r]
-    x0, y0 = fine.origin_m
-    dl = fine.cell_m
-    nx, ny = fine.shape
-    base = np.floor((pts - np.array([x0, y0])) / dl).astype(np.int64)
-    ci = base[:, :1] + di[None, :]
-    cj = base[:, 1:] + dj[None, :]
-    # centre_of: origin + (idx + 0.5) * dl, the same float operations as GridGeometry.centre_of
-    ddx = (x0 + (ci.astype(np.float64) + 0.5) * dl) - pts[:, :1]
-    ddy = (y0 + (cj.astype(np.float64) + 0.5) * dl) - pts[:, 1:]
-    d2 = ddx**2 + ddy**2
-    keep = (d2 <= radius_m**2) & (ci >= 0) & (ci < nx) & (cj >= 0) & (cj < ny)
-    flat = np.where(keep, ci * ny + cj, 0)
-    return flat, keep
-
-
 def footprint_union(fine: Any, points_m: FloatArray, radius_m: float, who: BoolArray) -> IntArray:
     """Sorted unique flat fine cells of the footprints of the drones ``who`` (N,) bool at
-    ``points_m`` (N, 2): ``_union_cells(*_footprints(fine, points_m, radius_m), who)``, in the
-    fused kernel when numba is there (same cells)."""
-    if not (FAST_PATHS and _ticks.AVAILABLE):
-        flat, keep = _footprints(fine, points_m, radius_m)
-        return _union_cells(flat, keep, who)
+    ``points_m`` (N, 2): the fine cells whose centres lie within ``radius_m`` of a point, inside
+    the grid (spec §2 footprint stencil, §5.3 F_k; ``ticks.footprint_union``)."""
     key = (id(fine), radius_m)
     hit = _FOOTPRINT_CONSTS.get(key)
     if hit is None or hit[0] is not fine:
@@ -1446,16 +1227,3 @@ def footprint_union(fine: Any, points_m: FloatArray, radius_m: float, who: BoolA
         np.ascontiguousarray(who, dtype=bool),
         *hit[1],
     )
-
-
-def _union_cells(flat: IntArray, keep: BoolArray, who: BoolArray) -> IntArray:
-    """Sorted unique flat fine cells of the footprints of drones ``who`` (N,) bool (F_k, §5.3).
-
-    ``flat`` / ``keep`` (N, C) from :func:`_footprints`. One sort of the kept cells, no
-    whole-grid mask.
-    """
-    cells = flat[who][keep[who]]
-    if cells.size == 0:
-        return cells
-    cells = np.sort(cells)
-    return cells[np.concatenate(([True], cells[1:] != cells[:-1]))]

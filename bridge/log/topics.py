@@ -696,44 +696,46 @@ def quantise(values: Any, dtype: str) -> tuple[NDArray[Any], float, float, int]:
     """
     np_dtype = _GRID_TYPES[dtype][1]
     nan_code = int(np.iinfo(np_dtype).max)
-    v = np.asarray(values, dtype=np.float64)
+    v = np.ascontiguousarray(values, dtype=np.float64)
     levels = nan_code - 1
-    if v.size and v.flags.c_contiguous:
-        # fast path: min and max propagate NaN, so finite extremes mean every value is finite
-        # (no mask pass). A zero extreme could be -0.0 or +0.0 (the sign is logged in the
-        # offset): a zero minimum is unambiguous when no value has its sign bit set (then
-        # every value is >= +0.0); other signed-zero extremes take the reference path below.
-        flat = v.reshape(-1)
-        lo, hi = float(flat.min()), float(flat.max())
-        if (
-            math.isfinite(lo)
-            and math.isfinite(hi)
-            and hi != 0.0
-            and (lo != 0.0 or not np.signbit(flat).any())
-        ):
-            scale = (hi - lo) / levels if hi > lo else 1.0
-            # the operations of the reference path, element by element in one pass
-            codes = np.empty(v.shape, dtype=np_dtype)
-            _codes_nb(flat, lo, scale, float(levels), codes.reshape(-1))
-            return codes, scale, lo, nan_code
-    finite = np.isfinite(v)
-    all_finite = bool(finite.all())
-    lo = hi = 0.0
-    if finite.any():
-        lo, hi = float(v[finite].min()), float(v[finite].max())
+    flat = v.reshape(-1)
+    lo, hi = _finite_range_nb(flat)
     scale = (hi - lo) / levels if hi > lo else 1.0
-    codes = np.rint(((v if all_finite else np.where(finite, v, lo)) - lo) / scale)
-    codes = np.clip(codes, 0, levels).astype(np_dtype)
-    if not all_finite:
-        codes[~finite] = nan_code
+    codes = np.empty(v.shape, dtype=np_dtype)
+    _codes_nb(flat, lo, scale, float(levels), nan_code, codes.reshape(-1))
     return codes, scale, lo, nan_code
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False)
-def _codes_nb(flat: FloatArray, lo: float, scale: float, levels: float, out: NDArray[Any]) -> None:
-    """``clip(rint((flat - lo) / scale), 0, levels)`` cast into ``out`` (finite input)."""
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+def _finite_range_nb(flat: FloatArray) -> tuple[float, float]:
+    """(min, max) of the finite values of ``flat``, (0, 0) if there is none."""
+    lo = hi = 0.0
+    seen = False
     for n in range(flat.shape[0]):
-        c = np.rint((flat[n] - lo) / scale)
+        x = flat[n]
+        if not np.isfinite(x):
+            continue
+        if not seen:
+            lo = hi = x
+            seen = True
+        elif x < lo:
+            lo = x
+        elif x > hi:
+            hi = x
+    return lo, hi
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+def _codes_nb(
+    flat: FloatArray, lo: float, scale: float, levels: float, nan_code: int, out: NDArray[Any]
+) -> None:
+    """code = clip(rint((x - lo) / scale), 0, levels) into ``out``; non-finite x -> nan_code."""
+    for n in range(flat.shape[0]):
+        x = flat[n]
+        if not np.isfinite(x):
+            out[n] = nan_code
+            continue
+        c = np.rint((x - lo) / scale)
         out[n] = min(max(c, 0.0), levels)
 
 

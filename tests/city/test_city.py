@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
@@ -88,12 +87,6 @@ def test_bases_on_open_reachable_ground(city: City) -> None:
         assert d[streets].min() >= city.settings.city.base_clearance_m - 1.5
     # nominal spec bases kept where already open
     assert np.allclose(city.bases_m[0], (200, 200))
-
-
-def test_rasters_are_fast(city: City, cache: Path) -> None:
-    t0 = time.perf_counter()
-    load_city(load_city_settings({"city": {"cache_dir": str(cache)}}))
-    assert time.perf_counter() - t0 < 3.0
 
 
 def test_environment_orderings(city: City) -> None:

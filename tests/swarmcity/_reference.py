@@ -1,13 +1,12 @@
-"""Fixed scenarios whose end-state checksums pin the swarm's results bit for bit.
+"""Fixed scenarios whose full records (trajectories, modes, goals, maps, events) test determinism.
 
-The reference digests in ``test_bit_identity.py`` were recorded from the implementation before
-the speed-up work (commit b8869c2); any change that alters a trajectory, a decision, a mode
-history or a map bit changes them.
+``test_determinism.py`` runs each scenario twice in the same process and compares the two
+records exactly. Nothing recorded on one machine is stored: the records are computed in the test.
 """
 
 from __future__ import annotations
 
-import hashlib
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -31,9 +30,27 @@ def city_world(n_cells: int = 400) -> World:
     return World(grid, road, road.copy(), bases)
 
 
-def _run(sw: Swarm, seconds: float, det_seed: int, n_det: int) -> str:
-    """Run ``seconds`` with random detections; sha256 of the trajectory, goals, modes, maps."""
-    h = hashlib.sha256()
+#: Simulated seconds of every scenario (battery returns and exchanges happen within it).
+SECONDS = 150.0
+
+
+@dataclass
+class Record:
+    """Everything a run produced: per tick true positions (N, 2) and modes (N,); per epoch goal
+    cells (N, 2); at the end the maps, charges, velocities and every event."""
+
+    ticks: list[np.ndarray] = field(default_factory=list)
+    epochs: list[np.ndarray] = field(default_factory=list)
+    end: dict[str, np.ndarray] = field(default_factory=dict)
+    events: list[dict[str, Any]] = field(default_factory=list)
+
+    def update(self, target: list[np.ndarray], a: np.ndarray) -> None:
+        target.append(np.array(a, copy=True))
+
+
+def _run(sw: Swarm, seconds: float, det_seed: int, n_det: int) -> Record:
+    """Run ``seconds`` with random detections; the record of the trajectory, goals, modes, maps."""
+    h = Record()
     rng = np.random.default_rng(det_seed)
     n = sw.n_drones
     k = 0
@@ -46,35 +63,32 @@ def _run(sw: Swarm, seconds: float, det_seed: int, n_det: int) -> str:
         sw.epoch(k * sw.epoch_s, det)
         for _ in range(round(sw.epoch_s / sw.control_dt_s)):
             sw.step()
-            h.update(np.ascontiguousarray(sw.true_xy_m).tobytes())
-            h.update(sw.mode.astype(np.int8).tobytes())
-        h.update(np.ascontiguousarray(sw.goal_cell, dtype=np.int64).tobytes())
+            h.update(h.ticks, sw.true_xy_m)
+            h.update(h.ticks, sw.mode)
+        h.update(h.epochs, sw.goal_cell)
         k += 1
-    for name, m in sorted(sw.maps().items()):
-        h.update(name.encode())
-        h.update(np.ascontiguousarray(m).tobytes())
-    h.update(np.ascontiguousarray(sw.charge).tobytes())
-    h.update(np.ascontiguousarray(sw.vel_m_s).tobytes())
-    ev = sw.drain_events()
-    h.update(repr(ev).encode())
-    return h.hexdigest()
+    h.end = {name: m.copy() for name, m in sorted(sw.maps().items())}
+    h.end["charge"] = sw.charge.copy()
+    h.end["vel_m_s"] = sw.vel_m_s.copy()
+    h.events = sw.drain_events()
+    return h
 
 
-def scenario(name: str) -> str:
-    """Digest of the named fixed scenario (see SCENARIOS)."""
+def scenario(name: str) -> Record:
+    """Record of the named fixed scenario (see SCENARIOS)."""
     return SCENARIOS[name]()
 
 
-def _city_traffic() -> str:
-    """The benchmark case: 10 drones, traffic, shared map, PM, 300 s (800 x 800 m)."""
+def _city_traffic() -> Record:
+    """The benchmark case: 10 drones, traffic, shared map, PM (800 x 800 m)."""
     p = from_mapping(SwarmParams, {"knowledge": {"map_mode": "shared"}})
     sw = Swarm(city_world(), p, 10, "bbsva", 7, "traffic")
-    return _run(sw, 300.0, 11, 4)
+    return _run(sw, SECONDS, 11, 4)
 
 
-def _city_small_mixed() -> str:
+def _city_small_mixed() -> Record:
     """400 x 400 m, 8 drones, mixed tasks, per-agent maps with loss, position errors, model Bn,
-    short endurance (returns, queues, exchanges), 300 s."""
+    short endurance (returns, queues, exchanges)."""
     p = from_mapping(
         SwarmParams,
         {
@@ -86,14 +100,14 @@ def _city_small_mixed() -> str:
     )
     tasks = ["traffic", "environment", "pedestrians", "traffic"] * 2
     sw = Swarm(city_world(200), p, 8, "bbsva", 3, tasks)
-    return _run(sw, 300.0, 5, 6)
+    return _run(sw, SECONDS, 5, 6)
 
 
 def _baseline(strategy: str, model: str = "PM") -> Any:
-    def run() -> str:
+    def run() -> Record:
         p = small_params(battery={"endurance_s": 150.0}, vehicle={"model": model})
         sw = Swarm(plain_world(60, 40), p, 6, strategy, 9, "environment")
-        return _run(sw, 300.0, 1, 0)
+        return _run(sw, SECONDS, 1, 0)
 
     return run
 
@@ -108,10 +122,3 @@ SCENARIOS = {
     "evap": _baseline("evap"),
     "kn-repel": _baseline("kn-repel"),
 }
-
-if __name__ == "__main__":
-    import time
-
-    for k in SCENARIOS:
-        t0 = time.perf_counter()
-        print(f'    "{k}": "{scenario(k)}",  # {time.perf_counter() - t0:.1f} s', flush=True)

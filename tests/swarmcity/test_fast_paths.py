@@ -1,4 +1,4 @@
-"""Exact fast paths (sparse masks, gates, battery skip) equal the full path bit for bit."""
+"""The fused kernels against references computed in the test from the spec's formulas."""
 
 from __future__ import annotations
 
@@ -15,47 +15,10 @@ from swarmcity.pheromone import consume
 from swarmcity.swarm import Detections, Swarm
 
 
-def _run(fast: bool, monkeypatch: pytest.MonkeyPatch) -> tuple[list[Any], list[Any]]:
-    monkeypatch.setattr(swarm_mod, "FAST_PATHS", fast)
-    w = plain_world(60, 40)
-    road = np.zeros(w.grid.fine.shape, bool)
-    road[:, 12:16] = True
-    w = type(w)(w.grid, road, road.copy(), w.bases_xy_m)
-    p = small_params(battery={"endurance_s": 200.0}, faults={"sigma_pos_m": 0.5})
-    sw = Swarm(w, p, 8, "bbsva", 4, ["traffic", "environment"] * 4)
-    rng = np.random.default_rng(2)
-    snaps: list[Any] = []
-    for k in range(420):
-        det = Detections(
-            rng.integers(0, 8, 3), rng.integers(0, 2, 3).astype(np.int8), rng.normal(0, 3, (3, 2))
-        )
-        sw.epoch(k * sw.epoch_s, det)
-        snaps.append([sw.true_xy_m.copy(), sw.mode.copy(), *(v.copy() for v in sw.maps().values())])
-        for _ in range(5):
-            sw.step()
-    return snaps, sw.drain_events()
-
-
-def test_fast_paths_equal_full_path(monkeypatch: pytest.MonkeyPatch) -> None:
-    fast, ev_fast = _run(True, monkeypatch)
-    full, ev_full = _run(False, monkeypatch)
-    assert ev_fast == ev_full
-    assert any(e["type"] == "battery_exchange" for e in ev_fast)  # the skip was left and resumed
-    for a, b in zip(fast, full, strict=True):
-        for x, y in zip(a, b, strict=True):
-            np.testing.assert_array_equal(x, y)
-
-
-@pytest.mark.parametrize("fast_bookkeeping", [True, False])
-def test_sparse_epoch_update_equals_dense_masks(
-    fast_bookkeeping: bool, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """Sparse epoch_update == the dense mask algebra of spec §5.3; incremental means exact
-    (numba bookkeeping kernels and the numpy fallback)."""
-    from swarmcity import layers as layers_mod
+def test_sparse_epoch_update_equals_dense_masks() -> None:
+    """Sparse epoch_update == the dense mask algebra of spec §5.3 written out in the test
+    (S^eff = S (1 - H), consumption on E, sources); incremental means exact."""
     from swarmcity.grid import GridGeometry, SearchGrid
-
-    monkeypatch.setattr(layers_mod, "FAST_BOOKKEEPING", fast_bookkeeping)
 
     g = SearchGrid.build(np.ones((32, 24), bool), GridGeometry((0.0, 0.0), 2.0, (32, 24)), 8.0)
     road = np.zeros(g.fine.shape, bool)
@@ -86,42 +49,6 @@ def test_sparse_epoch_update_equals_dense_masks(
         sparse.refresh_coarse()  # incremental means == recomputed means, bit for bit
         np.testing.assert_array_equal(kept, sparse.coarse[name])
         np.testing.assert_allclose(kept[0], g.block_mean(sparse.phi[name][0]), rtol=1e-12)
-
-
-@pytest.mark.parametrize("consumption", ["entry", "continuous"])
-def test_epoch_update_kernels_equal_numpy(
-    consumption: str, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """The numba bookkeeping of epoch_update (split, blocks, S^eff, consumption, sources) ==
-    the numpy path bit for bit: partial consumption, forgetting, duplicate and edge sources."""
-    import dataclasses
-
-    from swarmcity import layers as layers_mod
-    from swarmcity.grid import GridGeometry, SearchGrid
-
-    g = SearchGrid.build(np.ones((32, 24), bool), GridGeometry((0.0, 0.0), 2.0, (32, 24)), 8.0)
-    road = np.zeros(g.fine.shape, bool)
-    road[:, 8:12] = True
-    a0 = np.random.default_rng(1).uniform(0, 50, g.fine.shape)
-    lp = LayerParams()
-    lp = dataclasses.replace(
-        lp,
-        consumption=consumption,
-        traffic=dataclasses.replace(lp.traffic, delta_l1=0.3, delta_l2=0.0, lambda_s_1_s=0.05),
-        environment=dataclasses.replace(lp.environment, delta_p=0.7),
-    )
-    out = []
-    for fast in (True, False):
-        monkeypatch.setattr(layers_mod, "FAST_BOOKKEEPING", fast)
-        rng = np.random.default_rng(0)
-        lay = build_layers(g, road, road, ["traffic", "environment"], lp, 0.5, 2, a0)
-        for _ in range(25):
-            f = [np.flatnonzero(rng.random(g.fine.shape) < 0.1) for _ in range(2)]
-            cells = np.concatenate([rng.integers(0, 24, (4, 2)), [[0, 0], [31, 23], [0, 0]]])
-            epoch_update(lay, f, {"traffic/S2": [cells, np.zeros((0, 2), np.int64)]})
-        out.append([*lay.phi.values(), *lay.s2.values(), *lay.coarse.values()])
-    for x, y in zip(*out, strict=True):
-        np.testing.assert_array_equal(x, y)
 
 
 @pytest.mark.parametrize("n_s", [1, 2, 4])
@@ -177,44 +104,12 @@ def test_np_sum_is_numpy_pairwise() -> None:
         assert fastscore.np_sum(a) == np.add.reduce(a)
 
 
-def test_receive_kernel_equals_numpy() -> None:
-    """Knowledge.receive's pair-by-pair kernel == the numpy fancy-index writes."""
-    from swarmcity.grid import GridGeometry, SearchGrid
-    from swarmcity.knowledge import Knowledge
-
-    g = SearchGrid.build(np.ones((32, 24), bool), GridGeometry((0.0, 0.0), 2.0, (32, 24)), 8.0)
-    lay = build_layers(g, np.zeros((32, 24), bool), np.zeros((32, 24), bool), ["environment"],
-                       LayerParams(), 0.5, 1, np.zeros((32, 24)))  # fmt: skip
-    n = 7
-    kns = [Knowledge(n, True, lay, g), Knowledge(n, True, lay, g)]
-    kns[1].fast_receive = False
-    rng = np.random.default_rng(3)
-    for k in range(20):
-        args = (
-            0.5 * k,
-            rng.random((n, n)) < 0.6,
-            rng.normal(0, 50, (n, 2)),
-            rng.normal(0, 5, (n, 2)),
-            rng.integers(-1, 4, (n, 2)),
-            rng.integers(-1, 4, (n, 2)),
-            rng.integers(0, 6, n).astype(np.int8),
-        )
-        base = rng.integers(-1, 3, n) if k % 2 else None
-        for kn in kns:
-            kn.receive(*args, base)
-    for name in ("nb_t", "nb_xy", "nb_v", "nb_next", "nb_exch", "nb_mode", "nb_base"):
-        np.testing.assert_array_equal(getattr(kns[0], name), getattr(kns[1], name))
-
-
-def test_footprint_union_kernel_equals_numpy(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The per-row interval merge of ticks.footprint_union == _footprints + _union_cells:
-    overlapping discs, points on cell edges, discs cut by the grid border, drones off."""
-    from swarmcity import ticks
-    from swarmcity.grid import GridGeometry
+def test_footprint_union_equals_the_union_of_footprints() -> None:
+    """The per-row interval merge of ticks.footprint_union == the union of the per-point
+    footprints of grid.footprint_cells (centres within R_f, spec §2): overlapping discs,
+    points on cell edges, discs cut by the grid border, drones off."""
+    from swarmcity.grid import GridGeometry, footprint_cells
     from swarmcity.swarm import footprint_union
-
-    if not ticks.AVAILABLE:
-        pytest.skip("numba not installed")
     fine = GridGeometry((-3.0, 5.0), 2.0, (60, 45))
     rng = np.random.default_rng(7)
     lo = np.array([-40.0, -30.0])
@@ -229,9 +124,7 @@ def test_footprint_union_kernel_equals_numpy(monkeypatch: pytest.MonkeyPatch) ->
             pts = lo + rng.random((n, 2)) * (hi - lo)
         who = rng.random(n) < 0.8
         r = [10.0, 2.0, 3.0, 9.999, 0.5, 7.0][it % 6]
-        monkeypatch.setattr(swarm_mod, "FAST_PATHS", False)
-        ref = footprint_union(fine, pts, r, who)
-        monkeypatch.setattr(swarm_mod, "FAST_PATHS", True)
+        ref = footprint_cells(fine, pts[who], r)
         got = footprint_union(fine, pts, r, who)
         assert got.dtype == np.int64
         np.testing.assert_array_equal(got, ref.astype(np.int64))
@@ -252,8 +145,6 @@ def test_exchange_kernels_equal_numpy() -> None:
     )
     from swarmcity.grid import GridGeometry
 
-    if not ticks.AVAILABLE:
-        pytest.skip("numba not installed")
     ap = AvoidanceParams()
     v_n, epoch_s, cell, r_f = 5.0, 0.5, 8.0, 10.0
     coarse = GridGeometry((-4.0, 2.0), cell, (6, 5))
@@ -333,8 +224,6 @@ def test_motion_pm_return_carrot_equals_vref() -> None:
     from swarmcity.control import carrot_velocity
     from swarmcity.params import SwarmParams
 
-    if not ticks.AVAILABLE:
-        pytest.skip("numba not available")
     rng = np.random.default_rng(7)
     n = 40
     bases = rng.uniform(-300.0, 300.0, (3, 2))
@@ -380,8 +269,6 @@ def test_due_decisions_active_is_sensing() -> None:
     from swarmcity import ticks
     from swarmcity.modes import is_sensing
 
-    if not ticks.AVAILABLE:
-        pytest.skip("numba not available")
     rng = np.random.default_rng(3)
     n = 60
     mode = rng.integers(0, 6, n).astype(np.int8)

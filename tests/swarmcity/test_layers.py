@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+import pytest
 
 from swarmcity.grid import GridGeometry, SearchGrid
 from swarmcity.knowledge import suppress
@@ -68,3 +71,82 @@ def test_suppression_expires() -> None:
         20.0, np.array([[10.0, 0.0]]), np.array([1.0]), np.array([[10.0, 1.0]]), 10.0, 5.0
     )
     assert acc.tolist() == [True]
+
+
+def _plain_layers(tasks: list[str], **over: object) -> tuple[SearchGrid, object]:
+    """16 x 16 fine cells (2 m), search cells of 4 x 4, D = 0 everywhere, ρ = 0, a(0) = 10 s."""
+    from swarmcity.config import from_mapping
+
+    g = SearchGrid.build(np.ones((16, 16), bool), GridGeometry((0.0, 0.0), 2.0, (16, 16)), 8.0)
+    road = np.zeros(g.fine.shape, bool)
+    road[:, 4:8] = True
+    data = {
+        "environment": {"d_p_m2_s": 0.0},
+        "traffic": {"d_road_m2_s": 0.0, "d_off_m2_s": 0.0, "d2_m2_s": 0.0, "rho_l2_1_s": 0.0},
+    }
+    for k, v in over.items():
+        data.setdefault(k, {}).update(v)  # type: ignore[union-attr]
+    lp = from_mapping(LayerParams, data)
+    return g, build_layers(g, road, road, tasks, lp, 0.5, 1, np.full(g.fine.shape, 10.0))
+
+
+def _cells(*ij: tuple[int, int]) -> list[np.ndarray]:
+    return [np.array(sorted(i * 16 + j for i, j in ij), dtype=np.int64)]
+
+
+def test_layer_update_by_hand_entry_reset() -> None:
+    """Spec §5.3 with D = 0, S_P = 1, δ = 1, T_b = 0.5 s, φ(0) = S a(0) = 10.
+
+    Epoch 1, F_0 = ∅, F_1 = {(0,0), (0,1)}: production everywhere (H = ∅), φ = 10.5, then the
+    entered cells reset: φ(0,0) = φ(0,1) = 0.
+    Epoch 2, F_2 = {(0,1), (0,2)}: H = {(0,1)} does not produce and is not consumed again
+    (stays 0); (0,0) left the footprint: 0 + 0.5 = 0.5; (0,2) entered: 11 -> 0; others 11.
+    Search cell (0, 0) (fine cells [0, 4) x [0, 4)): (0.5 + 13·11)/16 = 143.5/16 = 8.96875.
+    """
+    _, ls = _plain_layers(["environment"])
+    epoch_update(ls, _cells((0, 0), (0, 1)))
+    phi = ls.phi["environment/P"][0]
+    assert phi[0, 0] == 0.0 and phi[0, 1] == 0.0 and phi[5, 5] == 10.5
+    epoch_update(ls, _cells((0, 1), (0, 2)))
+    assert (phi[0, 0], phi[0, 1], phi[0, 2], phi[5, 5]) == (0.5, 0.0, 0.0, 11.0)
+    assert ls.coarse["environment/P"][0][0, 0] == 8.96875
+    assert ls.coarse["environment/P"][0][1, 1] == 11.0
+
+
+def test_layer_update_by_hand_partial_and_continuous() -> None:
+    """δ_P = 0.5: epoch 1 (0,0) = 10.5·0.5 = 5.25; epoch 2 (0,1) in H keeps 5.25, (0,0) gets
+    5.25 + 0.5 = 5.75, (0,2) entered: 11·0.5 = 5.5. Continuous consumption (k_δ = 1 1/s):
+    every covered cell is multiplied by e^{−0.5} each epoch: (0,0) = 10.5·e^{−0.5}, then still
+    covered (no production in H): 10.5·e^{−1}."""
+    _, ls = _plain_layers(["environment"], environment={"delta_p": 0.5})
+    phi = ls.phi["environment/P"][0]
+    epoch_update(ls, _cells((0, 0), (0, 1)))
+    assert phi[0, 0] == 5.25
+    epoch_update(ls, _cells((0, 1), (0, 2)))
+    assert (phi[0, 0], phi[0, 1], phi[0, 2]) == (5.75, 5.25, 5.5)
+    _, lc = _plain_layers(["environment"])
+    lc.consumption = "continuous"
+    phi = lc.phi["environment/P"][0]
+    epoch_update(lc, _cells((0, 0)), epoch_s=0.5)
+    assert phi[0, 0] == pytest.approx(10.5 * math.exp(-0.5), rel=1e-15)
+    epoch_update(lc, _cells((0, 0)), epoch_s=0.5)
+    assert phi[0, 0] == pytest.approx(10.5 * math.exp(-1.0), rel=1e-15)
+
+
+def test_detection_source_by_hand() -> None:
+    """Spec §4.2, §5.3 step 3: a car detected at fine cell (8, 5) adds s_car/9 = 1/9 1/s to S2
+    at (8, 5) and its 8 neighbours, after consumption; L2 (φ_L2(0) = 0, D2 = 0, ρ = 0)
+    integrates it from the next epoch: 0.5 s · 1/9 = 1/18 at each of the 9 cells. A source at
+    the corner (0, 0) keeps the 4 stencil cells inside the grid: 4/9 in all."""
+    _, ls = _plain_layers(["traffic"])
+    epoch_update(ls, _cells(), {"traffic/S2": [np.array([[8, 5]])]})
+    s2 = ls.s2["traffic/S2"][0]
+    assert s2[7:10, 4:7].tolist() == [[1 / 9] * 3] * 3 and s2.sum() == pytest.approx(1.0)
+    l2 = ls.phi["traffic/L2"][0]
+    assert not l2.any()  # the source is added after this epoch's integration
+    epoch_update(ls, _cells())
+    np.testing.assert_allclose(l2[7:10, 4:7], 0.5 / 9, rtol=1e-15)
+    assert l2.sum() == pytest.approx(0.5)
+    s2c = np.zeros((16, 16))
+    add_sources(s2c, np.array([[0, 0]]))
+    assert s2c[:2, :2].tolist() == [[1 / 9] * 2] * 2 and s2c.sum() == pytest.approx(4 / 9)

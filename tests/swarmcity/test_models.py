@@ -138,3 +138,28 @@ def test_model_a_profile() -> None:
     t = np.linspace(0, 6, 60001)
     f = model_a_factor(t, math.pi / 2, 5.0)
     assert model_a_integral(0.0, 6.0, math.pi / 2, 5.0) == pytest.approx(np.trapezoid(f, t), 1e-6)
+
+
+def test_pm_one_tick_by_hand() -> None:
+    """PM (spec §7.3), τ = 1 s, dt = 0.1 s, from rest towards V_cmd = (5, 0) m/s, exact ZOH:
+    a = e^-0.1 = 0.904837; v = 5 (1 − a) = 0.475813 m/s; x = w dt + (v0 − w) τ (1 − a)
+    = 0.5 − 0.475813 = 0.024187 m. τ = 0: v = V_cmd at once, x = 0.5 m."""
+    m = make_vehicle(VehicleParams(model="PM"), 1, np.random.default_rng(0))
+    s = m.step(m.init_state(np.zeros((1, 2)), 0.1), np.array([[5.0, 0.0]]), 0.1)
+    np.testing.assert_allclose(s.vel_m_s, [[0.475813, 0.0]], atol=5e-7)
+    np.testing.assert_allclose(s.pos_m, [[0.024187, 0.0]], atol=5e-7)
+    x, v = first_order_zoh(np.zeros(2), np.zeros(2), np.array([5.0, 0.0]), 0.0, 0.1)
+    np.testing.assert_array_equal(v, [5.0, 0.0])
+    np.testing.assert_allclose(x, [0.5, 0.0], rtol=1e-15)
+
+
+def test_b_first_tick_after_the_delay_by_hand() -> None:
+    """Model B (Table 12.2): T_d = 0.262 s = 3 ticks; x axis k = 17.03 m/s, T_p = 1.736 s.
+    cmd = 0.5: u = tan(0.5·25°) = tan(12.5°) = 0.2216946; on the 4th tick the input arrives
+    and v = k u (1 − e^{−0.1/1.736}) = 3.775459·0.0559765 = 0.211337 m/s (y: k = 16.77,
+    T_p = 1.709: 3.717818·0.0568353 = 0.211303 m/s; series of e^-x to x³)."""
+    m = make_vehicle(VehicleParams(model="B"), 1, np.random.default_rng(0))
+    s = m.init_state(np.zeros((1, 2)), 0.1)
+    for _ in range(4):
+        s = m.step(s, np.full((1, 2), 0.5), 0.1)
+    np.testing.assert_allclose(s.vel_m_s, [[0.211337, 0.211303]], atol=3e-6)

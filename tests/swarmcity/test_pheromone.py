@@ -9,18 +9,15 @@ from swarmcity import pheromone as ph
 from swarmcity.ages import AgeTracker
 from swarmcity.grid import GridGeometry, footprint_cells, footprint_mask
 
-BACKENDS = ["numpy", "numba"] if ph.BACKEND == "numba" else ["numpy"]
 
-
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_mass_conserved_any_d(backend: str) -> None:
+def test_mass_conserved_any_d() -> None:
     rng = np.random.default_rng(0)
     d = rng.uniform(0, 2.0, (30, 24))
     d[rng.random(d.shape) < 0.3] = 0.0
     dx, dy = ph.face_diffusion(d)
     phi = rng.random(d.shape)
     m0 = phi.sum()
-    op = ph.FtcsOperator(dx, dy, 2.0, 0.5, None, backend=backend)
+    op = ph.FtcsOperator(dx, dy, 2.0, 0.5, None)
     for _ in range(200):
         op(phi)
     assert phi.sum() == pytest.approx(m0, rel=1e-12)
@@ -38,14 +35,13 @@ def test_face_arrays_shape_and_zero_faces() -> None:
     assert ph.face_diffusion(d2)[0][1, 0] == pytest.approx(1.5)  # 2ab/(a+b)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_spike_variance_grows_2_d_dt(backend: str) -> None:
+def test_spike_variance_grows_2_d_dt() -> None:
     n, dl, d, dt = 61, 2.0, 0.7, 0.5
     dx, dy = ph.face_diffusion(np.full((n, n), d))
     phi = np.zeros((n, n))
     phi[30, 30] = 1.0
     x = (np.arange(n) - 30) * dl
-    op = ph.FtcsOperator(dx, dy, dl, dt, 1, backend=backend)
+    op = ph.FtcsOperator(dx, dy, dl, dt, 1)
     for k in range(1, 11):
         op(phi)
         var_x = float((phi.sum(axis=1) * x**2).sum() / phi.sum())
@@ -59,22 +55,21 @@ def _checkerboard(n: int) -> np.ndarray:
     return 1.0 + 0.01 * (-1.0) ** (i + j)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_stable_at_limit_grows_above(backend: str) -> None:
+def test_stable_at_limit_grows_above() -> None:
     n, dl, d = 20, 2.0, 1.3
     dx, dy = ph.face_diffusion(np.full((n, n), d))
     lim = dl**2 / (4 * d)
     assert ph.stable_dt_s(d, dl) == pytest.approx(lim)
     phi = _checkerboard(n)
-    op = ph.FtcsOperator(dx, dy, dl, lim, 1, backend=backend)
+    op = ph.FtcsOperator(dx, dy, dl, lim, 1)
     for _ in range(100):
         op(phi)
     assert phi.min() >= 0
     amp0 = 0.01
     phi = _checkerboard(n)
     with pytest.raises(ph.StabilityError):
-        ph.FtcsOperator(dx, dy, dl, 1.05 * lim, 1, backend=backend)
-    op = ph.FtcsOperator(dx, dy, dl, 1.05 * lim, 1, check=False, backend=backend)
+        ph.FtcsOperator(dx, dy, dl, 1.05 * lim, 1)
+    op = ph.FtcsOperator(dx, dy, dl, 1.05 * lim, 1, check=False)
     for _ in range(100):
         op(phi)
     amp = 0.5 * (phi.max() - phi.min())
@@ -83,7 +78,7 @@ def test_stable_at_limit_grows_above(backend: str) -> None:
     nsub = ph.n_substeps(1.05 * lim, d, dl)
     assert nsub >= 2
     phi = _checkerboard(n)
-    op = ph.FtcsOperator(dx, dy, dl, 1.05 * lim, None, backend=backend)
+    op = ph.FtcsOperator(dx, dy, dl, 1.05 * lim, None)
     for _ in range(100):
         op(phi)
     assert 0.5 * (phi.max() - phi.min()) < amp0
@@ -95,8 +90,7 @@ def test_n_substeps_rule() -> None:
     assert ph.n_substeps(0.5, 5.0, 2.0, 0.1) == 3
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_road_channel(backend: str) -> None:
+def test_road_channel() -> None:
     n = 40
     road = np.zeros((n, n), dtype=bool)
     road[:, 18:22] = True
@@ -106,15 +100,14 @@ def test_road_channel(backend: str) -> None:
     dx, dy = ph.face_diffusion(d)
     phi = np.where(road, 5.0, 0.0)
     phi[20, 20] = 100.0
-    op = ph.FtcsOperator(dx, dy, 2.0, 0.5, None, backend=backend)
+    op = ph.FtcsOperator(dx, dy, 2.0, 0.5, None)
     for k in range(1, 101):
         op(phi, src)
         # off-road cells hold exactly what their own source produced
         assert np.allclose(phi[~road], 0.3 * 0.5 * k, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_age_identity_d0(backend: str) -> None:
+def test_age_identity_d0() -> None:
     """D = 0, rho = 0, delta = 1, phi(0) = S a(0): phi_c(t_k) = S a_c(t_k) (spec §5.5)."""
     geom = GridGeometry((0.0, 0.0), 2.0, (30, 20))
     rng = np.random.default_rng(3)
@@ -124,7 +117,7 @@ def test_age_identity_d0(backend: str) -> None:
     tracker = AgeTracker(flyable, a0, 0.0)
     phi = s * a0.copy()
     dx, dy = ph.face_diffusion(np.zeros(geom.shape))
-    op = ph.FtcsOperator(dx, dy, 2.0, 0.5, None, backend=backend)
+    op = ph.FtcsOperator(dx, dy, 2.0, 0.5, None)
     pts = np.array([[10.0, 10.0], [40.0, 30.0]])
     f_prev = np.zeros(geom.shape, dtype=bool)
     for k in range(1, 120):
@@ -138,20 +131,58 @@ def test_age_identity_d0(backend: str) -> None:
         np.testing.assert_allclose(phi, s * tracker.ages(t), rtol=1e-12, atol=1e-9)
 
 
-def test_backends_equal() -> None:
-    if ph.BACKEND != "numba":
-        pytest.skip("numba not installed")
-    rng = np.random.default_rng(5)
-    d = rng.uniform(0, 3.0, (50, 37))
-    d[rng.random(d.shape) < 0.2] = 0
-    dx, dy = ph.face_diffusion(d)
-    src = rng.random(d.shape)
-    a = rng.random((2, *d.shape))
-    b = a.copy()
-    for n_sub in (None, 4, 5):
-        ph.integrate(a, dx, dy, 2.0, 0.5, n_sub, src, 0.01, backend="numba")
-        ph.integrate(b, dx, dy, 2.0, 0.5, n_sub, src, 0.01, backend="numpy")
-    np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13)
+def test_ftcs_one_and_two_steps_by_hand() -> None:
+    """Spec §5.1 on a 3 x 3 grid, worked on paper.
+
+    D = 1 m²/s everywhere, dl = 2 m, dt = 0.5 s: every inner face has D dt/dl² = 0.125, the
+    edge faces 0 (Neumann). A unit spike in the centre, zeros elsewhere.
+    Step 1: centre 1 + 0.125·4·(0 − 1) = 0.5; each edge neighbour 0 + 0.125·(1 − 0) = 0.125;
+    corners 0 (no face to the centre). Mass 0.5 + 4·0.125 = 1.
+    Step 2: centre 0.5 + 0.125·4·(0.125 − 0.5) = 0.3125; edge (0, 1): 0.125 + 0.125·[(0.5 −
+    0.125) + 2·(0 − 0.125)] = 0.140625; corner (0, 0): 0.125·(0.125 + 0.125) = 0.03125.
+    Mass 0.3125 + 4·0.140625 + 4·0.03125 = 1. All binary fractions: exact.
+    """
+    dx, dy = ph.face_diffusion(np.ones((3, 3)))
+    phi = np.zeros((3, 3))
+    phi[1, 1] = 1.0
+    ph.FtcsOperator(dx, dy, 2.0, 0.5, 1)(phi)
+    np.testing.assert_array_equal(phi, [[0.0, 0.125, 0.0], [0.125, 0.5, 0.125], [0.0, 0.125, 0.0]])
+    ph.FtcsOperator(dx, dy, 2.0, 0.5, 1)(phi)
+    e, c = 0.140625, 0.03125
+    np.testing.assert_array_equal(phi, [[c, e, c], [e, 0.3125, e], [c, e, c]])
+    # the same two steps as one call of n_sub = 2 over 1 s
+    phi2 = np.zeros((3, 3))
+    phi2[1, 1] = 1.0
+    ph.FtcsOperator(dx, dy, 2.0, 1.0, 2)(phi2)
+    np.testing.assert_array_equal(phi2, phi)
+
+
+def test_ftcs_source_evaporation_and_harmonic_face_by_hand() -> None:
+    """S^eff and ρ (spec §5.1): φ' = φ + diffusion + dt (S − ρ φ); the face D is the harmonic
+    mean 2ab/(a + b) (Eq. 12.9), 0 next to a D = 0 cell.
+
+    Two cells, D = (1, 3): face 2·1·3/4 = 1.5, coefficient 1.5·0.5/4 = 0.1875; φ = (1, 0):
+    φ0' = 1 − 0.1875 = 0.8125, φ1' = 0.1875. A third cell with D = 0 next to them gets
+    nothing. With S = (2, 0, 0) and ρ = 0.1 (ρ dt = 0.05): φ0' = 0.8125 + 0.5·2 − 0.05·1 =
+    1.7625, φ1' = 0.1875 − 0.05·0 = 0.1875.
+    """
+    dx, dy = ph.face_diffusion(np.array([[1.0], [3.0], [0.0]]))
+    assert dx[1, 0] == 1.5 and dx[2, 0] == 0.0 and not dy.any()
+    phi = np.array([[1.0], [0.0], [4.0]])
+    ph.FtcsOperator(dx, dy, 2.0, 0.5, 1)(phi)
+    np.testing.assert_array_equal(phi, [[0.8125], [0.1875], [4.0]])
+    phi = np.array([[1.0], [0.0], [0.0]])
+    src = np.array([[2.0], [0.0], [0.0]])
+    ph.FtcsOperator(dx, dy, 2.0, 0.5, 1, rho_1_s=0.1)(phi, src)
+    np.testing.assert_allclose(phi, [[1.7625], [0.1875], [0.0]], rtol=0, atol=1e-15)
+
+
+def test_ftcs_cell_is_the_formula() -> None:
+    """ftcs_cell, the one statement of the stencil: p + Σ faces + (S dt − ρ dt p)."""
+    # p = 1, neighbours e, w, n, s = 2, 0, 3, 1; faces 0.1, 0.2, 0.05, 0.25; S = 4, dt = 0.5,
+    # ρ dt = 0.1: 1 + [0.1·1 − 0.2·1 + 0.05·2 − 0.25·0] + (2 − 0.1) = 1 + 0 + 1.9 = 2.9
+    got = ph.ftcs_cell(1.0, 2.0, 0.0, 3.0, 1.0, 0.1, 0.2, 0.05, 0.25, 4.0, 0.5, 0.1)
+    assert got == pytest.approx(2.9, rel=1e-15)
 
 
 def test_consume_partial() -> None:
@@ -160,18 +191,3 @@ def test_consume_partial() -> None:
     m[1, 1] = True
     ph.consume(phi, m, 0.25)
     assert phi[1, 1] == 1.5 and phi[0, 0] == 2.0
-
-
-@pytest.mark.skipif(ph.BACKEND != "numba", reason="numba kernels only")
-def test_row_chunk_kernel_equals_the_serial_kernel_bit_for_bit() -> None:
-    rng = np.random.default_rng(5)
-    a = rng.random((64, 48))
-    cx, cy = rng.random((65, 48)) * 0.2, rng.random((64, 49)) * 0.2
-    cx[0] = cx[-1] = 0.0
-    cy[:, 0] = cy[:, -1] = 0.0
-    src = rng.random((64, 48))
-    serial, chunks = a.copy(), a.copy()
-    m_serial, m_chunks = np.zeros((8, 6)), np.zeros((8, 6))
-    ph._ftcs_inplace_nb(serial, cx, cy, src, 0.5, 0.01, 3, 8, m_serial)
-    ph._ftcs_chunks_nb(chunks, cx, cy, src, 0.5, 0.01, 3, 8, m_chunks, np.array([0, 24, 64]))
-    assert np.array_equal(serial, chunks) and np.array_equal(m_serial, m_chunks)

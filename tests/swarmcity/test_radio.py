@@ -188,23 +188,19 @@ def test_position_error_ar1_statistics() -> None:
     assert not position_error_step(e, FaultParams(), 0.5, rng).any()
 
 
-@pytest.mark.parametrize("fn", ["quantise_position", "quantise_velocity"])
-def test_quantise_kernel_equals_numpy(fn: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The numba quantisation == encode + decode bit for bit (ties, saturation, -0.0, NaN)."""
-    from swarmcity import radio
+def test_quantisation_by_hand() -> None:
+    """Spec §6.3: positions in 0.05 m steps, velocities in 0.01 m/s steps, int16 saturating,
+    round half to even; -0.0 comes back as +0.0 (the integer round trip).
 
-    rng = np.random.default_rng(0)
-    x = np.concatenate(
-        [np.arange(-40, 40) * 0.005, rng.normal(0, 900, 2000), [1e9, -1e9, 0.0, -0.0, 0.125, -0.01]]
-    ).reshape(-1, 2)
-    bad = x.copy()
-    bad[3, 1] = np.nan
-    for arr in (x, bad, x[:, ::-1]):
-        with np.errstate(invalid="ignore"):  # NaN -> int64 in the numpy reference
-            got = getattr(radio, fn)(arr)
-        monkeypatch.setattr(radio, "FAST_QUANTISE", False)
-        with np.errstate(invalid="ignore"):
-            ref = getattr(radio, fn)(arr)
-        monkeypatch.setattr(radio, "FAST_QUANTISE", True)
-        np.testing.assert_array_equal(got, ref)
-        assert np.array_equal(np.signbit(got), np.signbit(ref))
+    0.12 m / 0.05 = 2.4 -> 2 -> 0.1 m; -0.13 / 0.05 = -2.6 -> -3; 1e9 saturates at 32767;
+    -1e9 at -32768; 0.125 / 0.05 = 2.5 -> 2 (even). Velocities: 0.014 / 0.01 = 1.4 -> 1;
+    -0.016 -> -2; 0.025 / 0.01 = 2.5 -> 2.
+    """
+    from swarmcity.radio import quantise_position, quantise_velocity
+
+    got = quantise_position(np.array([[0.12, -0.13], [1e9, -1e9], [0.125, -0.0]]))
+    want = np.array([[2, -3], [32767, -32768], [2, 0]]) * 0.05
+    np.testing.assert_array_equal(got, want)
+    assert not np.signbit(got[2, 1])
+    got = quantise_velocity(np.array([[0.014, -0.016], [0.025, 1e6]]))
+    np.testing.assert_array_equal(got, np.array([[1, -2], [2, 32767]]) * 0.01)
