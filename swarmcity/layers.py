@@ -84,6 +84,7 @@ def _split_blocks_nb(
             nb += 1
     return nh, nt, nb
 
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _take_zero_nb(flat: FloatArray, idx: IntArray, saved: FloatArray) -> None:
     """saved = flat[idx]; flat[idx] = 0 (idx unique)."""
@@ -91,11 +92,13 @@ def _take_zero_nb(flat: FloatArray, idx: IntArray, saved: FloatArray) -> None:
         saved[i] = flat[idx[i]]
         flat[idx[i]] = 0.0
 
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _put_nb(flat: FloatArray, idx: IntArray, vals: FloatArray) -> None:
     """flat[idx] = vals."""
     for i in range(idx.shape[0]):
         flat[idx[i]] = vals[i]
+
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _consume_nb(flat: FloatArray, idx: IntArray, zero: bool, factor: float) -> None:
@@ -105,6 +108,7 @@ def _consume_nb(flat: FloatArray, idx: IntArray, zero: bool, factor: float) -> N
             flat[idx[i]] = 0.0
         else:
             flat[idx[i]] *= factor
+
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _add_sources_nb(s2: FloatArray, cells: IntArray, stencil: IntArray, v: float) -> None:

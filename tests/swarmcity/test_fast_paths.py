@@ -110,6 +110,7 @@ def test_footprint_union_equals_the_union_of_footprints() -> None:
     points on cell edges, discs cut by the grid border, drones off."""
     from swarmcity.grid import GridGeometry, footprint_cells
     from swarmcity.swarm import footprint_union
+
     fine = GridGeometry((-3.0, 5.0), 2.0, (60, 45))
     rng = np.random.default_rng(7)
     lo = np.array([-40.0, -30.0])
