@@ -105,7 +105,7 @@ def test_np_sum_is_numpy_pairwise() -> None:
 
 
 def test_footprint_union_equals_the_union_of_footprints() -> None:
-    """The per-row interval merge of ticks.footprint_union == the union of the per-point
+    """The per-row interval merge of footprints.footprint_union_kernel == the union of the per-point
     footprints of grid.footprint_cells (centres within R_f, spec §2): overlapping discs,
     points on cell edges, discs cut by the grid border, drones off."""
     from swarmcity.grid import GridGeometry, footprint_cells
@@ -132,9 +132,10 @@ def test_footprint_union_equals_the_union_of_footprints() -> None:
 
 
 def test_exchange_kernels_equal_numpy() -> None:
-    """ticks.coincident_rules == avoidance.resolve_coincident and ticks.capture_rules ==
+    """exchange_rules.coincident_rules == avoidance.resolve_coincident and
+    exchange_rules.capture_rules ==
     avoidance_force + capture_goals, on random crowded states (takes, redecisions, captures)."""
-    from swarmcity import ticks
+    from swarmcity import exchange_rules
     from swarmcity.avoidance import (
         AvoidanceParams,
         ExchangeState,
@@ -169,8 +170,9 @@ def test_exchange_kernels_equal_numpy() -> None:
         co = resolve_coincident(goal, nxt, nb_exch, delivered.T, ex, active, t_s, ap)
         buf = (np.empty((n, 2), np.int64), np.empty(n, bool), np.empty(n, np.int64),
                np.empty(n, bool), np.empty((n, n), bool), np.empty((n, n)))  # fmt: skip
-        ticks.coincident_rules(goal, nxt, nb_exch, delivered, exchanged, since, active, t_s,
-                               ap.t_c_s - 1e-9, *buf)  # fmt: skip
+        exchange_rules.coincident_rules(
+            goal, nxt, nb_exch, delivered, exchanged, since, active, t_s, ap.t_c_s - 1e-9, *buf
+        )
         g2, took, first, red, listed, since2 = buf
         np.testing.assert_array_equal(g2, co.goal)
         np.testing.assert_array_equal(took, co.took)
@@ -202,7 +204,7 @@ def test_exchange_kernels_equal_numpy() -> None:
         new_goal = np.empty((n, 2), np.int64)
         listed = exchanged.copy()
         exch_cell = ex.exchanged_next_cell.copy()
-        cnt = ticks.capture_rules(
+        cnt = exchange_rules.capture_rules(
             est, vel, q, nb_v, ok, goal, nxt, active, -4.0, 2.0, cell, ap.capture_factor * r_f,
             v_n, r_r, ap.r_s_m, ap.r_s_m**2, h, captured, partner, new_goal, listed, exch_cell,
         )  # fmt: skip

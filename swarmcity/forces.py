@@ -1,0 +1,222 @@
+"""Collision avoidance kernels (numba): the forecast and the virtual force (spec algorithm.md
+§8.1-§8.2; excerpt Eqs. 12.30-12.39) and the gate of the agents that can be in range.
+
+- ``pair_forces``: per pair of a set of agents, the conflict forecast (Eqs. 12.31-12.35) and the
+  virtual force (Eqs. 12.36-12.38), with numpy's element-wise semantics (``np.maximum`` /
+  ``np.minimum`` NaN rules, ``x**2`` as ``x*x``); the caller sums the pairs (Eq. 12.39).
+- ``rows_forces``: the neighbour tables of the rows, then ``pair_forces``.
+- ``avoid_gate``: the agents that can be within R_r of a usable neighbour before the next epoch.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmcity.modes import LANDED as _LANDED
+from swarmcity.modes import LOST as _LOST
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+__all__ = ["avoid_gate", "closest_conflict", "np_max", "np_min", "pair_forces", "rows_forces"]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def np_max(a: float, b: float) -> float:
+    """``np.maximum(a, b)`` for scalars (NaN in ``a`` wins, then ``b``)."""
+    return a if (a >= b or a != a) else b
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def np_min(a: float, b: float) -> float:
+    """``np.minimum(a, b)`` for scalars."""
+    return a if (a <= b or a != a) else b
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _np_pow(x: float, mu: float) -> float:
+    """``x ** mu``: exact operations for mu = 2, 1, 0.5 (as numpy's fast scalar powers), libm's
+    ``pow`` otherwise."""
+    if mu == 2.0:
+        return x * x
+    if mu == 1.0:
+        return x
+    if mu == 0.5:
+        return np.sqrt(x)
+    return x**mu
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def closest_conflict(
+    rx: float, ry: float, vx: float, vy: float, r_s: float, r_s2: float, horizon: float
+) -> tuple[float, bool]:
+    """(|r|, |r| < R_s or t_col <= t_h) of ``avoidance._closest_approach`` for one pair:
+    offset r, relative velocity V, R_s, R_s**2 (the Python power), horizon t_h."""
+    dist = np.sqrt(rx * rx + ry * ry)
+    speed = np.sqrt(vx * vx + vy * vy)
+    moving = speed > 0
+    s = (rx * vx + ry * vy) / speed if moving else 0.0
+    closing = moving and s > 0
+    d_min = np.sqrt(np_max(dist * dist - s * s, 0.0)) if closing else np.inf
+    m = np_min(d_min, r_s)
+    pd_pc = np.sqrt(np_max(r_s2 - m * m, 0.0))
+    t_col = (s - pd_pc) / speed if (closing and d_min < r_s) else np.inf
+    if dist < r_s:
+        t_col = 0.0
+    return dist, (dist < r_s or t_col <= horizon)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def pair_forces(
+    p: FloatArray,
+    v: FloatArray,
+    q: FloatArray,
+    vb: FloatArray,
+    known: BoolArray,
+    active: BoolArray,
+    enabled: bool,
+    r_r: float,
+    r_s: float,
+    r_s2: float,
+    horizon: float,
+    v_alpha: float,
+    rho0: float,
+    mu: float,
+    f_out: FloatArray,
+    conflict: BoolArray,
+) -> None:
+    """Per-pair forces F (R, R, 2) into ``f_out`` and the conflict mask (R, R).
+
+    p, v: (R, 2) own estimates and velocities; q, vb: (R, R, 2) neighbour positions and
+    velocities as known by each agent; known (R, R) usable pairs; active (R,) agents that
+    avoid. Scalars as in ``avoidance.forecast`` / ``virtual_force``: R_r, R_s, R_s**2 (the
+    Python power), t_h, V_n·α_c, ρ0, μ_c.
+    """
+    n = p.shape[0]
+    for a in range(n):
+        for b in range(n):
+            rx = q[a, b, 0] - p[a, 0]
+            ry = q[a, b, 1] - p[a, 1]
+            vx = v[a, 0] - vb[a, b, 0]
+            vy = v[a, 1] - vb[a, b, 1]
+            dist, hit = closest_conflict(rx, ry, vx, vy, r_s, r_s2, horizon)
+            mask = known[a, b] and active[a] and enabled and a != b
+            c = mask and dist <= r_r and hit
+            conflict[a, b] = c
+            if not (c and dist > 0):
+                f_out[a, b, 0] = 0.0
+                f_out[a, b, 1] = 0.0
+                continue
+            safe = dist
+            mag = v_alpha * _np_pow(np_max(0.0, 1.0 - dist / rho0), mu)
+            nx = rx / safe
+            ny = ry / safe
+            px = -ry / safe
+            py = rx / safe
+            sgn = 1.0 if (vx * px + vy * py) >= 0 else -1.0
+            f_out[a, b, 0] = mag * (-nx + sgn * px)
+            f_out[a, b, 1] = mag * (-ny + sgn * py)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def rows_forces(
+    rows: IntArray,
+    est: FloatArray,
+    vel: FloatArray,
+    active: BoolArray,
+    nb_xy: FloatArray,
+    nb_v: FloatArray,
+    nb_t: FloatArray,
+    nb_mode: NDArray[np.int8],
+    t_s: float,
+    t_stale: float,
+    extrap: float,
+    enabled: bool,
+    r_r: float,
+    r_s: float,
+    r_s2: float,
+    horizon: float,
+    v_alpha: float,
+    rho0: float,
+    mu: float,
+    f_out: FloatArray,
+    conflict: BoolArray,
+) -> int:
+    """:func:`pair_forces` among the agents ``rows`` (R,), reading the neighbour tables
+    (N, N[, 2]) as ``Knowledge.neighbours`` does (q = x + v min(t - t_k, extrap), non-finite
+    -> 0; usable: fresh, airborne, not self); est, vel (N, 2), active (N,).
+
+    Returns the number of True entries of ``conflict`` (R, R)."""
+    nr = rows.shape[0]
+    p = np.empty((nr, 2))
+    v = np.empty((nr, 2))
+    act = np.empty(nr, dtype=np.bool_)
+    q = np.empty((nr, nr, 2))
+    vb = np.empty((nr, nr, 2))
+    known = np.empty((nr, nr), dtype=np.bool_)
+    for ia in range(nr):
+        a = rows[ia]
+        p[ia, 0] = est[a, 0]
+        p[ia, 1] = est[a, 1]
+        v[ia, 0] = vel[a, 0]
+        v[ia, 1] = vel[a, 1]
+        act[ia] = active[a]
+        for ib in range(nr):
+            b = rows[ib]
+            age = t_s - nb_t[a, b]
+            m = np_min(age, extrap)
+            for c in range(2):
+                x = nb_xy[a, b, c] + nb_v[a, b, c] * m
+                q[ia, ib, c] = x if np.isfinite(x) else 0.0
+                vb[ia, ib, c] = nb_v[a, b, c]
+            md = nb_mode[a, b]
+            known[ia, ib] = age <= t_stale and md != _LANDED and md != _LOST and a != b
+    pair_forces(
+        p, v, q, vb, known, act, enabled, r_r, r_s, r_s2, horizon, v_alpha, rho0, mu,
+        f_out, conflict,
+    )  # fmt: skip
+    n_conf = 0
+    for ia in range(nr):
+        for ib in range(nr):
+            if conflict[ia, ib]:
+                n_conf += 1
+    return n_conf
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def avoid_gate(
+    nb_xy: FloatArray,
+    nb_v: FloatArray,
+    nb_t: FloatArray,
+    nb_mode: NDArray[np.int8],
+    est: FloatArray,
+    t_s: float,
+    t_stale: float,
+    r_r: float,
+    ext: float,
+    move: float,
+    rows: BoolArray,
+) -> None:
+    """The agents of ``Swarm._avoid_gate`` into ``rows`` (N,): a or b of a usable pair
+    (fresh, b not LANDED/LOST, b != a) with |x_b - p̂_a| <= R_r + ext |v_b| + move + 1."""
+    n = est.shape[0]
+    for a in range(n):
+        rows[a] = False
+    for a in range(n):
+        for b in range(n):
+            if b == a:
+                continue
+            md = nb_mode[a, b]
+            if not (t_s - nb_t[a, b] <= t_stale and md != _LANDED and md != _LOST):
+                continue
+            dx = nb_xy[a, b, 0] - est[a, 0]
+            dy = nb_xy[a, b, 1] - est[a, 1]
+            vx = nb_v[a, b, 0]
+            vy = nb_v[a, b, 1]
+            reach = r_r + ext * np.sqrt(vx * vx + vy * vy) + move + 1.0
+            if np.sqrt(dx * dx + dy * dy) <= reach:
+                rows[a] = True
+                rows[b] = True

@@ -1,0 +1,147 @@
+"""The swarm's goal-cell exchange after the epoch's messages (spec algorithm.md §8.3; excerpt
+§12.4.3): coincident goals and capture, their events. Part of :class:`swarmcity.swarm.Swarm`."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmcity.avoidance import (
+    ExchangeState,
+    horizon_s,
+    resolution_radius_m,
+)
+from swarmcity.exchange_rules import capture_rules, coincident_rules, exchange_idle
+from swarmcity.modes import SURVEY as _SURVEY
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+
+class SwarmExchange:
+    """Goal exchange of :class:`swarmcity.swarm.Swarm` (SURVEY agents only)."""
+
+    def _goal_exchange(self, delivered: BoolArray) -> None:
+        """Goal-cell exchange after message processing, SURVEY agents only (spec §8.3)."""
+        ap = self.params.avoidance
+        if not (ap.enabled and ap.exchange) or self.n_drones < 2:
+            return
+        if self._waypoints:  # lanes are disjoint strips; swapping cells has no meaning there
+            return
+        p = self.params
+        kn = self.knowledge
+        surv = self.mode == _SURVEY
+        if not surv.any():  # (no SURVEY agent: surv.sum() < 1)
+            return
+        est = self.est_xy_m
+        r_r = resolution_radius_m(ap, p.motion.speed_m_s, self.epoch_s)
+        if exchange_idle(
+            np.ascontiguousarray(delivered, dtype=bool),
+            np.ascontiguousarray(surv),
+            np.ascontiguousarray(self.goal_cell, dtype=np.int64),
+            np.ascontiguousarray(self._exch.coincide_since_s, dtype=np.float64),
+            kn.nb_next,
+            kn.nb_xy,
+            kn.nb_v,
+            kn.nb_t,
+            kn.nb_mode,
+            np.ascontiguousarray(est, dtype=np.float64),
+            float(self.t_s),
+            float(p.knowledge.t_stale_s),
+            float(p.knowledge.extrapolate_max_s),
+            float(r_r),
+        ):
+            # with no delivered coincident goal and no running T_c timer the coincident-goal
+            # rules change nothing; with no SURVEY agent having a usable neighbour within R_r
+            # there is no conflict, hence no capture (spec §8.3)
+            return
+        self._exchange_rules(delivered, surv, est, r_r)
+
+    def _exchange_rules(
+        self, delivered: BoolArray, surv: BoolArray, est: FloatArray, r_r: float
+    ) -> None:
+        """The goal exchange rules (spec §8.3) in the fused kernels (swarmcity.ticks
+        ``coincident_rules``, then ``capture_rules`` with this epoch's forecast): goals, lists,
+        timers, redecisions and events. delivered (N, N) ``[sender, receiver]``, surv (N,),
+        est (N, 2) m, r_r = R_r, m."""
+        p = self.params
+        ap = p.avoidance
+        kp = p.knowledge
+        kn = self.knowledge
+        grid = self.world.grid
+        n = self.n_drones
+        q, ok, nxt = kn.neighbours(self.t_s, np.arange(n), kp.t_stale_s, kp.extrapolate_max_s)
+        ex = self._exch
+        old = self.goal_cell.copy()
+        co_goal = np.empty((n, 2), dtype=np.int64)
+        took = np.empty(n, dtype=bool)
+        first = np.empty(n, dtype=np.int64)
+        redecide = np.empty(n, dtype=bool)
+        listed = np.empty((n, n), dtype=bool)
+        since = np.empty((n, n))
+        coincident_rules(
+            old, nxt, kn.nb_exch, np.ascontiguousarray(delivered, dtype=bool),
+            np.ascontiguousarray(ex.exchanged, dtype=bool),
+            np.ascontiguousarray(ex.coincide_since_s, dtype=np.float64), surv, float(self.t_s),
+            float(ap.t_c_s - 1e-9), co_goal, took, first, redecide, listed, since,
+        )  # fmt: skip
+        self._exch = ExchangeState(listed, since, ex.exchanged_next_cell)
+        for a in np.flatnonzero(took).tolist():
+            self._set_goal_from_p(a, co_goal[a], est[a])
+            self._emit_exchange(a, "take", int(first[a]), old[a], co_goal[a])
+        red = np.flatnonzero(redecide & surv)
+        if red.size:
+            self._decide(red, centre=grid.cell_of(est[red]), exclude=self.goal_cell[red].copy())
+            for a in red:
+                self._emit_exchange(int(a), "redecide", -1, old[a], self.goal_cell[a])
+        # capture (rules 1-4), with this epoch's forecast
+        goal = np.ascontiguousarray(self.goal_cell, dtype=np.int64)
+        captured = np.empty(n, dtype=bool)
+        partner = np.empty(n, dtype=np.int64)
+        cap_goal = np.empty((n, 2), dtype=np.int64)
+        listed2 = listed.copy()
+        exch_cell = np.array(ex.exchanged_next_cell, dtype=np.int64, order="C")
+        ox, oy, cell = self._coarse_consts
+        v_n = p.motion.speed_m_s
+        n_cap = capture_rules(
+            np.ascontiguousarray(est, dtype=np.float64),
+            np.ascontiguousarray(self.vel_m_s, dtype=np.float64), q, kn.nb_v, ok, goal,
+            nxt, surv & ~took & ~redecide, ox, oy, cell,
+            float(ap.capture_factor * p.sensing.footprint_radius_m), float(v_n), float(r_r),
+            float(ap.r_s_m), float(ap.r_s_m**2), float(horizon_s(ap, v_n, grid.cell_m)),
+            captured, partner, cap_goal, listed2, exch_cell,
+        )  # fmt: skip
+        self._exch = ExchangeState(listed2, since, exch_cell)
+        if not n_cap:
+            return
+        for a in np.flatnonzero(captured).tolist():
+            prev_goal = self.goal_cell[a].copy()
+            self._set_goal_from_p(a, cap_goal[a], est[a])
+            self._emit_exchange(a, "capture", int(partner[a]), prev_goal, cap_goal[a])
+
+    def _set_goal_from_p(self, a: int, goal: IntArray, p_hat: FloatArray) -> None:
+        """New goal for agent a with the new leg starting at p̂ (spec §8.3).
+
+        g⁻ ← the old goal (design choice): B3's heading u = c(g) − c(g⁻) then follows the
+        partner's former direction, so the two agents swap roles instead of crossing again.
+        """
+        if np.any(self.goal_cell[a] != goal):
+            self.prev_cell[a] = self.goal_cell[a]
+            self.has_prev[a] = True
+        self.goal_cell[a] = goal
+        self.leg_start_m[a] = p_hat
+        self._new_leg[a] = True
+
+    def _emit_exchange(self, a: int, kind: str, partner: int, old: IntArray, new: IntArray) -> None:
+        self._events.append(
+            {
+                "t_s": self.t_s,
+                "type": "goal_exchange",
+                "agent": a,
+                "kind": kind,
+                "partner": partner,
+                "old_goal": [int(x) for x in old],
+                "goal": [int(x) for x in new],
+            }
+        )

@@ -1,0 +1,406 @@
+"""The swarm's control tick (spec algorithm.md §10): decisions due, reference velocities, the
+collision force, the vehicle model, energy and the mode logic of §9, failures, and their events.
+Part of :class:`swarmcity.swarm.Swarm`."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmcity import ticks as _ticks
+from swarmcity.avoidance import (
+    clear_lists,
+)
+from swarmcity.battery import (
+    BatteryState,
+    battery_step,
+    queue_targets,
+)
+from swarmcity.control import (
+    approach_velocity,
+    cap_speed,
+    carrot_velocity,
+    drive,
+    pid_reset,
+)
+from swarmcity.forces import rows_forces
+from swarmcity.models import VehicleState, hold
+from swarmcity.modes import LANDED as _LANDED
+from swarmcity.modes import LOST as _LOST
+from swarmcity.modes import QUEUED as _QUEUED
+from swarmcity.modes import RETURN as _RETURN
+from swarmcity.modes import SURVEY as _SURVEY
+from swarmcity.modes import Mode, is_sensing
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+_MODE_NAMES = {int(m): m.name for m in Mode}
+
+
+class TickConstants(NamedTuple):
+    """Scalars of the fused PM tick (``ticks.motion_pm``), fixed for a run."""
+
+    v_n_m_s: float  # nominal speed V_n
+    alpha_t_per_m: float  # carrot gain α_t, 1/m (spec §7.1)
+    v_max_m_s: float  # speed cap 1.5 V_n
+    dt_s: float  # control tick dt_c
+    zoh_a: float  # e^(−dt/τ_pm), exact ZOH of PM (spec §7.3)
+    zoh_gain_s: float  # τ_pm (1 − zoh_a)
+    charge_per_tick: float  # dt/T_end (swarmcity.energy.energy_use_time)
+    reserve_s: float  # t_res of the return trigger (spec §9)
+    margin: float  # m of the return trigger
+    endurance_s: float  # T_end
+
+
+class PairConstants(NamedTuple):
+    """Scalars of the pairwise forecast and force (``forces.rows_forces``), in its argument
+    order after t_s (spec §6.2, §8.1-§8.2)."""
+
+    t_stale_s: float  # T_stale of the neighbour table
+    extrapolate_max_s: float  # cap of the extrapolation, 2 s
+    enabled: bool  # avoidance on
+    r_r_m: float  # resolution radius R_r
+    r_s_m: float  # safety radius R_s
+    r_s2_m2: float  # R_s**2
+    horizon_s: float  # t_h = l_s / V_n
+    force_scale_m_s: float  # V_n α_c
+    rho0_m: float  # ρ0 = ρ̃0 R_s
+    mu_c: float  # exponent μ_c
+
+
+class SwarmTick:
+    """Control tick of :class:`swarmcity.swarm.Swarm`."""
+
+    def step(self) -> None:
+        """Advance all drones one control tick: decisions, tracking, avoidance, vehicle, battery."""
+        if self._fast_tick_ok:
+            self._step_fast()
+        else:
+            self._step_full()
+
+    def _step_fast(self) -> bool:
+        """The tick in fused kernels (swarmcity.ticks), bit-identical to _step_full.
+
+        Applies when the model is PM and the battery model ``time`` (checked by the caller:
+        ``_fast_tick_ok``). The reference velocities of RETURN / QUEUED agents are computed
+        here with the numpy functions of the full path; the battery logic runs in full when
+        some agent is in a battery mode, starts a return or is depleted. Returns True.
+        """
+        vs = self._vs
+        err = self._err_m
+        n = self.n_drones
+        ox, oy, cell, r_dec = self._tick_consts
+        mode = self.mode
+        n_due, n_surv, n_ret, n_que, n_lost = _ticks.due_decisions(
+            vs.pos_m, err, self.goal_cell, self.leg_start_m, self.has_prev, mode,
+            ox, oy, cell, r_dec, self._due_buf, self._active_buf,
+        )  # fmt: skip
+        p = self.params
+        if n_due:  # (clear_lists and flatnonzero keep no reference to the buffer)
+            due_mask = self._due_buf
+            self._exch = clear_lists(self._exch, due_mask)
+            self._decide(np.flatnonzero(due_mask))
+        vref = self._zero_force
+        active: BoolArray | None = None
+        n_active = n_surv
+        # with RETURN but no QUEUED agents, the kernel flies the RETURN carrot towards the
+        # base centre itself (queue_targets' RETURN rows; the same float operations)
+        ret_carrot = n_que == 0
+        if n_surv + n_lost < n:  # (not every agent in SURVEY or LOST; counts of the kernel)
+            active = self._active_buf  # is_sensing(mode), the modes that fly, avoid and sense
+            n_active = n_surv + n_ret + n_que  # (active.sum())
+            if n_que:  # reference velocities of the full path (spec §9)
+                est = vs.pos_m + err
+                cp = p.control
+                v_n = p.motion.speed_m_s
+                vref = np.zeros((n, 2))
+                targets, _ = queue_targets(mode, self._bat, est, self.world.bases_xy_m, p.battery)
+                if n_ret:
+                    ret = mode == _RETURN
+                    vref[ret] = carrot_velocity(
+                        est[ret], self.leg_start_m[ret], targets[ret], v_n, cp.alpha_t_per_m
+                    )
+                que = mode == _QUEUED
+                vref[que] = approach_velocity(est[que], targets[que], v_n, cp.slow_radius_m)
+        force_rows = self._no_rows  # the agents with a collision force, and F_A (R, 2)
+        force = self._zero_force
+        ap = p.avoidance
+        if ap.enabled and n > 1 and n_active > 1:
+            est = vs.pos_m + err
+            if active is None:  # (only SURVEY and LOST agents: mode == SURVEY)
+                active = self._active_buf
+            rows, f_a = self._avoid(est, active)
+            if rows.size >= 2:
+                force_rows = np.ascontiguousarray(rows, dtype=np.int64)
+                force = f_a
+        pos = np.empty((n, 2))
+        vel = np.empty((n, 2))
+        charge = np.empty(n)
+        zc = self._zoh_consts
+        flag = _ticks.motion_pm(
+            vs.pos_m, vs.vel_m_s, err, self.goal_cell, self.leg_start_m, mode, ret_carrot,
+            self._bat.target_base, vref, force_rows, force, ox, oy, cell, zc.v_n_m_s,
+            zc.alpha_t_per_m, zc.v_max_m_s, zc.dt_s, zc.zoh_a, zc.zoh_gain_s,
+            self._bat.charge, zc.charge_per_tick, self.world.bases_xy_m, zc.reserve_s, zc.margin,
+            zc.endurance_s,
+            pos, vel, charge,
+        )  # fmt: skip
+        self._new_leg = np.zeros(n, dtype=bool)
+        self._vs = VehicleState(pos, vel, vs.fifo, vs.t_turn_s, vs.dpsi_rad, vs.heading_rad)
+        if n_surv < n and not self._pid_clear:  # LANDED / TAKEOFF / LOST: held (PID reset;
+            still = (mode != _SURVEY) if active is None else ~active  # a no-op when clear)
+            if still.any():
+                self._pid = pid_reset(self._pid, still)
+        self._tick += 1
+        self.t_s += self.control_dt_s
+        if flag:
+            self._battery()
+        else:
+            b = self._bat
+            self._bat = BatteryState(charge, b.target_base, b.queue_t_s, b.timer_s)
+            self._dpsi = np.zeros(n)
+        if self.t_s + 1e-9 >= self._t_fail_min:
+            self._apply_failures()
+        return True
+
+    def _step_full(self) -> None:
+        """The reference numpy tick (spec §10)."""
+        p = self.params
+        dt = self.control_dt_s
+        bases = self.world.bases_xy_m
+        v_n = p.motion.speed_m_s
+        cp = p.control
+        est = self.est_xy_m
+        mode = self.mode
+        surv = mode == _SURVEY
+        c_g = self._goal_xy()
+        d = est - c_g
+        near = np.hypot(d[:, 0], d[:, 1]) < p.behaviours.r_dec_m
+        # passed c(g) along the leg (spec §3.1); the leg starts at c(g-) or where it started
+        passed = self.has_prev & (np.sum(d * (c_g - self.leg_start_m), axis=1) > 0)
+        due = np.flatnonzero(surv & (near | passed))
+        if due.size:
+            due_mask = np.zeros(self.n_drones, dtype=bool)
+            due_mask[due] = True
+            self._exch = clear_lists(self._exch, due_mask)
+            self._decide(due)
+            c_g = self._goal_xy()
+        # reference velocity (spec §7.1, §9)
+        v_ref = np.zeros((self.n_drones, 2))
+        if surv.any():
+            v_ref[surv] = carrot_velocity(
+                est[surv], self.leg_start_m[surv], c_g[surv], v_n, cp.alpha_t_per_m
+            )
+        home = (mode == _RETURN) | (mode == _QUEUED)
+        if home.any():
+            targets, _ = queue_targets(mode, self._bat, est, bases, p.battery)
+            ret = mode == _RETURN
+            if ret.any():  # straight leg with path tracking (spec §9 "returning")
+                v_ref[ret] = carrot_velocity(
+                    est[ret], self.leg_start_m[ret], targets[ret], v_n, cp.alpha_t_per_m
+                )
+            que = mode == _QUEUED
+            if que.any():  # ring slot or pad (design choice: go-to-point with slow-down)
+                v_ref[que] = approach_velocity(est[que], targets[que], v_n, cp.slow_radius_m)
+        active = is_sensing(mode)  # the modes that fly, avoid and sense (_AIR_ACTIVE)
+        # forecast + virtual force (spec §8.1-§8.2)
+        ap = p.avoidance
+        if ap.enabled and self.n_drones > 1 and active.sum() > 1:
+            rows, f_a = self._avoid(est, active)
+            if rows.size >= 2:
+                v_ref[rows] += f_a
+        v_cmd = cap_speed(v_ref, cp.speed_cap * v_n)
+        v_cmd[~active] = 0.0
+        new_leg = self._new_leg
+        self._new_leg = np.zeros(self.n_drones, dtype=bool)
+        still = ~active
+        pos0 = self._vs.pos_m
+        self._vs, self._pid = drive(self._model, self._vs, self._pid, v_cmd, dt, cp, new_leg)
+        self._pid_clear = False
+        if still.any():  # LANDED / TAKEOFF / LOST are held in place, velocity 0
+            pos = np.where(still[:, None], pos0, self._vs.pos_m)
+            self._vs = dataclasses.replace(hold(self._vs, still), pos_m=pos)
+            self._pid = pid_reset(self._pid, still)
+        self._tick += 1
+        self.t_s += dt
+        self._battery()
+        self._apply_failures()
+
+    def _goal_xy(self) -> FloatArray:
+        """(N, 2) goal points, m: c(g), or the metre waypoint of a waypoint strategy."""
+        c_g = self.world.grid.cell_centre(self.goal_cell)
+        if self._waypoints:
+            wp = np.isfinite(self.goal_m[:, 0])
+            c_g[wp] = self.goal_m[wp]
+        return c_g
+
+    def _apply_failures(self) -> None:
+        """Agents whose t_fail has come stop broadcasting and leave: mode LOST (spec §6.4)."""
+        fail = (self.t_fail_s <= self.t_s + 1e-9) & (self.mode != _LOST)
+        if not fail.any():
+            return
+        for a in np.flatnonzero(fail):
+            a = int(a)
+            self._events.append(
+                {
+                    "t_s": self.t_s,
+                    "type": "mode_change",
+                    "agent": a,
+                    "from": _MODE_NAMES[int(self.mode[a])],
+                    "to": "LOST",
+                    "base": -1,
+                }
+            )
+            self._events.append({"t_s": self.t_s, "type": "lost", "agent": a, "reason": "failure"})
+        self.mode = np.where(fail, np.int8(_LOST), self.mode).astype(np.int8)
+        self._vs = hold(self._vs, fail)
+        self._pid = pid_reset(self._pid, fail)
+        self._exch = clear_lists(self._exch, fail)
+
+    def _battery(self) -> None:
+        """Energy, return trigger, base choice, queue, exchange, take-off, depletion (spec §9)."""
+        p = self.params
+        bp = p.battery
+        est = self.est_xy_m
+        if bp.model == "time":  # the time model draws no speed-dependent energy
+            speed = self._no_speed
+        else:
+            vel = self.vel_m_s
+            speed = np.hypot(vel[:, 0], vel[:, 1])
+        load = None
+        if bp.base_choice == "least_eta":
+            load = self.knowledge.base_load(
+                self.t_s, p.knowledge.t_stale_s, len(self.world.bases_xy_m)
+            )
+        up = battery_step(
+            self.mode,
+            self._bat,
+            est,
+            speed,
+            self._dpsi,
+            self.t_s,
+            self.control_dt_s,
+            self.world.bases_xy_m,
+            p.motion.speed_m_s,
+            bp,
+            load,
+        )
+        self._dpsi = np.zeros(self.n_drones)
+        old = self.mode
+        changed = (up.mode != old).nonzero()[0]  # np.flatnonzero of a 1-D mask
+        if changed.size:
+            exchanged = (old == _LANDED) & (up.mode != _LANDED) & ~up.lost
+            base_of = np.where(up.resumed, up.resumed_base, up.state.target_base)
+            for a in changed:
+                a = int(a)
+                self._events.append(
+                    {
+                        "t_s": self.t_s,
+                        "type": "mode_change",
+                        "agent": a,
+                        "from": _MODE_NAMES[int(old[a])],
+                        "to": _MODE_NAMES[int(up.mode[a])],
+                        "base": int(base_of[a]),
+                    }
+                )
+                if exchanged[a]:
+                    self._events.append(
+                        {
+                            "t_s": self.t_s,
+                            "type": "battery_exchange",
+                            "agent": a,
+                            "base": int(base_of[a]),
+                        }
+                    )
+                if up.lost[a]:
+                    self._events.append(
+                        {"t_s": self.t_s, "type": "lost", "agent": a, "reason": "depleted"}
+                    )
+            stop = up.landed | up.lost
+            if stop.any():  # on the pad / lost: velocity and pending inputs to 0 at once
+                self._vs = hold(self._vs, stop)
+                self._pid = pid_reset(self._pid, stop)
+            ret = up.started_return
+            if ret.any():  # straight leg from here; no goal exchange while returning
+                if self._waypoints:
+                    self._strategy.on_return(self, np.flatnonzero(ret), est[ret])
+                self.leg_start_m[ret] = est[ret]
+                self._new_leg |= ret
+                self._exch = clear_lists(self._exch, ret)
+            res = up.resumed
+            if res.any():  # SURVEY with g = the base's search cell, no g- (spec §9 take-off)
+                cells = self.world.grid.cell_of(self.world.bases_xy_m[up.resumed_base[res]])
+                self.goal_cell[res] = cells
+                self.prev_cell[res] = cells
+                self.has_prev[res] = False
+                self.leg_start_m[res] = est[res]
+                self._new_leg |= res
+                self._exch = clear_lists(self._exch, res)
+                if self._waypoints:  # back to where the pattern was left (spec §13 SWEEP)
+                    wp = self._strategy.on_resume(self, np.flatnonzero(res))
+                    if wp is not None:
+                        self.goal_m[res] = wp
+                        self.goal_cell[res] = self.world.grid.cell_of(wp)
+        self.mode = up.mode
+        self._bat = up.state
+
+    def _avoid(self, est: FloatArray, active: BoolArray) -> tuple[IntArray, FloatArray]:
+        """F_A (R, 2), m/s, for the rows R of the avoidance gate; emit conflict-onset events.
+
+        Runs on the closed subset of agents that can be within R_r this epoch (_avoid_gate);
+        returns (rows (R,), F_A); with fewer than 2 rows, F_A is empty and nothing is added.
+        """
+        rows = self._avoid_rows
+        conf = np.zeros(self.n_drones, dtype=bool)
+        f_a = np.zeros((0, 2))
+        if rows.size >= 2:
+            f_a, conflict, n_conf = self._pair_forces(rows, est, active)
+            any_conflict = n_conf > 0
+            if any_conflict:  # (otherwise conf stays all False and there is no onset)
+                busy = conflict.any(axis=1)
+                conf[rows] = busy
+                onset = np.flatnonzero(busy & ~self._in_conflict[rows]) if busy.any() else ()
+                for r in onset:
+                    self._events.append(
+                        {
+                            "t_s": self.t_s,
+                            "type": "avoidance",
+                            "agent": int(rows[r]),
+                            "partners": rows[np.flatnonzero(conflict[r])].tolist(),
+                            "force_m_s": [float(f_a[r, 0]), float(f_a[r, 1])],
+                        }
+                    )
+        self._in_conflict = conf
+        return rows, f_a
+
+    def _pair_forces(
+        self, rows: IntArray, est: FloatArray, active: BoolArray
+    ) -> tuple[FloatArray, BoolArray, int]:
+        """``avoidance_force`` among the agents ``rows`` (R,) with the neighbour tables of
+        ``Knowledge.neighbours``, in the fused kernel (bit-identical): (F_A (R, 2), conflict
+        (R, R), number of conflicting pairs). est (N, 2) position estimates, active (N,)
+        agents that avoid."""
+        kn = self.knowledge
+        n = len(rows)
+        f = np.empty((n, n, 2))
+        conflict = np.empty((n, n), dtype=bool)
+        n_conf = rows_forces(
+            np.ascontiguousarray(rows, dtype=np.int64),
+            np.ascontiguousarray(est, dtype=np.float64),
+            np.ascontiguousarray(self.vel_m_s, dtype=np.float64),
+            np.ascontiguousarray(active, dtype=bool),
+            kn.nb_xy,
+            kn.nb_v,
+            kn.nb_t,
+            kn.nb_mode,
+            float(self.t_s),
+            *self._pair_consts,  # PairConstants, in the order of rows_forces' arguments
+            f,
+            conflict,
+        )
+        return f.sum(axis=1), conflict, n_conf  # Eq. 12.39, numpy's summation as the reference
