@@ -17,8 +17,8 @@ epoch / decisions / avoidance / dynamics]: 10 shared environment 17.7 -> 8.1 [1.
 0.23/2.03 -> 1.44/0.43/0.20/0.18], 10 shared traffic 22.3 -> 11.2 [2.26/1.34/0.45/2.15 ->
 2.09/0.45/0.38/0.19], 10 per-agent 50.5 -> 33.4, 100 shared 152.6 -> 118.4, 100 per-agent
 1011 -> 712. The FTCS kernel (~1.1 ms per simulated s for two 400 x 400 layers) is now half
-of the traffic case. ``SWARMCITY_FTCS_THREADS=2`` (row-chunk parallel FTCS) helps only on an
-idle machine; under load it made every case several times slower.
+of the traffic case. A row-chunk parallel FTCS (removed since) helped only on an idle machine;
+under load it made every case several times slower.
 """
 
 from __future__ import annotations

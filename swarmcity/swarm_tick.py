@@ -84,7 +84,9 @@ class SwarmTick:
             self._step_full()
 
     def _step_fast(self) -> bool:
-        """The tick in fused kernels (swarmcity.ticks), bit-identical to _step_full.
+        """The tick of model PM with the time battery model in fused kernels (swarmcity.ticks):
+        the float operations of _step_full, which runs every other model (the two are still
+        separate: docs/contracts.md, "left").
 
         Applies when the model is PM and the battery model ``time`` (checked by the caller:
         ``_fast_tick_ok``). The reference velocities of RETURN / QUEUED agents are computed
