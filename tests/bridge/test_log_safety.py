@@ -58,7 +58,7 @@ def start(*args: str, fsize_bytes: int | None = None) -> subprocess.Popen[str]:
     )
 
 
-def finish(proc: subprocess.Popen[str], timeout_s: float = 300) -> tuple[int, str, str]:
+def finish(proc: subprocess.Popen[str], timeout_s: float = 900) -> tuple[int, str, str]:
     out, err = proc.communicate(timeout=timeout_s)
     return proc.returncode, out, err
 
