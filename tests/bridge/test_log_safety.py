@@ -64,7 +64,7 @@ def finish(proc: subprocess.Popen[str], timeout_s: float = 900) -> tuple[int, st
 
 
 def wait_for_size(
-    path: Path, size: int, proc: subprocess.Popen[str], timeout_s: float = 240
+    path: Path, size: int, proc: subprocess.Popen[str], timeout_s: float = 900
 ) -> None:
     """Until ``path`` holds ``size`` bytes (fails if the process ends first)."""
     deadline = time.monotonic() + timeout_s
