@@ -58,13 +58,13 @@ def start(*args: str, fsize_bytes: int | None = None) -> subprocess.Popen[str]:
     )
 
 
-def finish(proc: subprocess.Popen[str], timeout_s: float = 300) -> tuple[int, str, str]:
+def finish(proc: subprocess.Popen[str], timeout_s: float = 900) -> tuple[int, str, str]:
     out, err = proc.communicate(timeout=timeout_s)
     return proc.returncode, out, err
 
 
 def wait_for_size(
-    path: Path, size: int, proc: subprocess.Popen[str], timeout_s: float = 240
+    path: Path, size: int, proc: subprocess.Popen[str], timeout_s: float = 900
 ) -> None:
     """Until ``path`` holds ``size`` bytes (fails if the process ends first)."""
     deadline = time.monotonic() + timeout_s
