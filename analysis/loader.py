@@ -361,7 +361,7 @@ def _states(st: Sequence[Any], ids: IntArray) -> tuple[FloatArray, IntArray, Boo
     charge = np.full((n, nd), np.nan)
     id_list = ids.tolist()
     same = [i for i, s in enumerate(st) if _ids_equal(s.drone_id, id_list)]
-    if same:
+    if same and nd:  # (no drones at all: nothing to fill)
         rows = np.asarray(same)
         xy[rows] = _rows_xy([st[i].xy_m for i in same]).reshape(len(same), nd, 2)
         mode[rows] = np.array([st[i].mode for i in same], dtype=np.int64).reshape(-1, nd)
