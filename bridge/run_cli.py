@@ -45,7 +45,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--seed", type=int, help="seed of the run (swarm, demand and SUMO --seed)")
     p.add_argument("--duration", type=float, metavar="S", help="mission length, simulated s")
     p.add_argument("--drones", type=int, metavar="N", help="number of drones (0 = traffic only)")
-    p.add_argument("--strategy", help="bbsva (default), random, sweep, greedy, evap or kn-repel")
+    p.add_argument(
+        "--strategy",
+        help="bbsva (default), random, sweep, greedy, evap, kn-repel, or your own strategy as "
+        "path/to/file.py:Class or module:Class (docs/guide.md, 'Your own strategy')",
+    )
     p.add_argument(
         "--task",
         choices=("traffic", "pedestrians", "environment", "surveillance"),

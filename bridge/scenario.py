@@ -22,7 +22,7 @@ from city.config import CityConfig, EnvironmentConfig, PedestrianConfig, Traffic
 from swarmcity.config import apply_overrides, from_mapping, param, read_toml, to_mapping
 from swarmcity.errors import ConfigError
 from swarmcity.params import SwarmParams
-from swarmcity.strategies import STRATEGIES
+from swarmcity.strategies import resolve_strategy
 
 TASKS = ("traffic", "pedestrians", "environment", "surveillance")
 
@@ -39,7 +39,9 @@ class RunSettings:
     seed: int = param(1, lo=0, hi=2**31 - 1, doc="seed of every random stream and of SUMO")
     drones: int = param(10, lo=0, hi=250, doc="number of drones (0 = the traffic alone)")
     strategy: str = param(
-        "bbsva", doc="goal selector: bbsva, random, sweep, greedy, evap, kn-repel"
+        "bbsva",
+        doc="goal selector: bbsva, random, sweep, greedy, evap, kn-repel, or your own "
+        "as path/to/file.py:Class or module:Class",
     )
     traffic_source: Literal["live", "replay"] = param(
         "live", doc="live = SUMO through libsumo; replay = the traffic recorded in replay_log"
@@ -48,9 +50,7 @@ class RunSettings:
     out: str = param("out/run.mcap", doc="path of the MCAP log to write")
 
     def validate(self) -> None:
-        if self.strategy not in STRATEGIES:
-            known = ", ".join(sorted(STRATEGIES))
-            raise ConfigError("", "strategy", f"expected one of {known}, got {self.strategy!r}")
+        resolve_strategy(self.strategy)  # a registered name or file.py:Class / module:Class
         if self.traffic_source == "replay" and not self.replay_log:
             raise ConfigError("", "replay_log", "a replay needs the path of a recorded log")
         if self.task == "surveillance" and self.traffic_source == "replay":

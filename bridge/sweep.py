@@ -67,6 +67,7 @@ from typing import Any
 from bridge.executors import Executor
 from swarmcity.config import from_mapping, param, read_toml
 from swarmcity.errors import ConfigError, InputError, SwarmCityError
+from swarmcity.plugins import strategy_label
 
 __all__ = [
     "METRIC_COLUMNS",
@@ -329,8 +330,9 @@ def plan_sweep(spec: SweepSpec, out_dir: str | Path | None = None) -> list[RunSp
                         sc = load_scenario(
                             p, sets, {"run": {"seed": seed, "strategy": strategy, "drones": n}}
                         )
-                        run_id = f"{stem}/{vname}/{strategy}/n{n}/s{seed}"
-                        out = root / stem / vname / f"{strategy}-n{n}-s{seed}.mcap"
+                        label = strategy_label(strategy)  # file-name safe (user code)
+                        run_id = f"{stem}/{vname}/{label}/n{n}/s{seed}"
+                        out = root / stem / vname / f"{label}-n{n}-s{seed}.mcap"
                         run = RunSpec(
                             run_id,
                             str(p),

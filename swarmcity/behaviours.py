@@ -1,9 +1,14 @@
-"""Behaviours B1-B6 of BB-SvA as registered, vectorised scorers (spec algorithm.md §3.2, §4).
+"""Behaviours B1-B6 of BB-SvA: one numba function per formula, and their registry (spec §3.2, §4).
 
-Each scorer maps a :class:`DecisionContext` (D deciding agents x 8 Moore candidates) to a
-(D, 8) score array in [0, 1]. Invalid candidates may get any value: fusion masks them. Scorers are
-registered with :func:`behaviour` in :data:`BEHAVIOURS` in the fusion order B1..B6 (the order
-of the weights); the code never branches on behaviour names.
+Each behaviour is a *row scorer* ``fn(k, d, out)``: it reads the decision arrays ``k``
+(:data:`DecisionArrays`, the numba view of a :class:`DecisionContext`), writes the scores of
+the 8 Moore candidates of decision row ``d`` into ``out`` (8,), in [0, 1]. Invalid candidates
+may get any value: the fusion masks them. These functions are the code that runs: the fused
+kernel of :mod:`swarmcity.decision` calls the scorers of :data:`BEHAVIOURS` in the order of the
+weights w1..w6; edit one here, or replace it in the registry, and the decisions change.
+
+A registered scorer may also be a plain Python function ``fn(ctx) -> (D, 8)`` over a
+:class:`DecisionContext` (numpy, no numba needed); the kernel then reads its precomputed scores.
 
 Provenance: excerpt §11.2.1 (behaviours score the 8 surrounding cells, fused by weights; the
 motion is unpredictable), §10.1.2 (only the surveillance behaviour changes with the task). The
@@ -12,22 +17,46 @@ formulas of B2-B6 and the task field of B5 are spec design choices.
 
 from __future__ import annotations
 
+import math
+from collections import namedtuple
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numba import njit
+from numba.extending import is_jitted
 from numpy.typing import NDArray
 
+from swarmcity.pairwise import pairwise_sum
 from swarmcity.params import BehaviourParams, LayerParams
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
-__all__ = ["BEHAVIOURS", "DecisionContext", "behaviour", "minmax", "score_all", "task_field"]
+__all__ = [
+    "BEHAVIOURS",
+    "DecisionArrays",
+    "DecisionContext",
+    "behaviour",
+    "decision_arrays",
+    "far_field_offsets",
+    "kappa_by_task",
+    "minmax_row",
+    "register_behaviour",
+    "score",
+]
 
 TASK_ENV, TASK_TRAFFIC, TASK_PED = 0, 1, 2
-_TASK_NAMES = ("environment", "traffic", "pedestrians")
+#: Map layers of each task code, in ``DecisionContext.coarse`` (B1's first layer first).
+TASK_LAYERS = (
+    ("environment/P",),
+    ("traffic/L1", "traffic/L2"),
+    ("pedestrians/L1", "pedestrians/L2"),
+)
+
+_jit = njit(cache=True, nogil=True, error_model="numpy")
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,149 +102,312 @@ class DecisionContext:
     layers: LayerParams
 
 
-Scorer = Callable[[DecisionContext], FloatArray]
+#: The arrays of a :class:`DecisionContext` as the row scorers read them (a numba namedtuple):
+#: the DecisionContext fields of the same meaning, plus f_env / f_tl1 / f_tl2 / f_pl1 / f_pl2
+#: (M, NI, NJ) the environment P, traffic L1/L2 and pedestrian L1/L2 means (a dummy
+#: (1, 1, 1) map for an absent task), kappa (3,) per task code (:func:`kappa_by_task`), and the
+#: scalars d_r (m), n_s, d_b (m) of :class:`BehaviourParams`.
+DecisionArrays = namedtuple(
+    "DecisionArrays",
+    "owner task goal prev has_prev cand valid c_goal c_cand q ok nxt "
+    "f_env f_tl1 f_tl2 f_pl1 f_pl2 kappa d_inv valid_cells ff u_random d_r n_s d_b",
+)
 
-#: Registry: behaviour name -> scorer, in the order of the weights w1..w6.
+Scorer = Callable[..., Any]
+#: Registry: behaviour name -> scorer, in the order of the weights w1..w6 (filled below).
 BEHAVIOURS: dict[str, Scorer] = {}
 
 
+def register_behaviour(name: str, fn: Scorer, replace: bool = False) -> Scorer:
+    """Put scorer ``fn`` under ``name``: a numba row scorer ``fn(k, d, out)`` (``@njit``) or a
+    Python ``fn(ctx: DecisionContext) -> (D, 8)``. A new name is appended to the fusion order
+    (it then needs a weight); ``replace=True`` swaps an existing one in place (same weight)."""
+    if name in BEHAVIOURS and not replace:
+        raise ValueError(f"behaviour {name!r} already registered (replace=True swaps it)")
+    if replace and name not in BEHAVIOURS:
+        raise ValueError(f"no behaviour {name!r} to replace; known: {', '.join(BEHAVIOURS)}")
+    BEHAVIOURS[name] = fn
+    return fn
+
+
 def behaviour(name: str) -> Callable[[Scorer], Scorer]:
-    """Register a scorer under ``name`` (appended to the fusion order)."""
-
-    def deco(fn: Scorer) -> Scorer:
-        if name in BEHAVIOURS:
-            raise ValueError(f"behaviour {name!r} already registered")
-        BEHAVIOURS[name] = fn
-        return fn
-
-    return deco
+    """Decorator form of :func:`register_behaviour` (appends a new name)."""
+    return lambda fn: register_behaviour(name, fn)
 
 
-def minmax(x: FloatArray, valid: BoolArray) -> FloatArray:
-    """mm(x) = (x - min)/(max - min) over the valid candidates of each row; 0.5 if max = min."""
-    big = np.where(valid, x, np.inf).min(axis=1, keepdims=True)
-    top = np.where(valid, x, -np.inf).max(axis=1, keepdims=True)
-    span = top - big
-    ok = np.isfinite(span) & (span > 0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = np.where(ok, (x - big) / np.where(ok, span, 1.0), 0.5)
-    return np.where(valid, out, 0.0)
+def kappa_by_task(layers: LayerParams) -> FloatArray:
+    """The kappa table (3,) by task code: 0 for the environment, kappa of traffic, pedestrians
+    (spec §4.2: b1 = (1 - kappa) mm(Phi_L1) + kappa mm(Phi_L2), and B5's task field)."""
+    return np.array([0.0, layers.traffic.kappa, layers.pedestrians.kappa])
 
 
-def _gather(field_m: FloatArray, owner: IntArray, cells: IntArray) -> FloatArray:
-    """field_m (M, NI, NJ) at owner (D,) and cells (D, ..., 2), clipped indices."""
-    ni, nj = field_m.shape[1:]
-    i = np.clip(cells[..., 0], 0, ni - 1)
-    j = np.clip(cells[..., 1], 0, nj - 1)
-    o = owner.reshape(owner.shape + (1,) * (cells.ndim - 2))
-    return field_m[o, i, j]
+_DUMMY_MAP = np.zeros((1, 1, 1))
 
 
-def _road_task_b1(ctx: DecisionContext, task: str, kappa: float, rows: BoolArray) -> FloatArray:
-    o, c, v = ctx.owner[rows], ctx.cand[rows], ctx.valid[rows]
-    l1 = _gather(ctx.coarse[f"{task}/L1"], o, c)
-    l2 = _gather(ctx.coarse[f"{task}/L2"], o, c)
-    return (1.0 - kappa) * minmax(l1, v) + kappa * minmax(l2, v)
+def decision_arrays(ctx: DecisionContext) -> Any:
+    """The :data:`DecisionArrays` of ``ctx`` (what a row scorer reads)."""
+    co, bp = ctx.coarse, ctx.params
+    return DecisionArrays(
+        ctx.owner, ctx.task, ctx.goal, ctx.prev, ctx.has_prev, ctx.cand, ctx.valid,
+        ctx.c_goal_m, ctx.c_cand_m, np.ascontiguousarray(ctx.nbr_q_m), ctx.nbr_ok,
+        np.ascontiguousarray(ctx.nbr_next), co.get("environment/P", _DUMMY_MAP),
+        co.get("traffic/L1", _DUMMY_MAP), co.get("traffic/L2", _DUMMY_MAP),
+        co.get("pedestrians/L1", _DUMMY_MAP), co.get("pedestrians/L2", _DUMMY_MAP),
+        kappa_by_task(ctx.layers), ctx.d_inv_cell_m, ctx.valid_cells, ctx.ff_offsets,
+        np.ascontiguousarray(ctx.u_random), float(bp.d_r_m), int(bp.n_s), float(bp.d_b_m),
+    )  # fmt: skip
 
 
-@behaviour("surveillance")
-def b1_surveillance(ctx: DecisionContext) -> FloatArray:
-    """B1 task behaviour (spec §4): mm(Phi_P), or (1-kappa) mm(Phi_L1) + kappa mm(Phi_L2)."""
-    out = np.zeros(ctx.valid.shape)
-    rows = ctx.task == TASK_ENV
-    if rows.any():
-        vals = _gather(ctx.coarse["environment/P"], ctx.owner[rows], ctx.cand[rows])
-        out[rows] = minmax(vals, ctx.valid[rows])
-    for code, name in ((TASK_TRAFFIC, "traffic"), (TASK_PED, "pedestrians")):
-        rows = ctx.task == code
-        if rows.any():
-            kappa = getattr(ctx.layers, name).kappa
-            out[rows] = _road_task_b1(ctx, name, kappa, rows)
+def score(scorer: Scorer, ctx: DecisionContext) -> FloatArray:
+    """(D, 8) scores of one behaviour over ``ctx`` (a numba row scorer row by row, or a Python
+    scorer called once): to look at, or test, a single behaviour."""
+    if not is_jitted(scorer):
+        return np.asarray(scorer(ctx), dtype=np.float64)
+    k = decision_arrays(ctx)
+    out = np.zeros((len(ctx.agent), 8))
+    for d in range(len(ctx.agent)):
+        scorer(k, d, out[d])
     return out
 
 
-@behaviour("keep_distance")
-def b2_keep_distance(ctx: DecisionContext) -> FloatArray:
-    """B2: 1 - min(1, sum_k max(0, 1 - |c_j - q_k|/d_R)^2); 0 if c_j is some g_k."""
-    diff = ctx.c_cand_m[:, :, None, :] - ctx.nbr_q_m[:, None, :, :]  # (D, 8, N, 2)
-    dist = np.sqrt(np.sum(diff * diff, axis=-1))
-    r = np.where(ctx.nbr_ok[:, None, :], np.maximum(0.0, 1.0 - dist / ctx.params.d_r_m) ** 2, 0)
-    b = 1.0 - np.minimum(1.0, r.sum(axis=2))
-    same = np.all(ctx.cand[:, :, None, :] == ctx.nbr_next[:, None, :, :], axis=-1)
-    taken = np.any(same & ctx.nbr_ok[:, None, :], axis=2)
-    return np.where(taken, 0.0, b)
+# ------------------------------------------------------------------ helpers of the formulas
+@_jit
+def minmax_row(x: FloatArray, valid: BoolArray, out: FloatArray) -> None:
+    """mm(x) = (x - min)/(max - min) over the valid entries of x (C,); 0.5 for all when
+    max = min; 0 at invalid entries (spec §3.2)."""
+    lo = math.inf
+    hi = -math.inf
+    for j in range(x.shape[0]):
+        if valid[j]:
+            lo = min(lo, x[j])
+            hi = max(hi, x[j])
+    span = hi - lo
+    ok = math.isfinite(span) and span > 0
+    for j in range(x.shape[0]):
+        if not valid[j]:
+            out[j] = 0.0
+        elif ok:
+            out[j] = (x[j] - lo) / span
+        else:
+            out[j] = 0.5
 
 
-@behaviour("straight")
-def b3_straight(ctx: DecisionContext) -> FloatArray:
-    """B3: ((1 + u.e_j)/2)^n_s, u = unit(c_g - c_g-); 0.5 without g^-."""
-    e = ctx.c_cand_m - ctx.c_goal_m[:, None, :]
-    e /= np.maximum(np.linalg.norm(e, axis=-1, keepdims=True), 1e-12)
-    u = (ctx.goal - ctx.prev).astype(np.float64)
-    nu = np.linalg.norm(u, axis=-1, keepdims=True)
-    has = ctx.has_prev & (nu[:, 0] > 0)
-    u = np.where(has[:, None], u / np.maximum(nu, 1e-12), 0.0)
-    b = ((1.0 + np.einsum("dk,djk->dj", u, e)) / 2.0) ** ctx.params.n_s
-    return np.where(has[:, None], b, 0.5)
+@_jit
+def _clip(v: int, hi: int) -> int:
+    return min(max(v, 0), hi)
 
 
-@behaviour("borders")
-def b4_borders(ctx: DecisionContext) -> FloatArray:
-    """B4: min(1, d_inv(c_j)/d_B)."""
-    d = _gather(ctx.d_inv_cell_m[None], np.zeros(len(ctx.agent), np.int64), ctx.cand)
-    return np.minimum(1.0, d / ctx.params.d_b_m)
+@_jit
+def _inside(ci: int, cj: int, valid_cells: BoolArray) -> bool:
+    """Whether search cell (ci, cj) lies in the grid and is a valid cell."""
+    ni, nj = valid_cells.shape
+    return ci >= 0 and ci < ni and cj >= 0 and cj < nj and valid_cells[ci, cj]
 
 
-def task_field(ctx: DecisionContext, cells: IntArray, inside: BoolArray) -> FloatArray:
-    """B5 task field T at cells (D, K, 2) (spec §3.2); maxima over the disc, -inf outside."""
-    out = np.full(cells.shape[:2], -np.inf)
-    rows = ctx.task == TASK_ENV
-    if rows.any():
-        out[rows] = _gather(ctx.coarse["environment/P"], ctx.owner[rows], cells[rows])
-    for code, name in ((TASK_TRAFFIC, "traffic"), (TASK_PED, "pedestrians")):
-        rows = ctx.task == code
-        if not rows.any():
+@_jit
+def _road_maps(k: Any, tk: int) -> tuple[FloatArray, FloatArray]:
+    """(Phi_L1, Phi_L2) maps (M, NI, NJ) of road task ``tk`` (1 traffic, 2 pedestrians)."""
+    if tk == TASK_PED:
+        return k.f_pl1, k.f_pl2
+    return k.f_tl1, k.f_tl2
+
+
+@_jit
+def _unit_to_candidates(k: Any, d: int) -> tuple[FloatArray, FloatArray]:
+    """e_j = unit(c_j - c_g) of row d: (x (8,), y (8,)) components."""
+    ex = np.empty(8)
+    ey = np.empty(8)
+    for j in range(8):
+        dx = k.c_cand[d, j, 0] - k.c_goal[d, 0]
+        dy = k.c_cand[d, j, 1] - k.c_goal[d, 1]
+        n = max(math.sqrt(dx * dx + dy * dy), 1e-12)
+        ex[j] = dx / n
+        ey[j] = dy / n
+    return ex, ey
+
+
+# ------------------------------------------------------------------ the six behaviours
+@_jit
+def b1_surveillance(k: Any, d: int, out: FloatArray) -> None:
+    """B1 task behaviour (spec §4): b1 = mm(Phi_P) for the environment; for traffic and
+    pedestrians b1 = (1 - kappa) mm(Phi_L1) + kappa mm(Phi_L2); 0 for another task code."""
+    o = k.owner[d]
+    tk = k.task[d]
+    ni, nj = k.valid_cells.shape
+    x1 = np.empty(8)
+    x2 = np.empty(8)
+    f_l1, f_l2 = _road_maps(k, tk)
+    for j in range(8):
+        ci = _clip(k.cand[d, j, 0], ni - 1)
+        cj = _clip(k.cand[d, j, 1], nj - 1)
+        if tk == TASK_ENV:
+            x1[j] = k.f_env[o, ci, cj]
+        else:
+            x1[j] = f_l1[o, ci, cj]
+            x2[j] = f_l2[o, ci, cj]
+    m1 = np.empty(8)
+    minmax_row(x1, k.valid[d], m1)
+    if tk == TASK_ENV:
+        out[:] = m1
+    elif tk == TASK_TRAFFIC or tk == TASK_PED:
+        m2 = np.empty(8)
+        minmax_row(x2, k.valid[d], m2)
+        for j in range(8):
+            out[j] = (1.0 - k.kappa[tk]) * m1[j] + k.kappa[tk] * m2[j]
+    else:
+        out[:] = 0.0
+
+
+@_jit
+def b2_keep_distance(k: Any, d: int, out: FloatArray) -> None:
+    """B2: r_j = sum_k max(0, 1 - |c_j - q_k|/d_R)^2 over usable neighbours k (numpy's
+    pairwise order); b2 = 1 - min(1, r_j); b2 = 0 if c_j is some neighbour's next_cell g_k."""
+    n_nb = k.q.shape[1]
+    r = np.empty(n_nb)
+    for j in range(8):
+        for m in range(n_nb):
+            dx = k.c_cand[d, j, 0] - k.q[d, m, 0]
+            dy = k.c_cand[d, j, 1] - k.q[d, m, 1]
+            dist = math.sqrt(dx * dx + dy * dy)
+            if k.ok[d, m]:
+                t = max(0.0, 1.0 - dist / k.d_r)
+                r[m] = t * t
+            else:
+                r[m] = 0.0
+        b = 1.0 - min(1.0, pairwise_sum(r))
+        taken = False
+        for m in range(n_nb):
+            same = k.cand[d, j, 0] == k.nxt[d, m, 0] and k.cand[d, j, 1] == k.nxt[d, m, 1]
+            if k.ok[d, m] and same:
+                taken = True
+        out[j] = 0.0 if taken else b
+
+
+@_jit
+def b3_straight(k: Any, d: int, out: FloatArray) -> None:
+    """B3: ((1 + u.e_j)/2)^n_s with u = unit(c_g - c_g-) (in cell units); 0.5 for every j
+    without g^- (or g = g^-)."""
+    ex, ey = _unit_to_candidates(k, d)
+    ux = float(k.goal[d, 0] - k.prev[d, 0])
+    uy = float(k.goal[d, 1] - k.prev[d, 1])
+    nu = math.sqrt(ux * ux + uy * uy)
+    if not (k.has_prev[d] and nu > 0):
+        out[:] = 0.5
+        return
+    ux = ux / max(nu, 1e-12)
+    uy = uy / max(nu, 1e-12)
+    for j in range(8):
+        x = (1.0 + (ux * ex[j] + uy * ey[j])) / 2.0
+        if k.n_s == 1:
+            out[j] = x
+        elif k.n_s == 2:
+            out[j] = x * x
+        else:
+            out[j] = math.pow(x, float(k.n_s))
+
+
+@_jit
+def b4_borders(k: Any, d: int, out: FloatArray) -> None:
+    """B4: min(1, d_inv(c_j)/d_B), d_inv the distance to the border / no-fly at the centre."""
+    ni, nj = k.valid_cells.shape
+    for j in range(8):
+        ci = _clip(k.cand[d, j, 0], ni - 1)
+        cj = _clip(k.cand[d, j, 1], nj - 1)
+        out[j] = min(1.0, k.d_inv[ci, cj] / k.d_b)
+
+
+@_jit
+def task_field(k: Any, d: int, tf: FloatArray) -> None:
+    """B5's task field T (spec §3.2) at the far-field cells g + ff (K,) of row d into ``tf``;
+    -inf outside the area. T = Phi_P for the environment; for road tasks
+    T = (1 - kappa) Phi_L1/max Phi_L1 + kappa Phi_L2/max Phi_L2, maxima over the disc, a term
+    dropped when its maximum is 0."""
+    o = k.owner[d]
+    tk = k.task[d]
+    ni, nj = k.valid_cells.shape
+    f_l1, f_l2 = _road_maps(k, tk)
+    max1 = -math.inf
+    max2 = -math.inf
+    for m in range(k.ff.shape[0]):
+        ci = k.goal[d, 0] + k.ff[m, 0]
+        cj = k.goal[d, 1] + k.ff[m, 1]
+        inside = _inside(ci, cj, k.valid_cells)
+        cci = _clip(ci, ni - 1)
+        ccj = _clip(cj, nj - 1)
+        if tk == TASK_ENV:
+            tf[m] = k.f_env[o, cci, ccj] if inside else -math.inf
+        elif inside:
+            max1 = max(max1, f_l1[o, cci, ccj])
+            max2 = max(max2, f_l2[o, cci, ccj])
+    if tk == TASK_ENV:
+        return
+    ok1 = math.isfinite(max1) and max1 > 0
+    ok2 = math.isfinite(max2) and max2 > 0
+    w1 = 1.0 - k.kappa[tk]
+    w2 = k.kappa[tk]
+    for m in range(k.ff.shape[0]):
+        ci = k.goal[d, 0] + k.ff[m, 0]
+        cj = k.goal[d, 1] + k.ff[m, 1]
+        if not _inside(ci, cj, k.valid_cells):
+            tf[m] = -math.inf
             continue
-        kappa = getattr(ctx.layers, name).kappa
-        t = np.zeros((int(rows.sum()), cells.shape[1]))
-        for w, lay in ((1.0 - kappa, "L1"), (kappa, "L2")):
-            f = _gather(ctx.coarse[f"{name}/{lay}"], ctx.owner[rows], cells[rows])
-            fmax = np.where(inside[rows], f, -np.inf).max(axis=1, keepdims=True)
-            ok = np.isfinite(fmax) & (fmax > 0)
-            t += np.where(ok, w * f / np.where(ok, fmax, 1.0), 0.0)
-        out[rows] = t
-    return np.where(inside, out, -np.inf)
+        cci = _clip(ci, ni - 1)
+        ccj = _clip(cj, nj - 1)
+        t1 = w1 * f_l1[o, cci, ccj] / max1 if ok1 else 0.0
+        t2 = w2 * f_l2[o, cci, ccj] / max2 if ok2 else 0.0
+        tf[m] = (0.0 + t1) + t2
 
 
-@behaviour("far_field")
-def b5_far_field(ctx: DecisionContext) -> FloatArray:
-    """B5: (1 + e_j . unit(x* - c_g))/2, x* = argmax of T within R_ff outside {g} + N8(g)."""
-    n = len(ctx.agent)
-    if ctx.ff_offsets.size == 0 or n == 0:
-        return np.full(ctx.valid.shape, 0.5)
-    cells = ctx.goal[:, None, :] + ctx.ff_offsets[None, :, :]  # (D, K, 2)
-    ni, nj = ctx.valid_cells.shape
-    inb = (cells[..., 0] >= 0) & (cells[..., 0] < ni) & (cells[..., 1] >= 0) & (cells[..., 1] < nj)
-    inside = (
-        inb & ctx.valid_cells[np.clip(cells[..., 0], 0, ni - 1), np.clip(cells[..., 1], 0, nj - 1)]
-    )
-    t = task_field(ctx, cells, inside)
-    best = np.argmax(t, axis=1)
-    tmax = t[np.arange(n), best]
-    tmin = np.where(inside, t, np.inf).min(axis=1)
-    flat = ~np.isfinite(tmax) | (tmax <= tmin)
-    x_star = ctx.ff_offsets[best].astype(np.float64)  # direction in cell units
-    x_star /= np.maximum(np.linalg.norm(x_star, axis=-1, keepdims=True), 1e-12)
-    e = ctx.c_cand_m - ctx.c_goal_m[:, None, :]
-    e /= np.maximum(np.linalg.norm(e, axis=-1, keepdims=True), 1e-12)
-    b = (1.0 + np.einsum("dk,djk->dj", x_star, e)) / 2.0
-    return np.where(flat[:, None], 0.5, b)
+@_jit
+def b5_far_field(k: Any, d: int, out: FloatArray) -> None:
+    """B5: (1 + e_j . unit(x* - c_g))/2, x* the cell of highest task field T within R_ff of
+    c_g outside {g} + N8(g) (first of equal maxima); 0.5 if T is constant there or no cell."""
+    n_ff = k.ff.shape[0]
+    if n_ff == 0:
+        out[:] = 0.5
+        return
+    tf = np.empty(n_ff)
+    task_field(k, d, tf)
+    t_max = -math.inf
+    t_min = math.inf
+    best = 0
+    for m in range(n_ff):
+        if tf[m] > t_max:
+            t_max = tf[m]
+            best = m
+        if tf[m] != -math.inf:  # inside
+            t_min = min(t_min, tf[m])
+    if (not math.isfinite(t_max)) or t_max <= t_min:
+        out[:] = 0.5
+        return
+    sx = float(k.ff[best, 0])
+    sy = float(k.ff[best, 1])
+    ns = max(math.sqrt(sx * sx + sy * sy), 1e-12)
+    sx = sx / ns
+    sy = sy / ns
+    ex, ey = _unit_to_candidates(k, d)
+    for j in range(8):
+        out[j] = (1.0 + (sx * ex[j] + sy * ey[j])) / 2.0
 
 
-@behaviour("random")
-def b6_random(ctx: DecisionContext) -> FloatArray:
-    """B6: U(0, 1) per candidate and decision (agent's decision stream)."""
-    return ctx.u_random
+@_jit
+def b6_random(k: Any, d: int, out: FloatArray) -> None:
+    """B6: b6 ~ U(0, 1) per candidate and decision (the agent's decision stream)."""
+    for j in range(8):
+        out[j] = k.u_random[d, j]
+
+
+for _name, _fn in (
+    ("surveillance", b1_surveillance),
+    ("keep_distance", b2_keep_distance),
+    ("straight", b3_straight),
+    ("borders", b4_borders),
+    ("far_field", b5_far_field),
+    ("random", b6_random),
+):
+    register_behaviour(_name, _fn)
+#: The six scorers of BB-SvA as shipped (to restore the registry).
+DEFAULT_BEHAVIOURS: tuple[tuple[str, Scorer], ...] = tuple(BEHAVIOURS.items())
 
 
 def far_field_offsets(r_ff_m: float, cell_m: float) -> IntArray:
@@ -226,8 +418,3 @@ def far_field_offsets(r_ff_m: float, cell_m: float) -> IntArray:
         np.maximum(np.abs(di), np.abs(dj)) > 1
     )
     return np.stack([di[keep], dj[keep]], axis=1).astype(np.int64)
-
-
-def score_all(ctx: DecisionContext) -> FloatArray:
-    """(D, B, 8) score matrix of every registered behaviour, in registry order."""
-    return np.stack([fn(ctx) for fn in BEHAVIOURS.values()], axis=1)

@@ -1,7 +1,9 @@
 """Goal selectors behind one interface and a registry (spec algorithm.md §3, §13).
 
-A run names its strategy by string (``STRATEGIES[name]()``); the swarm never branches on it.
-Baselines replace only the goal selector; grids, motion, radio and metrics stay the same.
+A run names its strategy by string: a registered name below, or user code ``file.py:Class`` /
+``module:Class`` (:func:`resolve_strategy`; the interface is swarmcity.strategy_api); the swarm
+never branches on it. Baselines replace only the goal selector; grids, motion, radio and metrics
+stay the same.
 
 - ``bbsva``: fused behaviours B1..B6 (spec §3.3).
 - ``random``: uniform among valid candidates (= w6 = 1).
@@ -18,17 +20,19 @@ Baselines replace only the goal selector; grids, motion, radio and metrics stay 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
-from typing import TYPE_CHECKING, Protocol
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmcity import fastscore as _fastscore
-from swarmcity.behaviours import BEHAVIOURS, DecisionContext, score_all
-from swarmcity.decision import argmax_ties, fuse, normalise_weights
+from swarmcity.behaviours import BEHAVIOURS, DecisionContext, kappa_by_task
+from swarmcity.decision import argmax_ties, fused_kernel, normalise_weights
+from swarmcity.errors import ConfigError
 from swarmcity.grid import MOORE
 from swarmcity.params import BehaviourParams, LayerParams, SwarmParams
+from swarmcity.plugins import is_plugin, load_object
+from swarmcity.strategy_api import BaseStrategy, Choice, Strategy, missing_members
 
 if TYPE_CHECKING:
     from swarmcity.swarm import Swarm
@@ -37,61 +41,15 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 
-__all__ = ["STRATEGIES", "Choice", "Strategy", "make_strategy", "strategy"]
-
-
-@dataclasses.dataclass(frozen=True)
-class Choice:
-    """Result of one vectorised decision round for D agents.
-
-    idx: (D,) chosen candidate index into MOORE (-1: none); scores: (D, B, 8) or None;
-    values: (D, 8) fused V or None; tie: (D,) bool.
-    """
-
-    idx: IntArray
-    scores: FloatArray | None
-    values: FloatArray | None
-    tie: BoolArray
-
-
-class Strategy(Protocol):
-    """Goal-selector interface."""
-
-    name: str
-
-    def adjust_params(self, params: SwarmParams) -> SwarmParams:
-        """Parameters the strategy needs (identity for most)."""
-        ...
-
-    def setup(self, swarm: Swarm) -> None:
-        """Allocate per-run state once the swarm exists."""
-        ...
-
-    def on_epoch(self, swarm: Swarm, delivered: BoolArray) -> None:
-        """Per-epoch update after message processing; delivered (N, N) [sender, receiver]."""
-        ...
-
-    def choose(self, swarm: Swarm, ctx: DecisionContext, u_tie: FloatArray) -> Choice:
-        """Choose among ctx.cand; u_tie (D,) U(0,1) from each agent's decision stream."""
-        ...
-
-    #: True for strategies that fly to waypoints in metres instead of search-cell centres
-    #: (``waypoints``); the swarm then tracks ``Swarm.goal_m`` and sets ``goal_cell`` to the
-    #: cell holding the waypoint (broadcasts, B2 of the others). False for every cell selector.
-    uses_waypoints: bool
-
-    def waypoints(self, swarm: Swarm, agents: IntArray) -> FloatArray:
-        """Next waypoints (D, 2), m, of the due ``agents`` (D,) (waypoint strategies only)."""
-        ...
-
-    def on_return(self, swarm: Swarm, agents: IntArray, p_hat_m: FloatArray) -> None:
-        """``agents`` (D,) leave the mission at p̂ (D, 2) m to exchange their battery."""
-        ...
-
-    def on_resume(self, swarm: Swarm, agents: IntArray) -> FloatArray | None:
-        """Waypoints (D, 2), m, to fly to after take-off, or None (decide from the base cell)."""
-        ...
-
+__all__ = [
+    "STRATEGIES",
+    "BaseStrategy",
+    "Choice",
+    "Strategy",
+    "make_strategy",
+    "resolve_strategy",
+    "strategy",
+]
 
 #: Registry: name -> factory.
 STRATEGIES: dict[str, Callable[[], Strategy]] = {}
@@ -108,105 +66,83 @@ def strategy(name: str) -> Callable[[type], type]:
     return deco
 
 
-def make_strategy(name: str) -> Strategy:
-    """Instantiate a registered strategy; ValueError naming the known ones otherwise."""
-    try:
-        return STRATEGIES[name]()
-    except KeyError:
-        raise ValueError(f"unknown strategy {name!r}; known: {', '.join(STRATEGIES)}") from None
+def resolve_strategy(spec: str, field: str = "strategy") -> Callable[[], Strategy]:
+    """The factory of strategy ``spec``: a registered name, or user code ``file.py:Class`` /
+    ``module:Class`` (swarmcity.plugins). ConfigError (exit 2) naming ``field`` otherwise, and
+    when the class lacks members of the Strategy interface (swarmcity.strategy_api)."""
+    if not is_plugin(spec):
+        try:
+            return STRATEGIES[spec]
+        except KeyError:
+            known = ", ".join(sorted(STRATEGIES))
+            raise ConfigError(
+                "",
+                field,
+                f"expected one of {known}, or 'file.py:Class' / 'module:Class', got {spec!r}",
+            ) from None
+    obj = load_object(spec, field)
+    if not callable(obj):
+        raise ConfigError("", field, f"{spec!r} is not a class (got {type(obj).__name__})")
+    missing = missing_members(obj)
+    if missing:
+        raise ConfigError(
+            "",
+            field,
+            f"{spec!r} does not satisfy the Strategy interface "
+            f"(swarmcity.strategy_api): missing {', '.join(missing)}; subclass "
+            "swarmcity.strategy_api.BaseStrategy to get neutral defaults",
+        )
+    return obj  # type: ignore[no-any-return]
 
 
-class _Base:
-    name = ""
-    uses_waypoints = False
+def make_strategy(spec: str) -> Strategy:
+    """Instantiate strategy ``spec`` (a registered name or ``file.py:Class`` / ``module:Class``)."""
+    inst = resolve_strategy(spec)()
+    if not getattr(inst, "name", ""):
+        inst.name = spec  # type: ignore[misc]
+    return inst
 
-    def adjust_params(self, params: SwarmParams) -> SwarmParams:
-        return params
 
-    def waypoints(self, swarm: Swarm, agents: IntArray) -> FloatArray:
-        raise NotImplementedError(f"strategy {self.name!r} selects cells, not waypoints")
-
-    def on_return(self, swarm: Swarm, agents: IntArray, p_hat_m: FloatArray) -> None:
-        return None
-
-    def on_resume(self, swarm: Swarm, agents: IntArray) -> FloatArray | None:
-        return None
-
-    def setup(self, swarm: Swarm) -> None:
-        return None
-
-    def on_epoch(self, swarm: Swarm, delivered: BoolArray) -> None:
-        return None
+_Base = BaseStrategy
 
 
 @strategy("bbsva")
 class BBSvA(_Base):
-    """Fused behaviours (spec §3.3)."""
+    """Fused behaviours (spec §3.3): the scorers of ``behaviours`` (None: the public registry
+    swarmcity.behaviours.BEHAVIOURS, read at every round), weighted by
+    ``params.behaviours.weights`` in registry order, argmax with random ties.
+
+    A variant with a behaviour of its own, without touching the package::
+
+        class MyBBSvA(BBSvA):
+            behaviours = {**BEHAVIOURS, "surveillance": my_b1}
+    """
+
+    behaviours: Mapping[str, Any] | None = None
+
+    def __init__(self) -> None:
+        self._consts: tuple[BehaviourParams, LayerParams, FloatArray, FloatArray] | None = None
+
+    def _weights_kappa(
+        self, bp: BehaviourParams, lay: LayerParams
+    ) -> tuple[FloatArray, FloatArray]:
+        """(normalised weights, kappa (3,)), recomputed only when a params object changes."""
+        c = self._consts
+        if c is None or c[0] is not bp or c[1] is not lay:
+            c = self._consts = (bp, lay, normalise_weights(bp.weights), kappa_by_task(lay))
+        return c[2], c[3]
 
     def choose(self, swarm: Swarm, ctx: DecisionContext, u_tie: FloatArray) -> Choice:
-        from swarmcity import swarm as swarm_mod
-
-        if swarm_mod.FAST_PATHS and _fastscore.AVAILABLE and _default_behaviours():
-            return _fused_choice(ctx, u_tie)
-        scores = score_all(ctx)
-        v = fuse(scores, np.asarray(ctx.params.weights), ctx.valid)
-        idx, tie = argmax_ties(v, u_tie)
-        return Choice(idx, scores, v, tie)
-
-
-_DEFAULT_BEHAVIOURS = tuple(BEHAVIOURS.values())
-_DUMMY_MAP = np.zeros((1, 1, 1))
-
-
-def _default_behaviours() -> bool:
-    """Whether the registry still holds exactly the six default scorers (fused kernel valid)."""
-    return tuple(BEHAVIOURS.values()) == _DEFAULT_BEHAVIOURS and len(_DEFAULT_BEHAVIOURS) == 6
-
-
-#: The last (behaviour params, layer params, normalised weights (6,), kappa (3,)) of
-#: ``_fused_choice``: per-run constants, recomputed only when either params object changes.
-_FUSE_CONSTS: list[tuple[BehaviourParams, LayerParams, FloatArray, FloatArray]] = []
-
-
-def _fuse_consts(bp: BehaviourParams, lay: LayerParams) -> tuple[FloatArray, FloatArray]:
-    """(normalised weights (6,), kappa (3,) per task) of the fused kernel for ``bp``, ``lay``.
-
-    The arrays are built as before (``normalise_weights``, ``np.array``) and cached by the
-    identity of the (frozen) params objects; the kernel only reads them (they stay writeable:
-    a read-only array would be another numba signature).
-    """
-    if _FUSE_CONSTS:
-        c = _FUSE_CONSTS[0]
-        if c[0] is bp and c[1] is lay:
-            return c[2], c[3]
-    w = normalise_weights(np.asarray(bp.weights))
-    kappa = np.array([0.0, lay.traffic.kappa, lay.pedestrians.kappa])
-    _FUSE_CONSTS[:] = [(bp, lay, w, kappa)]
-    return w, kappa
-
-
-def _fused_choice(ctx: DecisionContext, u_tie: FloatArray) -> Choice:
-    """BB-SvA choice by the fused numba kernel (swarmcity.fastscore), bit-identical."""
-    d = len(ctx.agent)
-    co = ctx.coarse
-    scores = np.empty((d, 6, 8))
-    values = np.empty((d, 8))
-    idx = np.empty(d, dtype=np.int64)
-    tie = np.empty(d, dtype=bool)
-    bp = ctx.params
-    w_norm, kappa = _fuse_consts(bp, ctx.layers)
-    _fastscore.score_fuse(
-        ctx.owner, ctx.task, ctx.goal, ctx.prev, ctx.has_prev, ctx.cand, ctx.valid,
-        ctx.c_goal_m, ctx.c_cand_m, np.ascontiguousarray(ctx.nbr_q_m), ctx.nbr_ok,
-        np.ascontiguousarray(ctx.nbr_next),
-        co.get("environment/P", _DUMMY_MAP), co.get("traffic/L1", _DUMMY_MAP),
-        co.get("traffic/L2", _DUMMY_MAP), co.get("pedestrians/L1", _DUMMY_MAP),
-        co.get("pedestrians/L2", _DUMMY_MAP), kappa, ctx.d_inv_cell_m, ctx.valid_cells,
-        ctx.ff_offsets, np.ascontiguousarray(ctx.u_random), float(bp.d_r_m), int(bp.n_s),
-        float(bp.d_b_m), w_norm,
-        np.ascontiguousarray(u_tie, dtype=np.float64), scores, values, idx, tie,
-    )  # fmt: skip
-    return Choice(idx, scores, values, tie)
+        reg = BEHAVIOURS if self.behaviours is None else self.behaviours
+        scorers = tuple(reg.values())
+        w, kappa = self._weights_kappa(ctx.params, ctx.layers)
+        if len(w) != len(scorers):
+            raise ConfigError(
+                "", "behaviours.weights",
+                f"{len(w)} weights for {len(scorers)} behaviours ({', '.join(reg)})",
+            )  # fmt: skip
+        scores, values, idx, tie = fused_kernel(scorers)(ctx, w, kappa, u_tie)
+        return Choice(idx, scores, values, tie)
 
 
 @strategy("random")

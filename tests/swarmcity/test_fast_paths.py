@@ -124,59 +124,6 @@ def test_epoch_update_kernels_equal_numpy(
         np.testing.assert_array_equal(x, y)
 
 
-@pytest.mark.parametrize("n_s", [1, 2, 4])
-def test_fused_bbsva_choice_equals_numpy(n_s: int, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The fused numba scorer (fastscore) == score_all + fuse + argmax_ties, bit for bit,
-    on random contexts: 100 neighbours (numpy's pairwise sum), mixed tasks, redecisions."""
-    from swarmcity import fastscore
-    from swarmcity.strategies import BBSvA
-
-    if not fastscore.AVAILABLE:
-        pytest.skip("numba not installed")
-    w = plain_world(60, 40)
-    road = np.zeros(w.grid.fine.shape, bool)
-    road[:, 12:16] = True
-    w = type(w)(w.grid, road, road.copy(), w.bases_xy_m)
-    p = small_params(behaviours={"n_s": n_s})
-    sw = Swarm(w, p, 100, "bbsva", 5, ["traffic", "environment", "pedestrians", "traffic"] * 25)
-    for k in range(6):
-        sw.epoch(k * sw.epoch_s, Detections.empty())
-        for _ in range(5):
-            sw.step()
-    captured: list[Any] = []
-    orig = BBSvA.choose
-
-    def both(self: BBSvA, swarm: Swarm, ctx: Any, u_tie: Any) -> Any:
-        monkeypatch.setattr(swarm_mod, "FAST_PATHS", False)
-        ref = orig(self, swarm, ctx, u_tie)
-        monkeypatch.setattr(swarm_mod, "FAST_PATHS", True)
-        got = orig(self, swarm, ctx, u_tie)
-        captured.append((ref, got))
-        return got
-
-    monkeypatch.setattr(BBSvA, "choose", both)
-    agents = np.arange(100)
-    sw._decide(agents)
-    sw._decide(agents[::3], centre=sw.goal_cell[::3] + 1, exclude=sw.goal_cell[::3].copy())
-    assert len(captured) == 2
-    for ref, got in captured:
-        np.testing.assert_array_equal(ref.idx, got.idx)
-        np.testing.assert_array_equal(ref.tie, got.tie)
-        np.testing.assert_array_equal(ref.values, got.values)
-        np.testing.assert_array_equal(ref.scores, got.scores)
-
-
-def test_np_sum_is_numpy_pairwise() -> None:
-    from swarmcity import fastscore
-
-    if not fastscore.AVAILABLE:
-        pytest.skip("numba not installed")
-    rng = np.random.default_rng(0)
-    for n in [*range(0, 140), 255, 256, 257, 1000, 1025]:
-        a = rng.random(n) * rng.choice([1.0, 1e-8, 1e8], n)
-        assert fastscore.np_sum(a) == np.add.reduce(a)
-
-
 def test_receive_kernel_equals_numpy() -> None:
     """Knowledge.receive's pair-by-pair kernel == the numpy fancy-index writes."""
     from swarmcity.grid import GridGeometry, SearchGrid

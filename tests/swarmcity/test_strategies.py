@@ -7,6 +7,7 @@ import pytest
 from _plain import plain_world, small_params
 
 from swarmcity.behaviours import BEHAVIOURS
+from swarmcity.errors import ConfigError
 from swarmcity.strategies import STRATEGIES, make_strategy
 from swarmcity.swarm import Detections, Swarm
 
@@ -21,7 +22,7 @@ def test_registries() -> None:
         "random",
     ]
     assert {"bbsva", "random", "sweep", "greedy", "evap", "kn-repel"} <= set(STRATEGIES)
-    with pytest.raises(ValueError, match="known"):
+    with pytest.raises(ConfigError, match="expected one of .*bbsva.*file.py:Class"):
         make_strategy("nope")
 
 
