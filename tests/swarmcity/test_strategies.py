@@ -22,7 +22,7 @@ def test_registries() -> None:
         "random",
     ]
     assert {"bbsva", "random", "sweep", "greedy", "evap", "kn-repel"} <= set(STRATEGIES)
-    with pytest.raises(ConfigError, match="expected one of .*bbsva.*file.py:Class"):
+    with pytest.raises(ConfigError, match=r"expected one of .*bbsva.*file\.py:Class"):
         make_strategy("nope")
 
 
