@@ -97,3 +97,21 @@ def test_strategy_label_is_a_file_name() -> None:
     assert strategy_label("/a/b/my_strategy.py:Lawn") == "my_strategy.Lawn"
     assert strategy_label("pkg.mod:Lawn") == "pkg.mod.Lawn"
     assert np.all([c not in strategy_label("C:/x y/m.py:K") for c in "/: "])
+
+
+def test_sweep_plans_a_file_strategy(plugin: Path, tmp_path: Path) -> None:
+    """The same string works in a sweep: validated, passed to the run, file-name-safe paths."""
+    from bridge.sweep import SweepSpec, plan_sweep
+
+    root = Path(__file__).resolve().parents[2]
+    spec = f"{plugin}:East"
+    sweep = SweepSpec(scenarios=(str(root / "scenarios" / "surveillance.toml"),),
+                      strategies=("bbsva", spec), drones=(2,))  # fmt: skip
+    runs = plan_sweep(sweep, tmp_path / "out")
+    own = [r for r in runs if r.strategy == spec]
+    assert len(own) == 1 and own[0].command()[own[0].command().index("--strategy") + 1] == spec
+    assert Path(own[0].out).parent == tmp_path / "out" / "surveillance" / "default"
+    assert Path(own[0].out).name == "lawn.East-n2-s1.mcap"
+    bad = SweepSpec(scenarios=sweep.scenarios, strategies=(f"{plugin}:Nope",))
+    with pytest.raises(ConfigError, match="has no 'Nope'"):
+        plan_sweep(bad, tmp_path / "out")
