@@ -106,11 +106,13 @@ class DecisionContext:
 #: the DecisionContext fields of the same meaning, plus f_env / f_tl1 / f_tl2 / f_pl1 / f_pl2
 #: (M, NI, NJ) the environment P, traffic L1/L2 and pedestrian L1/L2 means (a dummy
 #: (1, 1, 1) map for an absent task), kappa (3,) per task code (:func:`kappa_by_task`), and the
-#: scalars d_r (m), n_s, d_b (m) of :class:`BehaviourParams`.
+#: scalars d_r (m), n_s, d_b (m) of :class:`BehaviourParams`; then scratch space, so that the
+#: scorers allocate nothing per row (any scorer may overwrite it): w8 (6, 8), w_nb (N,), w_ff (K,).
 DecisionArrays = namedtuple(
     "DecisionArrays",
     "owner task goal prev has_prev cand valid c_goal c_cand q ok nxt "
-    "f_env f_tl1 f_tl2 f_pl1 f_pl2 kappa d_inv valid_cells ff u_random d_r n_s d_b",
+    "f_env f_tl1 f_tl2 f_pl1 f_pl2 kappa d_inv valid_cells ff u_random d_r n_s d_b "
+    "w8 w_nb w_ff",
 )
 
 Scorer = Callable[..., Any]
@@ -155,6 +157,7 @@ def decision_arrays(ctx: DecisionContext) -> Any:
         co.get("pedestrians/L1", _DUMMY_MAP), co.get("pedestrians/L2", _DUMMY_MAP),
         kappa_by_task(ctx.layers), ctx.d_inv_cell_m, ctx.valid_cells, ctx.ff_offsets,
         np.ascontiguousarray(ctx.u_random), float(bp.d_r_m), int(bp.n_s), float(bp.d_b_m),
+        np.empty((6, 8)), np.empty(ctx.nbr_q_m.shape[1]), np.empty(len(ctx.ff_offsets)),
     )  # fmt: skip
 
 
@@ -214,9 +217,9 @@ def _road_maps(k: Any, tk: int) -> tuple[FloatArray, FloatArray]:
 
 @_jit
 def _unit_to_candidates(k: Any, d: int) -> tuple[FloatArray, FloatArray]:
-    """e_j = unit(c_j - c_g) of row d: (x (8,), y (8,)) components."""
-    ex = np.empty(8)
-    ey = np.empty(8)
+    """e_j = unit(c_j - c_g) of row d: (x (8,), y (8,)) components (in scratch w8[4:6])."""
+    ex = k.w8[4]
+    ey = k.w8[5]
     for j in range(8):
         dx = k.c_cand[d, j, 0] - k.c_goal[d, 0]
         dy = k.c_cand[d, j, 1] - k.c_goal[d, 1]
@@ -234,8 +237,7 @@ def b1_surveillance(k: Any, d: int, out: FloatArray) -> None:
     o = k.owner[d]
     tk = k.task[d]
     ni, nj = k.valid_cells.shape
-    x1 = np.empty(8)
-    x2 = np.empty(8)
+    x1, x2, m1, m2 = k.w8[0], k.w8[1], k.w8[2], k.w8[3]  # Phi_L1, Phi_L2, their mm
     f_l1, f_l2 = _road_maps(k, tk)
     for j in range(8):
         ci = _clip(k.cand[d, j, 0], ni - 1)
@@ -245,12 +247,10 @@ def b1_surveillance(k: Any, d: int, out: FloatArray) -> None:
         else:
             x1[j] = f_l1[o, ci, cj]
             x2[j] = f_l2[o, ci, cj]
-    m1 = np.empty(8)
     minmax_row(x1, k.valid[d], m1)
     if tk == TASK_ENV:
         out[:] = m1
     elif tk == TASK_TRAFFIC or tk == TASK_PED:
-        m2 = np.empty(8)
         minmax_row(x2, k.valid[d], m2)
         for j in range(8):
             out[j] = (1.0 - k.kappa[tk]) * m1[j] + k.kappa[tk] * m2[j]
@@ -263,7 +263,7 @@ def b2_keep_distance(k: Any, d: int, out: FloatArray) -> None:
     """B2: r_j = sum_k max(0, 1 - |c_j - q_k|/d_R)^2 over usable neighbours k (numpy's
     pairwise order); b2 = 1 - min(1, r_j); b2 = 0 if c_j is some neighbour's next_cell g_k."""
     n_nb = k.q.shape[1]
-    r = np.empty(n_nb)
+    r = k.w_nb  # (N,) the terms of r_j
     for j in range(8):
         for m in range(n_nb):
             dx = k.c_cand[d, j, 0] - k.q[d, m, 0]
@@ -366,7 +366,7 @@ def b5_far_field(k: Any, d: int, out: FloatArray) -> None:
     if n_ff == 0:
         out[:] = 0.5
         return
-    tf = np.empty(n_ff)
+    tf = k.w_ff  # (K,) T at the far-field cells
     task_field(k, d, tf)
     t_max = -math.inf
     t_min = math.inf

@@ -135,7 +135,8 @@ def argmax_ties(values: FloatArray, u_tie: FloatArray) -> tuple[IntArray, BoolAr
 # ------------------------------------------------------------------ the fused kernel
 _ARRAYS = (
     "owner task goal prev has_prev cand valid c_goal c_cand q ok nxt "
-    "f_env f_tl1 f_tl2 f_pl1 f_pl2 kappa d_inv valid_cells ff u_random d_r n_s d_b"
+    "f_env f_tl1 f_tl2 f_pl1 f_pl2 kappa d_inv valid_cells ff u_random d_r n_s d_b "
+    "w8 w_nb w_ff"
 )
 _DUMMY_MAP = np.zeros((1, 1, 1))
 _NO_EXTRA = np.zeros((0, 0, 8))
@@ -155,6 +156,7 @@ class FusedKernel:
         self.scorers = scorers
         self.python = tuple(s for s in scorers if not is_jitted(s))
         self._fn = jit_fn
+        self._w8 = np.empty((6, 8))  # scratch of the scorers (DecisionArrays.w8)
 
     def __call__(
         self, ctx: Any, weights: FloatArray, kappa: FloatArray, u_tie: FloatArray
@@ -179,7 +181,8 @@ class FusedKernel:
             co.get("traffic/L1", _DUMMY_MAP), co.get("traffic/L2", _DUMMY_MAP),
             co.get("pedestrians/L1", _DUMMY_MAP), co.get("pedestrians/L2", _DUMMY_MAP), kappa,
             ctx.d_inv_cell_m, ctx.valid_cells, ctx.ff_offsets, np.ascontiguousarray(ctx.u_random),
-            float(bp.d_r_m), int(bp.n_s), float(bp.d_b_m), extra, weights,
+            float(bp.d_r_m), int(bp.n_s), float(bp.d_b_m), self._w8,
+            np.empty(ctx.nbr_q_m.shape[1]), np.empty(len(ctx.ff_offsets)), extra, weights,
             np.ascontiguousarray(u_tie, dtype=np.float64), scores, values, idx, tie,
         )  # fmt: skip
         return scores, values, idx, tie
