@@ -115,3 +115,25 @@ def test_sweep_plans_a_file_strategy(plugin: Path, tmp_path: Path) -> None:
     bad = SweepSpec(scenarios=sweep.scenarios, strategies=(f"{plugin}:Nope",))
     with pytest.raises(ConfigError, match="has no 'Nope'"):
         plan_sweep(bad, tmp_path / "out")
+
+
+def test_guide_behaviour_of_ones_own(tmp_path: Path) -> None:
+    """The guide's ``# my_bbsva.py``: a BBSvA subclass with B1 inverted flies otherwise."""
+    import re
+
+    root = Path(__file__).resolve().parents[2]
+    blocks = re.findall(r"```python\n(.*?)```", (root / "docs" / "guide.md").read_text(), re.S)
+    src = next(b for b in blocks if b.startswith("# my_bbsva.py"))
+    (tmp_path / "my_bbsva.py").write_text(src)
+
+    def fly(spec: str) -> list[dict]:
+        sw = Swarm(plain_world(40, 30), small_params(), 3, spec, 4)
+        for k in range(40):
+            sw.epoch(k * 0.5, Detections.empty())
+            for _ in range(5):
+                sw.step()
+        return [e for e in sw.drain_events() if e["type"] == "decision"]
+
+    base, own = fly("bbsva"), fly(f"{tmp_path}/my_bbsva.py:Fresh")
+    np.testing.assert_allclose(own[0]["scores"][0], 1 - np.array(base[0]["scores"][0]))
+    assert [e["chosen"] for e in own] != [e["chosen"] for e in base]
