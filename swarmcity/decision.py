@@ -247,7 +247,7 @@ def _kernel_dir() -> Path:
 
 def _build(scorers: tuple[Callable[..., Any], ...]) -> Callable[..., None]:
     """Generate, write (once per digest) and load the kernel module of ``scorers``."""
-    files = [_source_file(sys.modules[m]) for m in _KERNEL_MODULES]
+    files = [_source_file(importlib.import_module(m)) for m in _KERNEL_MODULES]
     files += [_source_file(fn) for fn in scorers if is_jitted(fn)]
     cache = all(f is not None for f in files)
     src = _kernel_source(scorers, cache)
