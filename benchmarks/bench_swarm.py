@@ -11,7 +11,7 @@ Measured (2-core dev box, s per simulated hour, before -> after the sparse-mask 
 FTCS / fast-path work): 10 shared environment 43 -> 18, traffic 58 -> 21, 10 per-agent 153 ->
 42, 100 shared 240 -> 139, 100 per-agent 1871 -> 740.
 
-Fused tick (swarmcity/ticks.py) + fused BB-SvA scorer (swarmcity/fastscore.py), same box
+Fused tick (swarmcity/ticks.py) + fused BB-SvA scorer (swarmcity/decision.py fused_kernel), same box
 with other jobs running (load ~3), b8869c2 -> now, s per simulated hour [ms per simulated s:
 epoch / decisions / avoidance / dynamics]: 10 shared environment 17.7 -> 8.1 [1.61/1.05/
 0.23/2.03 -> 1.44/0.43/0.20/0.18], 10 shared traffic 22.3 -> 11.2 [2.26/1.34/0.45/2.15 ->

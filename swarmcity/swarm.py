@@ -72,11 +72,8 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
-__all__ = ["FAST_PATHS", "Detections", "Mode", "Swarm", "World", "footprint_union"]
+__all__ = ["Detections", "Mode", "Swarm", "World", "footprint_union"]
 
-
-#: Read by swarmcity.strategies only (to be removed with that reader); nothing here reads it.
-FAST_PATHS = True
 
 _MODE_NAMES = {int(m): m.name for m in Mode}
 _MOORE_C = np.ascontiguousarray(MOORE, dtype=np.int64)  # (8, 2) for the fused kernels
