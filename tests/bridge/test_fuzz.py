@@ -145,12 +145,8 @@ def check_answer(rc: int, err: str, argv: list[str]) -> None:
         assert "swarmcity: error: " in err, (argv, err[-2000:])
 
 
-#: ``--out`` cases whose handling is another open row of issue 11 (--out checks, owned by the
-#: log-safety work): left out by default, SWARMCITY_FUZZ_ALL=1 includes them. Today each gives
-#: a traceback (IsADirectoryError, FileNotFoundError) from bridge/log/writer.py.
-PENDING_OUT = ("directory", "empty", "unwritable")
-ALL = bool(os.environ.get("SWARMCITY_FUZZ_ALL"))
-OUT_KINDS = ["new", "existing"] + (list(PENDING_OUT) if ALL else [])
+#: ``--out`` kinds: a new file, an existing log, a directory, an empty path, an unwritable place.
+OUT_KINDS = ["new", "existing", "directory", "empty", "unwritable"]
 
 
 @pytest.mark.slow
@@ -223,13 +219,10 @@ def corrupt(data: bytes, how: str, at: float, junk: bytes) -> bytes:
     return data
 
 
-#: Damage whose handling is another open row of issue 11 (the log reader's recovery, owned by
-#: the log-safety work): left out of the default run until that lands; SWARMCITY_FUZZ_ALL=1
-#: includes it. Found by this test: a flipped byte inside a chunk gives UnicodeDecodeError.
-PENDING_DAMAGE = ("flip",)
-DAMAGE = ["intact", "cut", "empty", "junk"] + (
-    list(PENDING_DAMAGE) if os.environ.get("SWARMCITY_FUZZ_ALL") else []
-)
+#: Damage to the log given to ``report``: none, cut short, emptied, junk in place of bytes at a
+#: random offset, bytes flipped (``flip`` found a UnicodeDecodeError in the reader before the
+#: damage-tolerant framing of bridge/log/scan.py).
+DAMAGE = ["intact", "cut", "empty", "junk", "flip"]
 
 
 @pytest.mark.slow
