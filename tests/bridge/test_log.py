@@ -400,32 +400,37 @@ def test_scene_builder_matches_scene_update() -> None:
         assert b.build(st) == T.scene_update(st, ((1.0, 2.0),))
 
 
-@pytest.mark.parametrize("dtype", ["uint8", "uint16"])
-def test_quantise_one_pass_equals_reference_path(dtype: str) -> None:
-    """The one-pass kernel (C-contiguous input) gives the codes, scale and offset of the
-    reference numpy path (taken for non-contiguous input), incl. signed zeros, NaN, inf,
-    constant and negative fields."""
+def test_quantise_by_hand() -> None:
+    """Cases worked out by hand: codes = clip(rint((x - min) / scale), 0, levels) with
+    scale = (max - min) / levels over the finite values, levels = nan_code - 1."""
+    # uint8: nan_code 255, levels 254; [0, 2.54] -> scale 0.01
+    codes, scale, offset, nan_code = T.quantise(np.array([[0.0, 1.27], [2.54, np.nan]]), "uint8")
+    assert (nan_code, offset) == (255, 0.0)
+    assert scale == pytest.approx(0.01, rel=1e-12)
+    np.testing.assert_array_equal(codes, [[0, 127], [254, 255]])
+    assert codes.dtype == np.uint8
+    # uint16: nan_code 65535, levels 65534; [-1, 1] -> scale 2/65534; 0 -> 32767; inf -> nan_code
+    codes, scale, offset, nan_code = T.quantise(np.array([-1.0, 0.0, 1.0, np.inf]), "uint16")
+    assert (nan_code, offset) == (65535, -1.0)
+    assert scale == pytest.approx(2.0 / 65534, rel=1e-12)
+    np.testing.assert_array_equal(codes, [0, 32767, 65534, 65535])
+    # rounding to the nearest level: [0, 254] with scale 1, 0.4 -> 0, 0.6 -> 1, 253.5 -> 254 (even)
+    codes, scale, _, _ = T.quantise(np.array([0.0, 0.4, 0.6, 253.5, 254.0]), "uint8")
+    assert scale == 1.0
+    np.testing.assert_array_equal(codes, [0, 0, 1, 254, 254])
+    # a constant field: scale 1 by convention, every code 0; no finite value: offset 0
+    codes, scale, offset, _ = T.quantise(np.full((3, 2), 2.5), "uint8")
+    assert (scale, offset) == (1.0, 2.5) and not codes.any()
+    codes, scale, offset, nan_code = T.quantise(np.array([np.nan, -np.inf]), "uint8")
+    assert (scale, offset) == (1.0, 0.0)
+    np.testing.assert_array_equal(codes, [nan_code, nan_code])
+    # round trip: error at most scale / 2; layout (C or Fortran order) does not matter
     rng = np.random.default_rng(7)
-    cases = [
-        rng.random((40, 30)) * 1e3,
-        rng.normal(size=(40, 30)),
-        np.where(rng.random((40, 30)) < 0.9, 0.0, rng.random((40, 30))),
-        np.full((40, 30), 2.5),
-        np.full((40, 30), -0.0),
-        np.zeros((40, 30)),
-    ]
-    with_zero = rng.random((40, 30))
-    with_zero[3, 4] = -0.0
-    with_zero[5, 6] = 0.0
-    nan = rng.random((40, 30))
-    nan[1, 2] = np.nan
-    inf = rng.random((40, 30))
-    inf[2, 3] = np.inf
-    cases += [with_zero, nan, inf]
-    for a in cases:
-        fast = T.quantise(np.ascontiguousarray(a), dtype)
-        ref = T.quantise(np.asfortranarray(a), dtype)  # not C-contiguous: the reference path
-        assert fast[0].dtype == ref[0].dtype
-        np.testing.assert_array_equal(fast[0], ref[0])
-        assert fast[1:] == ref[1:]
-        assert np.signbit(fast[2]) == np.signbit(ref[2])
+    a = rng.normal(size=(40, 30))
+    for dtype in ("uint8", "uint16"):
+        codes, scale, offset, nan_code = T.quantise(a, dtype)
+        back = T.dequantise(codes, scale, offset, nan_code)
+        assert np.abs(back - a).max() <= scale / 2 * (1 + 1e-9)
+        f = T.quantise(np.asfortranarray(a), dtype)
+        np.testing.assert_array_equal(f[0], codes)
+        assert f[1:] == (scale, offset, nan_code)

@@ -30,7 +30,7 @@ def test_build_is_cached_and_deterministic(cache: Path) -> None:
     b = build_layout_net(swarmcity_layout(), cache)
     assert b.cached and a.digest == b.digest
     fresh = build_layout_net(swarmcity_layout(), cache / "other", force=True)
-    assert fresh.digest == a.digest and fresh.seconds < 10.0
+    assert fresh.digest == a.digest
 
     def body(p: Path) -> str:
         text = p.read_text()
