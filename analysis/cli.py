@@ -29,13 +29,22 @@ DEFAULT_MAP = {
 }
 
 
+#: Bounds of ``--window``, s: shorter windows than a tenth of a second hold no sensing instant
+#: (the epoch is 0.5 s by default) and overflow the window count; longer ones than 30 days than
+#: any run.
+WINDOW_MIN_S, WINDOW_MAX_S = 0.1, 30 * 86400.0
+
+
 def _window(text: str) -> float:
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text} s: the window must be a positive number of s")
+    if not (math.isfinite(v) and WINDOW_MIN_S <= v <= WINDOW_MAX_S):
+        raise argparse.ArgumentTypeError(
+            f"{text} s: the window must be a number of seconds in "
+            f"[{WINDOW_MIN_S:g}, {WINDOW_MAX_S:g}]"
+        )
     return v
 
 
