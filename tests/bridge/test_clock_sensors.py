@@ -20,12 +20,12 @@ def test_epoch_times_are_exact_integers_of_nanoseconds() -> None:
 
 @pytest.mark.parametrize(
     ("dt", "epoch", "sumo", "field"),
-    [(0.3, 0.5, 0.5, "swarm.epoch_s"), (0.1, 0.5, 0.2, "run.sumo_step_s")],
+    [(0.3, 0.5, 0.5, "swarm.radio.period_s"), (0.1, 0.5, 0.2, "traffic.step_s")],
 )
 def test_incompatible_periods_are_refused(dt: float, epoch: float, sumo: float, field: str) -> None:
     with pytest.raises(ConfigError) as info:
         Clock(control_dt_s=dt, epoch_s=epoch, sumo_step_s=sumo, duration_s=10.0)
-    assert info.value.field == field
+    assert info.value.field == field  # the scenario field that sets the period (clock.FIELDS)
 
 
 def test_a_smaller_sumo_step_is_allowed() -> None:
