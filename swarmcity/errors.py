@@ -52,4 +52,7 @@ class LogFormatError(SwarmCityError):
 
 class LogWriteError(SwarmCityError):
     """The log could not be written (disk full, file-size limit, I/O error). The message says what
-    happened, where the partial log is and up to which simulated time it is readable."""
+    happened, where the partial log is and up to which simulated time it is readable. Exit 2, as
+    for the other conditions the user has to fix before running again (here: free the space)."""
+
+    exit_code = 2

@@ -318,7 +318,7 @@ def test_file_size_limit_ends_the_run_with_one_message_and_a_readable_log(
 ) -> None:
     partial, code, err = broken_runs["fsize"]
     line = one_error(err)
-    assert code == 1, err
+    assert code == 2, err
     assert "File too large (EFBIG)" in line and str(partial) in line, line
     m = re.search(r"readable up to simulated time t = ([0-9.]+) s", line)
     assert m is not None, line
