@@ -266,7 +266,12 @@ class Pacer:
     """Paces simulated time against the wall clock (``--realtime FACTOR``).
 
     ``wait(t_s)`` sleeps until ``t_s / factor`` wall seconds have passed since the first call.
+    After a stall (the simulation fell more than ``max_lag_s`` wall seconds behind, e.g. while
+    numba compiled a kernel) the pace restarts from there: the run never races to catch up, so
+    a viewer does not see minutes pass in a blink.
     """
+
+    max_lag_s = 1.0
 
     def __init__(self, factor: float) -> None:
         if not factor > 0:
@@ -283,6 +288,8 @@ class Pacer:
         lag = self._wall0 + (t_s - self._t0_s) / self.factor - now
         if lag > 0:
             time.sleep(lag)
+        elif lag < -self.max_lag_s:
+            self._wall0, self._t0_s = now, t_s
 
 
 def epoch_callback(

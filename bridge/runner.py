@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,7 +24,13 @@ from bridge.live import LiveOptions
 from bridge.log import topics as T
 from bridge.log.geo import geo_frame_for, log_writer, street_codes
 from bridge.log.output import OUT_FIELD, LogOutput
-from bridge.log.writer import LogWriter, RunInterrupted, interrupt_signals, software_versions
+from bridge.log.writer import (
+    LogWriter,
+    RunInterrupted,
+    check_interrupt,
+    interrupt_signals,
+    software_versions,
+)
 from bridge.scenario import Scenario, scenario_toml_text
 from bridge.sim import CoSimulation, RunStats
 from bridge.traffic.protocol import TrafficSource
@@ -253,6 +260,7 @@ def _run_scenario(
         server = live_view.start(live)  # a port in use stops here, before the log is written
         writer, sim = _set_up(scenario, clock, streams, output, replay, handle_signals, server)
         traffic = sim.traffic
+        check_interrupt()
     except BaseException as exc:
         if server is not None:
             server.stop()
@@ -266,7 +274,7 @@ def _run_scenario(
     try:
         with writer as log:
             assert log is writer
-            sim.run(on_epoch=live_view.epoch_callback(live, bar.update if bar else None))
+            sim.run(on_epoch=_checked(live_view.epoch_callback(live, bar.update if bar else None)))
     except LogWriteError:
         raise
     except BaseException as exc:
@@ -286,6 +294,17 @@ def _run_scenario(
             server.stop()
     out = writer.final_path or output.out
     return RunResult(out, "completed", sim.stats, out.stat().st_size, writer.message_counts)
+
+
+def _checked(then: Callable[[int, float], None] | None) -> Callable[[int, float], None]:
+    """The epoch callback that first raises a signal held back while numba compiled."""
+
+    def on_epoch(k: int, t_s: float) -> None:
+        check_interrupt()
+        if then is not None:
+            then(k, t_s)
+
+    return on_epoch
 
 
 def _set_up(

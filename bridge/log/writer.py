@@ -19,8 +19,10 @@ onto ``path`` when it is finished (:mod:`bridge.log.output`): an existing ``path
 one step, never overwritten in place, and a second writer of the same ``path`` is refused.
 
 Inside the context SIGINT and SIGTERM raise :class:`RunInterrupted` (a ``KeyboardInterrupt``), so
-the run loop unwinds and the log is finished with ``/run/end.status = "interrupted"``; any other
-exception gives ``"error"`` with its message. The previous signal handlers are restored on exit.
+the run loop unwinds and the log is finished with ``/run/end.status = "interrupted"`` (a signal
+that arrives while numba compiles is held until the compile ends, and raised by
+:func:`check_interrupt`, which the run loop calls after every epoch); any other exception gives
+``"error"`` with its message. The previous signal handlers are restored on exit.
 Chunks are written to disk as soon as they are complete (and at least every ``flush_period_s``
 simulated seconds), so a killed run still leaves every complete chunk readable
 (:class:`~bridge.log.reader.LogReader` recovers them). A write that fails (disk full, file-size
@@ -74,8 +76,42 @@ class RunInterrupted(KeyboardInterrupt):
         return 128 + int(getattr(signal, self.signame, signal.SIGINT))
 
 
+_pending: list[str] = []  # signals received inside the current interrupt_signals() block
+_UNSAFE = ("numba", "llvmlite")  # packages an exception must never be thrown into
+
+
+def _in_unsafe_code(frame: FrameType | None) -> bool:
+    """True when ``frame`` (or a caller) runs inside numba or llvmlite (compiling a kernel) or in a
+    ``__del__`` finaliser: there an exception is swallowed ("Exception ignored in ...") and leaves
+    the compiler broken (``no compiled object yet``) instead of unwinding the run."""
+    while frame is not None:
+        module = frame.f_globals.get("__name__", "")
+        if module.split(".", 1)[0] in _UNSAFE or frame.f_code.co_name == "__del__":
+            return True
+        frame = frame.f_back
+    return False
+
+
 def _on_signal(signum: int, frame: FrameType | None) -> None:
-    raise RunInterrupted(signal.Signals(signum).name)
+    """SIGINT/SIGTERM: raise :class:`RunInterrupted` here, unless the first signal arrives in
+    unsafe code (:func:`_in_unsafe_code`), where it is held for :func:`check_interrupt`. Every
+    signal is also recorded, so one whose exception got swallowed is still raised at the next
+    check; a second signal always raises at once."""
+    name = signal.Signals(signum).name
+    held = bool(_pending)
+    _pending.append(name)
+    if not held and _in_unsafe_code(frame):
+        return
+    raise RunInterrupted(name)
+
+
+def check_interrupt() -> None:
+    """Raise the :class:`RunInterrupted` of a signal received in this block and not yet acted on
+    (the run loop calls this after every epoch, the set-up once it has finished)."""
+    if _pending:
+        name = _pending[0]
+        _pending.clear()
+        raise RunInterrupted(name)
 
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -99,9 +135,12 @@ def interrupt_signals(enabled: bool = True) -> Iterator[None]:
     """Inside the block SIGINT and SIGTERM raise :class:`RunInterrupted` (so a run interrupted
     while it sets up unwinds cleanly too); the old handlers are restored after it."""
     old = _install_signals() if enabled else {}
+    _pending.clear()
     try:
         yield
+        check_interrupt()
     finally:
+        _pending.clear()
         _restore_signals(old)
 
 

@@ -148,6 +148,17 @@ def test_pacer_holds_simulated_time_to_the_wall_clock() -> None:
     assert time.perf_counter() - t0 >= 0.1 - 1e-3
 
 
+def test_pacer_restarts_after_a_stall_instead_of_racing_to_catch_up() -> None:
+    p = Pacer(100.0)
+    p.max_lag_s = 0.05
+    p.wait(0.0)
+    time.sleep(0.2)  # a stall: 20 simulated s worth of wall time, spent on 1 simulated s
+    p.wait(1.0)  # 0.19 s behind: the pace restarts here
+    t1 = time.perf_counter()
+    p.wait(11.0)  # 10 simulated s after the restart: at least 0.1 wall s (no catch-up burst)
+    assert time.perf_counter() - t1 >= 0.1 - 1e-3
+
+
 def test_static_topics() -> None:
     assert is_static(T.GEO_BASES) and is_static(T.GRID_SCALE)
     assert is_static(T.topic_map("traffic", "L1")) and is_static(T.topic_truth_env("humidity"))
@@ -242,7 +253,7 @@ def test_viewer_gets_the_logs_own_bytes_and_a_late_viewer_the_static_topics(
 def test_run_live_serves_scene_and_metrics_to_a_websocket_client(tmp_path: Path) -> None:
     out = tmp_path / "live.mcap"
     cmd = [
-        sys.executable, "-m", "bridge.cli", "run", "--duration", "90", "--drones", "4",
+        sys.executable, "-m", "bridge.cli", "run", "--duration", "240", "--drones", "4",
         "--out", str(out), "--no-progress", "--live", "127.0.0.1:0", "--realtime", "15",
         "--set", "traffic.cars=60", "--set", "pedestrians.enabled=false",
     ]  # fmt: skip
@@ -275,8 +286,8 @@ def test_run_live_serves_scene_and_metrics_to_a_websocket_client(tmp_path: Path)
     logged = _log_messages(out)
     assert next(p for t, _, p in got if t == T.METRICS) in [d for _, d in logged[T.METRICS]]
     end = json.loads(logged[T.RUN_END][-1][1])
-    assert end["status"] == "completed" and end["t_s"] == pytest.approx(90.0, abs=1.0)
-    assert "done: 90 simulated s" in rest
+    assert end["status"] == "completed" and end["t_s"] == pytest.approx(240.0, abs=1.0)
+    assert "done: 240 simulated s" in rest
 
 
 @pytest.mark.sumo

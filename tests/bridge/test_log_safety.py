@@ -226,6 +226,46 @@ def test_bad_out_is_refused_before_anything_is_written(
 # --- signals and a concurrent run (plain area: no SUMO needed) ----------------------------------
 
 
+def _signal_from(module: str, function: str = "compile_") -> None:
+    """Deliver SIGTERM to the writer's handler as if it arrived while ``module`` was running."""
+    from bridge.log import writer
+
+    code = f"def {function}():\n    handler(signal.SIGTERM, sys._getframe())\n"
+    scope = {"__name__": module, "handler": writer._on_signal, "signal": signal, "sys": sys}
+    exec(code, scope)
+    scope[function]()
+
+
+def test_a_signal_inside_numba_is_held_until_the_run_loop_checks() -> None:
+    """A SIGTERM arriving while numba compiles (or in a ``__del__``, where an exception is
+    swallowed) must not be thrown there: it is held and raised by the next check; a second one
+    raises at once; outside such code it raises at once."""
+    from bridge.log.writer import RunInterrupted, check_interrupt, interrupt_signals
+
+    with interrupt_signals(enabled=False):
+        _signal_from("numba.core.compiler")  # held: no exception here
+        with pytest.raises(RunInterrupted, match="SIGTERM") as caught:
+            check_interrupt()
+        assert caught.value.exit_code == 143
+    reached = []
+    with pytest.raises(RunInterrupted), interrupt_signals(enabled=False):
+        check_interrupt()  # a new block starts with nothing held
+        _signal_from("llvmlite.binding.ffi", "__del__")
+        reached.append("held")
+        _signal_from("llvmlite.binding.ffi")  # the second signal does not wait
+        reached.append("not raised")
+    assert reached == ["held"]
+    with interrupt_signals(enabled=False):
+        _signal_from("mymodule", "__del__")  # any finaliser holds it too
+        with pytest.raises(RunInterrupted):
+            check_interrupt()
+    with pytest.raises(RunInterrupted), interrupt_signals(enabled=False):
+        _signal_from("bridge.sim", "_epoch")  # ordinary code: raised where it arrives
+    with pytest.raises(RunInterrupted):  # held to the end of the block: raised on leaving it
+        with interrupt_signals(enabled=False):
+            _signal_from("numba.core.compiler")
+
+
 def test_second_run_on_one_out_is_refused_and_sigterm_finishes_the_first(tmp_path: Path) -> None:
     out = tmp_path / "s.mcap"
     first = start(

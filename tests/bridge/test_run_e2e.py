@@ -18,6 +18,7 @@ from mcap.reader import make_reader
 
 from bridge.log import LogReader
 from bridge.log import topics as T
+from bridge.log.output import partial_path
 
 pytestmark = pytest.mark.sumo
 
@@ -166,9 +167,13 @@ def test_sigint_leaves_a_finished_readable_log(tmp_path: Path) -> None:
         text=True,
         cwd=ROOT,
     )
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and (not out.exists() or out.stat().st_size < 200_000):
+    partial = partial_path(out)  # the log is written beside --out until it is finished
+    deadline = time.monotonic() + 600
+    while time.monotonic() < deadline and proc.poll() is None:
+        if partial.exists() and partial.stat().st_size >= 200_000:
+            break
         time.sleep(0.2)
+    assert proc.poll() is None, "the hour ended before the log reached 200 kB"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
