@@ -188,6 +188,17 @@ def summary_text(result: Any, scenario: Any) -> str:
         f"battery exchanges: {s.battery_exchanges}; drones lost: {s.losses}; "
         f"SUMO teleports: {s.teleports}"
     )
+    left_out = []
+    if s.traffic_invalid_positions:
+        left_out.append(
+            f"{s.traffic_invalid_positions} object positions (teleporting or not on the network)"
+        )
+    if s.traffic_object_errors:
+        left_out.append(f"{s.traffic_object_errors} objects that vanished during a step")
+    if left_out:
+        lines.append(
+            "left out of the traffic truth and the detections: " + "; ".join(left_out)
+        )
     lines.append(f"log: {result.out} ({result.size_bytes / 1e6:.1f} MB)")
     lines.append(f"next: swarmcity report {result.out}")
     lines.append(f"      swarmcity map {result.out} --out map.png")

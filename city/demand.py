@@ -12,6 +12,7 @@ Weights are per edge (E,) and depend on the district of the edge, the scenario c
 from __future__ import annotations
 
 import datetime as _dt
+import gzip
 from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -232,15 +233,31 @@ class DemandModel:
         return o.astype(np.int64), d.astype(np.int64)
 
 
-def route_file_weights(path: Path, edges: tuple[str, ...]) -> FloatArray:
-    """Weights (E,) of ``edges`` from a user route/trip file: 1 + how often each edge is a trip's
-    origin or destination (``from``/``to`` of trips and flows, first/last edge of routes)."""
+def parse_route_file(path: Path) -> ET.Element:
+    """The root element of a user's SUMO route/trip file (``.rou.xml``, or gzipped ``.gz`` as
+    SUMO reads it too).
+
+    Raises:
+        InputError: naming ``city.routes`` and the file when it is missing, unreadable, not gzip
+            although named ``.gz``, or not XML.
+    """
     if not path.is_file():
         raise InputError(f"city.routes: route file {path} not found")
     try:
-        root = ET.parse(path).getroot()
+        if path.suffix == ".gz":
+            with gzip.open(path, "rb") as fh:
+                return ET.parse(fh).getroot()
+        return ET.parse(path).getroot()
     except ET.ParseError as exc:
         raise InputError(f"city.routes: {path} is not valid XML: {exc}") from None
+    except (OSError, EOFError) as exc:  # gzip.BadGzipFile is an OSError
+        raise InputError(f"city.routes: cannot read {path}: {exc}") from None
+
+
+def route_file_weights(path: Path, edges: tuple[str, ...]) -> FloatArray:
+    """Weights (E,) of ``edges`` from a user route/trip file: 1 + how often each edge is a trip's
+    origin or destination (``from``/``to`` of trips and flows, first/last edge of routes)."""
+    root = parse_route_file(path)
     index = {e: i for i, e in enumerate(edges)}
     w = np.ones(len(edges))
     for el in root.iter():

@@ -22,7 +22,7 @@ from scipy import ndimage
 from city.bases import open_ground, place_bases
 from city.build import BuildResult, build_layout_net, import_net
 from city.config import CitySettings
-from city.demand import Clock, DemandModel, route_file_weights, write_vtypes
+from city.demand import Clock, DemandModel, parse_route_file, route_file_weights, write_vtypes
 from city.environment import Environment
 from city.layout import Layout, rect, spec_bases, swarmcity_layout
 from city.rasters import CityRasters, Raster, burn_polygon, net_lane_shapes, rasterise_city
@@ -214,6 +214,8 @@ def load_city(settings: CitySettings, force_build: bool = False) -> City:
         nominal = layout.default_bases
     else:
         nominal = spec_bases(bbox[0], bbox[1], cc.n_bases)
+    if cc.bases:
+        check_given_bases(nominal, rasters.area.data, geom, src=cc.net)
     bases = place_bases(nominal, ok, geom, keep_given=bool(cc.bases))
 
     names = rasters.district_names
@@ -272,12 +274,7 @@ _EDGE_ATTRS = ("from", "to", "via", "edges")
 
 def route_edges(path: Path) -> set[str]:
     """Every edge id a SUMO route/trip file names (trips, flows, routes, person stages)."""
-    import xml.etree.ElementTree as ET
-
-    try:
-        root = ET.parse(path).getroot()
-    except (ET.ParseError, OSError) as exc:
-        raise InputError(f"city.routes: cannot read {path}: {exc}") from None
+    root = parse_route_file(path)
     edges: set[str] = set()
     for el in root.iter():
         for attr in _EDGE_ATTRS:
@@ -285,6 +282,26 @@ def route_edges(path: Path) -> set[str]:
             if value:
                 edges.update(value.split())
     return edges
+
+
+def check_given_bases(bases_m: NDArray[np.float64], area: NDArray[np.bool_], geom: GridGeometry,
+                      src: str = "") -> None:  # fmt: skip
+    """Refuse bases the user placed (``city.bases``, world metres (B, 2)) that are outside the
+    monitored area (``area``, (nx, ny) cells of ``geom``): the drones would start off the map.
+
+    Raises:
+        InputError: naming ``city.bases[i]``, the position and the area's extent.
+    """
+    x0, x1, y0, y1 = geom.extent_m
+    for i, p in enumerate(np.asarray(bases_m, dtype=np.float64).reshape(-1, 2)):
+        idx = geom.index_of(p)
+        if not (geom.contains_index(idx) and area[idx[0], idx[1]]):
+            raise InputError(
+                f"city.bases[{i}] = ({p[0]:g}, {p[1]:g}) m is outside the monitored area of "
+                f"{src or 'the SwarmCity layout'} (x {x0:.0f}..{x1:.0f} m, y {y0:.0f}..{y1:.0f} "
+                "m; on a network of your own, cells within city.area_margin_m of its streets); "
+                "give bases on the map"
+            )
 
 
 def check_route_edges(path: Path, net: Any, src: str = "") -> None:

@@ -129,17 +129,21 @@ def grid_net(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return make_netgenerate_net(tmp_path_factory.mktemp("net") / "grid.net.xml")
 
 
+@pytest.mark.parametrize("name", ["other.rou.xml", "other.rou.xml.gz"])
 def test_routes_for_another_network_are_refused_before_the_run(
+    name: str,
     grid_net: Path,
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    routes = tmp_path / "other.rou.xml"
-    routes.write_text(
+    """Plain and gzipped route files (SUMO reads both) are read and checked against the net."""
+    routes = tmp_path / name
+    text = (
         '<routes>\n  <trip id="a" depart="0" from="A0A1" to="e_main_1"/>\n'
         '  <route id="r" edges="A0A1 zz_1 zz_2"/>\n</routes>\n'
     )
+    routes.write_bytes(gzip.compress(text.encode()) if name.endswith(".gz") else text.encode())
     out = tmp_path / "run.mcap"
     monkeypatch.setenv("SWARMCITY_CACHE", str(tmp_path / "cache"))
     argv = ["run", "--net", str(grid_net), "--routes", str(routes), "--out", str(out)]
@@ -150,6 +154,22 @@ def test_routes_for_another_network_are_refused_before_the_run(
         assert edge in err, err
     assert "3 of the 4 edges named in" in err and "Traceback" not in err
     assert not out.exists()
+
+
+def test_a_route_file_that_is_not_gzip_is_a_clear_error(
+    grid_net: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    routes = tmp_path / "plain.rou.xml.gz"
+    routes.write_text("<routes/>\n")  # named .gz, but not compressed
+    monkeypatch.setenv("SWARMCITY_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "run.mcap"
+    argv = ["run", "--net", str(grid_net), "--routes", str(routes), "--out", str(out)]
+    rc, err = run_cli([*argv, "--no-progress", "--duration", "5"], capsys)
+    assert rc == 2 and "city.routes: cannot read" in err and str(routes) in err, err
+    assert "gzip" in err and "Traceback" not in err and not out.exists()
 
 
 @pytest.mark.sumo

@@ -269,7 +269,9 @@ def test_run_live_serves_scene_and_metrics_to_a_websocket_client(tmp_path: Path)
                 break
         assert url, proc.stderr.read() if proc.stderr else "no live line"
         c = Client(url)
-        c.pump(lambda g: {T.SCENE, T.METRICS} <= set(c.channels), 60)
+        # advertised once the city is built and the log opens: minutes on a cold cache
+        c.pump(lambda g: {T.SCENE, T.METRICS} <= set(c.channels), 600)
+        assert {T.SCENE, T.METRICS} <= set(c.channels), sorted(c.channels)
         c.subscribe([T.SCENE, T.METRICS])
         got = c.pump(lambda g: sum(t == T.METRICS for t, _, _ in g) >= 1, 60)
         c.close()  # disconnect before the end: the run goes on

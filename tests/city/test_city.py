@@ -12,7 +12,7 @@ from city.build import build_layout_net, sumo_binary
 from city.config import load_city_settings
 from city.layout import swarmcity_layout
 from city.model import City, load_city
-from swarmcity.errors import ConfigError
+from swarmcity.errors import ConfigError, InputError
 
 
 @pytest.fixture(scope="module")
@@ -168,13 +168,27 @@ def test_bring_your_own_city(tmp_path: Path) -> None:
     routes.write_text('<routes><trip id="a" depart="0" from="A0A1" to="B1B2"/></routes>\n')
     c = load_city(load_city_settings({"city": {"net": str(net), "routes": str(routes),
                                                "cache_dir": str(tmp_path / "c")}}))  # fmt: skip
-    assert c.offset_m[0] != 0 or c.offset_m[1] != 0 or True
     assert abs(c.bbox_m[0] - 600) < 20 and abs(c.bbox_m[1] - 600) < 20
     assert c.rasters.road.data.mean() > 0.05 and c.rasters.ped.data.any()
     assert c.bases_m.shape == (5, 2)
     idx = c.geometry.index_of(c.bases_m)
     assert not (c.rasters.road.data | c.rasters.ped.data)[idx[:, 0], idx[:, 1]].any()
     assert c.demand.car_edge_weight.max() == 2.0
+    # bases the user places must be on the map: inside the area around the network's streets
+    x0, _, y0, _ = c.geometry.extent_m
+    far = (x0 - 500.0, y0 + 100.0)
+
+    def own(bases: list[list[float]]) -> City:
+        cfg = {"net": str(net), "cache_dir": str(tmp_path / "c"), "bases": bases}
+        return load_city(load_city_settings({"city": cfg}))
+
+    with pytest.raises(InputError, match=r"city\.bases\[1\] = \(100, -400\) m is outside") as e:
+        own([list(c.bases_m[0]), [100.0, -400.0]])
+    assert str(net) in str(e.value)
+    with pytest.raises(InputError, match=r"city\.bases\[0\]"):
+        own([list(far)])
+    kept = own([list(c.bases_m[2])])
+    assert np.allclose(kept.bases_m, c.bases_m[2:3])
 
 
 @pytest.mark.parametrize(
