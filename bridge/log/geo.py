@@ -142,7 +142,7 @@ def location_fixes(
     """(topic, LocationFix) of each drone at ``t_s``."""
     lon, lat = frame.lonlat(xy_m)
     out = []
-    stamp = T._stamp(t_s)
+    stamp = T.stamp(t_s)
     for did, lo, la in zip(np.asarray(drone_ids).tolist(), lon.tolist(), lat.tolist(), strict=True):
         fix = LocationFix(
             frame_id=f"drone/{did}", latitude=la, longitude=lo, altitude=float(altitude_m)

@@ -408,7 +408,7 @@ class LogWriter:
             name,
             MessageEncoding.JSON,
             lambda: self._mcap.register_schema(  # type: ignore[union-attr]
-                name, SchemaEncoding.JSONSchema, T._dumps(schema)
+                name, SchemaEncoding.JSONSchema, T.dumps(schema)
             ),
         )
         self._add(ch, topic, t_s, data)
@@ -544,7 +544,7 @@ class LogWriter:
         """``/decisions`` from a :func:`bridge.log.topics.decision_json` object."""
         if not self.settings.decisions:
             return False
-        self._write_json(T.DECISIONS, t_s, T._dumps(record))
+        self._write_json(T.DECISIONS, t_s, T.dumps(record))
         return True
 
 

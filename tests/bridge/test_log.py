@@ -434,3 +434,34 @@ def test_quantise_by_hand() -> None:
         f = T.quantise(np.asfortranarray(a), dtype)
         np.testing.assert_array_equal(f[0], codes)
         assert f[1:] == (scale, offset, nan_code)
+
+
+def test_a_record_declared_once_gives_its_schema_and_codec() -> None:
+    """A new record needs only its column declarations: the JSON Schema and the codec follow."""
+    import jsonschema
+
+    from bridge.log.jsonrecord import INT, NUM, NUM_OR_NULL, Record, column, json_record
+
+    @json_record("/my/topic", "me.Sample", "A user's record.")
+    class Sample(Record):
+        t_s: float = column("time")
+        ids: np.ndarray = column("ints", ("id", "object ids"))
+        xy_m: np.ndarray = column("xy", ("x", "x, m"), ("y", "y, m"), item=NUM_OR_NULL)
+        level: np.ndarray = column("floats", item=NUM)
+        label: str = column("str", default="")
+
+    s = Sample.SCHEMA
+    assert s["title"] == "me.Sample" and s["required"] == ["id", "label", "level", "t_s", "x", "y"]
+    assert s["properties"]["x"] == {"type": "array", "items": NUM_OR_NULL, "description": "x, m"}
+    assert s["properties"]["level"]["items"] == NUM  # named after its field
+    assert s["properties"]["id"]["items"] == INT and s["properties"]["label"] == {"type": "string"}
+    r = Sample(2.5, np.array([7, 9]), np.array([[1.0, 2.0], [3.0, np.nan]]), np.array([0.5, 1]))
+    data = r.encode()
+    assert json.loads(data) == {
+        "t_s": 2.5, "id": [7, 9], "x": [1.0, 3.0], "y": [2.0, None], "level": [0.5, 1.0],
+        "label": "",
+    }  # fmt: skip
+    jsonschema.validate(json.loads(data), s)
+    assert Sample.decode(data) == r and Sample.decode(data).ids.dtype == np.int64
+    with pytest.raises(ValueError, match="unknown column kind 'floaty'"):
+        column("floaty")
