@@ -43,8 +43,17 @@ RUNS: dict[str, list[str]] = {
     "environment": [str(S / "environment.toml"), "--duration", "600", "--seed", "3"],
     "surveillance": [str(S / "surveillance.toml"), "--seed", "4"],
     "replay": [
-        str(S / "traffic.toml"), "--duration", "600", "--seed", "5", "--strategy", "bbsva",
-        "--set", "run.traffic_source=replay", "--set", "run.replay_log={dir}/traffic.mcap",
+        str(S / "traffic.toml"),
+        "--duration",
+        "600",
+        "--seed",
+        "5",
+        "--strategy",
+        "bbsva",
+        "--set",
+        "run.traffic_source=replay",
+        "--set",
+        "run.replay_log={dir}/traffic.mcap",
     ],
     "drones0": [str(S / "traffic.toml"), "--duration", "600", "--seed", "6", "--drones", "0"],
     "hour": [str(S / "traffic.toml"), "--duration", "3600", "--seed", "1"],
@@ -62,9 +71,19 @@ def write(out: Path, only: list[str]) -> None:
         argv = [a.format(dir=out) for a in args]
         t0 = time.perf_counter()
         proc = subprocess.run(
-            [sys.executable, "-m", "bridge.cli", "run", *argv, "--no-progress",
-             "--out", str(out / f"{name}.mcap")],
-            capture_output=True, text=True, cwd=ROOT,
+            [
+                sys.executable,
+                "-m",
+                "bridge.cli",
+                "run",
+                *argv,
+                "--no-progress",
+                "--out",
+                str(out / f"{name}.mcap"),
+            ],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
         )
         if proc.returncode != 0:
             raise SystemExit(f"{name}: run failed\n{proc.stdout}\n{proc.stderr}")
@@ -123,10 +142,12 @@ def compare_one(a: Path, b: Path, max_diffs: int) -> list[str]:
             if va != vb:
                 keys = sorted(x for x in set(va) | set(vb) if va.get(x) != vb.get(x))
                 diffs.append(f"metadata {k!r} differs in {keys}")
-        att_a = {x.name: bytes(x.data).replace(root_a.encode(), b"{dir}")
-                 for x in ra.iter_attachments()}
-        att_b = {x.name: bytes(x.data).replace(root_b.encode(), b"{dir}")
-                 for x in rb.iter_attachments()}
+        att_a = {
+            x.name: bytes(x.data).replace(root_a.encode(), b"{dir}") for x in ra.iter_attachments()
+        }
+        att_b = {
+            x.name: bytes(x.data).replace(root_b.encode(), b"{dir}") for x in rb.iter_attachments()
+        }
         if att_a != att_b:
             diffs.append(f"attachments differ: {sorted(att_a)} vs {sorted(att_b)}")
     ia, ib = _messages(a), _messages(b)

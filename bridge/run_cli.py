@@ -196,9 +196,7 @@ def summary_text(result: Any, scenario: Any) -> str:
     if s.traffic_object_errors:
         left_out.append(f"{s.traffic_object_errors} objects that vanished during a step")
     if left_out:
-        lines.append(
-            "left out of the traffic truth and the detections: " + "; ".join(left_out)
-        )
+        lines.append("left out of the traffic truth and the detections: " + "; ".join(left_out))
     lines.append(f"log: {result.out} ({result.size_bytes / 1e6:.1f} MB)")
     lines.append(f"next: swarmcity report {result.out}")
     lines.append(f"      swarmcity map {result.out} --out map.png")
