@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from analysis.results import write_results_doc
-from bridge.sweep import METRIC_COLUMNS, summarise_rows
+from bridge.experiments.results import METRIC_COLUMNS, summarise_rows
 
 
 def _row(scenario: str, strategy: str, seed: int, value: float, variant: str = "default") -> dict:

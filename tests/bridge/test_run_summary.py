@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bridge.run_cli import summary_text
+from bridge.cli.run import summary_text
 from bridge.runner import RunResult
 from bridge.scenario import load_scenario
 from bridge.sim import RunStats

@@ -15,15 +15,10 @@ from pathlib import Path
 
 import pytest
 
-from bridge.executors import DaskExecutor, LocalExecutor
-from bridge.sweep import (
-    METRIC_COLUMNS,
-    load_sweep,
-    log_status,
-    plan_sweep,
-    run_sweep,
-    write_results,
-)
+from bridge.experiments.executors import DaskExecutor, LocalExecutor
+from bridge.experiments.plan import load_sweep, plan_sweep
+from bridge.experiments.results import METRIC_COLUMNS, log_status, write_results
+from bridge.experiments.sweep import run_sweep
 from swarmcity.errors import ConfigError
 
 REPO = Path(__file__).resolve().parents[2]
@@ -280,7 +275,7 @@ def test_bad_sweep_cli_message(tmp_path: Path) -> None:
 def test_timed_out_run_is_killed_with_its_process_group(tmp_path: Path) -> None:
     """A run that overruns its timeout is stopped with everything it started: it runs in its own
     session (start_new_session, no preexec_fn), and the whole group gets the signal."""
-    from bridge.sweep import _call
+    from bridge.experiments.process import call
 
     code = (
         "import os, subprocess, sys, time\n"
@@ -288,7 +283,7 @@ def test_timed_out_run_is_killed_with_its_process_group(tmp_path: Path) -> None:
         "print(p.pid, os.getpgid(0), os.getsid(0), flush=True)\n"
         "time.sleep(120)\n"
     )
-    rc, out, err = _call([sys.executable, "-c", code], str(tmp_path), timeout_s=5.0)
+    rc, out, err = call([sys.executable, "-c", code], str(tmp_path), timeout_s=5.0)
     assert rc == -1 and "timed out after 5 s" in err
     grandchild, pgid, sid = (int(x) for x in out.split())
     assert pgid == sid and pgid != os.getpgid(0)  # its own session and group

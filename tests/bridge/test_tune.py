@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bridge.executors import LocalExecutor
+from bridge.experiments.executors import LocalExecutor
+from bridge.experiments.genes import GENES, decode, default_vector, genes_for_task
+from bridge.experiments.tune import tune
 from bridge.scenario import load_scenario
-from bridge.tune import GENES, decode, default_vector, genes_for_task, tune
 from swarmcity.errors import ConfigError
 from swarmcity.params import SwarmParams
 
@@ -44,7 +45,7 @@ def test_defaults_round_trip_through_genes(task: str) -> None:
 
 
 def test_best_distinct_skips_duplicates_in_energy_order() -> None:
-    from bridge.tune import best_distinct
+    from bridge.experiments.tune import best_distinct
 
     pop = np.array([[0.1, 0.2], [0.5, 0.5], [0.1, 0.2], [0.9, 0.0]])
     got = best_distinct(pop, np.array([-0.3, -0.1, -0.3, -0.2]), 3)

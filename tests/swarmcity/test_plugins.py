@@ -101,7 +101,7 @@ def test_strategy_label_is_a_file_name() -> None:
 
 def test_sweep_plans_a_file_strategy(plugin: Path, tmp_path: Path) -> None:
     """The same string works in a sweep: validated, passed to the run, file-name-safe paths."""
-    from bridge.sweep import SweepSpec, plan_sweep
+    from bridge.experiments.plan import SweepSpec, plan_sweep
 
     root = Path(__file__).resolve().parents[2]
     spec = f"{plugin}:East"

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from swarmcity.errors import SwarmCityError
 
 #: Modules whose ``register(subparsers)`` adds sub-commands, in the order --help lists them.
-COMMAND_MODULES = ("city.cli", "bridge.run_cli", "analysis.cli", "bridge.sweep_cli")
+COMMAND_MODULES = ("city.cli", "bridge.cli.run", "analysis.cli", "bridge.cli.experiments")
 
 DESCRIPTION = """\
 SwarmCity: what would a swarm of camera drones see over a city?

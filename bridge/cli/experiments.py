@@ -7,7 +7,7 @@ import json
 import sys
 import time
 
-from bridge.run_cli import add_set_option
+from bridge.cli.run import add_set_option
 from swarmcity.errors import ConfigError
 
 SWEEP_HELP = """\
@@ -139,8 +139,10 @@ def _executor_args(p: argparse.ArgumentParser) -> None:
 
 def sweep_command(args: argparse.Namespace) -> int:
     """Plan, execute, tabulate."""
-    from bridge.executors import make_executor
-    from bridge.sweep import load_sweep, plan_sweep, rows_as_dicts, run_sweep, write_results
+    from bridge.experiments.executors import make_executor
+    from bridge.experiments.plan import load_sweep, plan_sweep, rows_as_dicts
+    from bridge.experiments.results import write_results
+    from bridge.experiments.sweep import run_sweep
 
     spec = load_sweep(args.sweep_file)
     out_dir = args.out_dir or spec.out_dir
@@ -152,7 +154,7 @@ def sweep_command(args: argparse.Namespace) -> int:
         print(f"{len(runs)} runs -> {out_dir}")
         return 0
     if args.tables_only:
-        from bridge.sweep import completed_rows
+        from bridge.experiments.sweep import completed_rows
 
         rows = completed_rows(runs)
         write_results(rows, out_dir)
@@ -196,7 +198,7 @@ def _print_summary(summary: list[dict]) -> None:
 
 
 def tune_command(args: argparse.Namespace) -> int:
-    """Differential evolution over the spec §12 genes; see :mod:`bridge.tune`."""
-    from bridge.tune import tune_main
+    """Differential evolution over the spec §12 genes; see :mod:`bridge.experiments.tune`."""
+    from bridge.experiments.tune import tune_main
 
     return tune_main(args)

@@ -7,8 +7,8 @@
 * **Evaluation**: each tuning seed's traffic is recorded once (a run with no drones) and replayed
   to every candidate; every candidate flies the same M seeds (common random numbers: same
   traffic, initial ages, start positions, decision and fault streams); vehicle model PM. One
-  evaluation = one fresh process (``python -m bridge.tune evaluate JSON``) that runs the scenario
-  and scores it.
+  evaluation = one fresh process (``python -m bridge.experiments.evaluate JSON``) that runs
+  the scenario and scores it.
 * **Fitness** (maximised): traffic / pedestrians: mean 30 s window efficiency of the windows in
   [warm-up, 1800 s]; environment / surveillance: mean information-age efficiency E over
   [warm-up, end]. The default warm-up is the spec's (300 s; 5 a_min) capped at a quarter of the
@@ -37,263 +37,28 @@ import uuid
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from bridge.executors import Executor, make_executor
-from bridge.sweep import _call, _error_tail, log_status
-from swarmcity.config import param
+from bridge.experiments.evaluate import Evaluation
+from bridge.experiments.executors import Executor, make_executor
+from bridge.experiments.genes import (
+    Gene,
+    as_overrides,
+    decode,
+    default_vector,
+    genes_for_task,
+)
+from bridge.experiments.results import log_status
 from swarmcity.errors import ConfigError, SimulationError
-
-__all__ = [
-    "GENES",
-    "Evaluation",
-    "Gene",
-    "TuneResult",
-    "decode",
-    "default_vector",
-    "evaluate_log",
-    "genes_for_task",
-    "tune",
-]
-
 
 #: Tuning seeds are TUNE_SEED_BASE + 1.., held-out seeds HELD_OUT_SEED_BASE + 1.. (results use 1..).
 TUNE_SEED_BASE = 100
 HELD_OUT_SEED_BASE = 1000
 #: Selection seeds (re-scoring the best candidates, spec §12 "Selection") are SELECT_SEED_BASE + 1..
 SELECT_SEED_BASE = 200
-
-
-# --- genes ------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Gene:
-    """One tuned parameter: gene value u in [0, 1] -> value in [lo, hi] on ``scale``."""
-
-    name: str = param(doc="short name (``--genes``)")
-    key: str = param(doc="dotted field under [swarm], ``{layer}`` is the task's layer table")
-    lo: float = param(0.0, doc="lower end of the range (unit of the field)")
-    hi: float = param(1.0, doc="upper end of the range")
-    scale: Literal["lin", "log", "int", "zero_or_log", "weight"] = param("lin", doc="mapping")
-    tasks: tuple[str, ...] = param(("all",), doc="swarm tasks this gene applies to")
-    choices: tuple[float, ...] = param((), doc="values of an ``int`` gene")
-
-    def value(self, u: float) -> float:
-        """The parameter value of gene value ``u`` (clipped to [0, 1])."""
-        u = min(1.0, max(0.0, float(u)))
-        if self.scale == "int":
-            return self.choices[min(len(self.choices) - 1, int(u * len(self.choices)))]
-        if self.scale in ("log", "zero_or_log"):
-            if self.scale == "zero_or_log":
-                if u < 0.2:
-                    return 0.0
-                u = (u - 0.2) / 0.8
-            v = math.exp(math.log(self.lo) + u * (math.log(self.hi) - math.log(self.lo)))
-        else:
-            v = self.lo + u * (self.hi - self.lo)
-        return float(min(self.hi, max(self.lo, v)))  # no rounding past the field's range
-
-    def gene(self, value: float) -> float:
-        """The gene value in [0, 1] of a parameter value (inverse of :meth:`value`, clipped)."""
-        if self.scale == "int":
-            i = min(range(len(self.choices)), key=lambda k: abs(self.choices[k] - value))
-            return (i + 0.5) / len(self.choices)
-        if self.scale == "zero_or_log":
-            if value <= 0:
-                return 0.1
-            v = (math.log(value) - math.log(self.lo)) / (math.log(self.hi) - math.log(self.lo))
-            return min(1.0, max(0.2, 0.2 + 0.8 * v))
-        if self.scale == "log":
-            v = (math.log(max(value, self.lo)) - math.log(self.lo)) / (
-                math.log(self.hi) - math.log(self.lo)
-            )
-            return min(1.0, max(0.0, v))
-        return min(1.0, max(0.0, (value - self.lo) / (self.hi - self.lo)))
-
-
-_ROAD = ("traffic", "pedestrians")
-#: The spec §12 genes (weights w1..w6 are the six elements of behaviours.weights).
-GENES: tuple[Gene, ...] = (
-    *(Gene(f"w{i + 1}", f"behaviours.weights[{i}]", 0.0, 1.0, "weight") for i in range(6)),
-    Gene("d_r", "behaviours.d_r_m", 16.0, 96.0),
-    Gene("n_s", "behaviours.n_s", 1, 4, "int", choices=(1, 2, 4)),
-    Gene("d_b", "behaviours.d_b_m", 8.0, 48.0),
-    Gene("r_ff", "behaviours.r_ff_m", 48.0, 320.0),
-    Gene("r_dec", "behaviours.r_dec_m", 1.6, 9.6),
-    Gene("d_p", "layers.environment.d_p_m2_s", 0.01, 5.0, "log", ("environment",)),
-    Gene("rho_p", "layers.environment.rho_p_1_s", 1e-4, 1e-2, "zero_or_log", ("environment",)),
-    Gene("delta_p", "layers.environment.delta_p", 0.3, 1.0, "lin", ("environment",)),
-    Gene("delta_l1", "layers.{layer}.delta_l1", 0.3, 1.0, "lin", _ROAD),
-    Gene("delta_l2", "layers.{layer}.delta_l2", 0.3, 1.0, "lin", _ROAD),
-    Gene("s_off", "layers.{layer}.s_off_ratio", 0.0, 0.5, "lin", _ROAD),
-    Gene("d_road", "layers.{layer}.d_road_m2_s", 0.05, 5.0, "log", _ROAD),
-    Gene("d2", "layers.{layer}.d2_m2_s", 0.05, 5.0, "log", _ROAD),
-    Gene("d_off", "layers.{layer}.d_off_m2_s", 0.0, 0.5, "lin", _ROAD),
-    Gene("kappa", "layers.{layer}.kappa", 0.0, 1.0, "lin", _ROAD),
-    Gene("rho_l2", "layers.{layer}.rho_l2_1_s", 1 / 600, 1 / 20, "log", _ROAD),
-    Gene("dt_cars", "layers.{layer}.dt_cars_s", 1.0, 60.0, "log", _ROAD),
-    Gene("r_cars", "layers.{layer}.r_cars_m", 2.0, 20.0, "lin", _ROAD),
-)
-
-#: Which swarm task a run task tunes (the plain area flies plain BB-SvA surveillance).
-SWARM_TASK = {
-    "traffic": "traffic",
-    "pedestrians": "pedestrians",
-    "environment": "environment",
-    "surveillance": "environment",
-}
-
-
-def genes_for_task(task: str, names: Sequence[str] | None = None) -> tuple[Gene, ...]:
-    """The genes of a run task, optionally restricted to ``names`` (``--genes``).
-
-    Raises:
-        ConfigError: an unknown gene name, or one that does not apply to the task.
-    """
-    swarm_task = SWARM_TASK[task]
-    genes = tuple(g for g in GENES if "all" in g.tasks or swarm_task in g.tasks)
-    if not names:
-        return genes
-    known = {g.name: g for g in genes}
-    for n in names:
-        if n not in known:
-            raise ConfigError(
-                "--genes", n, f"not a gene of the {task} task; known: {', '.join(known)}"
-            )
-    return tuple(g for g in genes if g.name in names)
-
-
-def _swarm_value(swarm: Any, key: str) -> float:
-    node = swarm
-    for part in key.split("."):
-        if part.endswith("]"):
-            name, idx = part[:-1].split("[")
-            node = getattr(node, name)[int(idx)]
-        else:
-            node = getattr(node, part)
-    return float(node)
-
-
-def default_vector(genes: Sequence[Gene], swarm: Any, task: str) -> NDArray[np.float64]:
-    """Gene values (n,) of the scenario's current swarm parameters."""
-    layer = SWARM_TASK[task]
-    return np.array(
-        [g.gene(_swarm_value(swarm, g.key.format(layer=layer))) for g in genes], dtype=float
-    )
-
-
-def decode(x: Sequence[float], genes: Sequence[Gene], swarm: Any, task: str) -> dict[str, Any]:
-    """Gene vector (n,) -> {dotted swarm field: value}; weights normalised to sum 1.
-
-    Genes not in ``genes`` keep the values of ``swarm`` (the scenario's swarm parameters).
-    """
-    layer = SWARM_TASK[task]
-    weights = list(swarm.behaviours.weights)
-    out: dict[str, Any] = {}
-    touched_w = False
-    for g, u in zip(genes, x, strict=True):
-        v = g.value(u)
-        if g.scale == "weight":
-            weights[int(g.key.split("[")[1][:-1])] = v
-            touched_w = True
-        elif g.scale == "int":
-            out[g.key.format(layer=layer)] = int(v)
-        else:
-            out[g.key.format(layer=layer)] = float(v)
-    if touched_w:
-        s = sum(weights)
-        w = [1.0 / 6] * 6 if s <= 0 else [v / s for v in weights]
-        out["behaviours.weights"] = [round(v, 6) for v in w]
-    return out
-
-
-def as_overrides(values: Mapping[str, Any]) -> list[str]:
-    """{swarm field: value} -> ``--set swarm.field=value`` strings."""
-    out = []
-    for k, v in values.items():
-        text = "[" + ", ".join(repr(float(e)) for e in v) + "]" if isinstance(v, list) else repr(v)
-        out.append(f"swarm.{k}={text}")
-    return out
-
-
-# --- one evaluation (a fresh process) --------------------------------------------------------
-
-
-def evaluate_log(path: str | Path, task: str, warmup_s: float | None) -> dict[str, Any]:
-    """Fitness of one log: window efficiency (road tasks) or age efficiency E (environment).
-
-    Returns {"fitness": float (NaN if undefined), "warmup_s": s, "n": windows or instants}.
-    """
-    from analysis.loader import load_log
-    from analysis.report import compute_report
-
-    swarm_task = SWARM_TASK[task]
-    road = swarm_task in _ROAD
-    rep = compute_report(load_log(path), age=not road)
-    t_end = float(rep["run"]["covered_to_s"] or 0.0)
-    if road:
-        part = rep["cars" if swarm_task == "traffic" else "pedestrians"]["series"]
-        w = 300.0 if warmup_s is None else warmup_s
-        w = min(w, t_end / 4) if warmup_s is None else w
-        t = np.asarray(part["start_s"], float)
-        v = np.asarray([np.nan if e is None else e for e in part["eta"]], float)
-        sel = (t >= w) & (t + 30.0 <= 1800.0 + 1e-9) & np.isfinite(v)
-    else:
-        age = rep.get("age") or {}
-        ser = age.get("series") or {"t_s": [], "E": []}
-        w = float(age.get("t_burn_s", 0.0)) if warmup_s is None else warmup_s
-        w = min(w, t_end / 4) if warmup_s is None else w
-        t = np.asarray(ser["t_s"], float)
-        v = np.asarray([np.nan if e is None else e for e in ser["E"]], float)
-        sel = (t >= w) & np.isfinite(v)
-    fit = float(v[sel].mean()) if sel.any() else math.nan
-    return {"fitness": fit, "warmup_s": w, "n": int(sel.sum())}
-
-
-@dataclass(frozen=True)
-class Evaluation:
-    """One run to score: the scenario, its overrides, where to log, how to score (picklable)."""
-
-    scenario: str
-    overrides: tuple[str, ...]
-    out: str
-    task: str
-    warmup_s: float | None
-    cwd: str
-    keep_log: bool = False
-
-    def __call__(self, _: Any = None) -> float:
-        """Run in a fresh process and return the fitness (NaN on failure)."""
-        return float(self.run()["fitness"])
-
-    def run(self) -> dict[str, Any]:
-        """Run in a fresh process: {"fitness", "warmup_s", "n"} or {"fitness": nan, "error"}."""
-        spec = json.dumps(self.__dict__)
-        rc, out, err = _call([sys.executable, "-m", "bridge.tune", "evaluate", spec], self.cwd, 0)
-        if rc != 0:
-            return {"fitness": math.nan, "error": _error_tail(err, rc)}
-        return dict(json.loads(out.strip().splitlines()[-1]))
-
-
-def _evaluate_main(spec_json: str) -> int:
-    """``python -m bridge.tune evaluate JSON``: run one evaluation, print its score as JSON."""
-    from bridge.runner import run_scenario
-    from bridge.scenario import load_scenario
-
-    ev = Evaluation(**json.loads(spec_json))
-    sc = load_scenario(ev.scenario, list(ev.overrides), {"run": {"out": ev.out}})
-    run_scenario(sc, progress=False, handle_signals=True)
-    try:
-        res = evaluate_log(ev.out, ev.task, ev.warmup_s)
-    finally:
-        if not ev.keep_log:
-            Path(ev.out).unlink(missing_ok=True)
-    print(json.dumps(res))
-    return 0
 
 
 @dataclass(frozen=True)
@@ -368,7 +133,8 @@ def _record(
     ex: Executor, scenario: str, base: Sequence[str], seeds: Sequence[int], rec_dir: Path, cwd: str
 ) -> list[tuple[int, str]]:
     """Record each seed's traffic once (no drones); complete recordings are kept."""
-    from bridge.sweep import RunSpec, execute_run
+    from bridge.experiments.plan import RunSpec
+    from bridge.experiments.sweep import execute_run
 
     runs = []
     for s in seeds:
@@ -689,7 +455,7 @@ def fragment_text(r: TuneResult) -> str:
         f"#   tuned:    {_ci(r.test_tuned)}",
         f"#   tuned - defaults (paired): {_ci(diff)}",
         "# Use: merge these tables into a scenario file, or pass each line as --set swarm.<...>.",
-        "# As a sweep variant (see bridge/sweep.py):",
+        "# As a sweep variant (see bridge/experiments/plan.py):",
         "#   set = " + json.dumps(as_overrides(r.best_values)),
         "",
     ]
@@ -710,7 +476,7 @@ def fragment_text(r: TuneResult) -> str:
 
 
 def tune_main(args: argparse.Namespace) -> int:
-    """``swarmcity tune`` (arguments from :func:`bridge.sweep_cli.register`)."""
+    """``swarmcity tune`` (arguments from :func:`bridge.cli.experiments.register`)."""
     genes = [g for g in (args.genes or "").split(",") if g] or None
     with make_executor(args.workers, args.scheduler) as ex:
         r = tune(
@@ -739,16 +505,3 @@ def tune_main(args: argparse.Namespace) -> int:
     print(f"                      tuned - defaults {_ci(diff)}")
     print(f"fragment: {r.fragment}")
     return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    if len(sys.argv) == 3 and sys.argv[1] == "evaluate":
-        from swarmcity.errors import SwarmCityError
-
-        try:
-            sys.exit(_evaluate_main(sys.argv[2]))
-        except SwarmCityError as exc:
-            print(f"swarmcity: error: {exc}", file=sys.stderr)
-            sys.exit(exc.exit_code)
-    print("usage: python -m bridge.tune evaluate JSON", file=sys.stderr)
-    sys.exit(2)

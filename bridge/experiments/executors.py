@@ -5,9 +5,10 @@ Both executors have one interface (:class:`Executor`): ``submit(fn, arg)`` retur
 result or the exception, and ``map(fn, args)`` is an ordered, blocking map (the map-like callable
 that ``scipy.optimize.differential_evolution(workers=...)`` accepts).
 
-The task functions themselves (:func:`bridge.sweep.execute_run`) start one fresh Python process per
-simulation (libsumo runs one simulation per process), so the local executor only needs threads to
-wait on those processes, and a Dask worker runs exactly the same function unchanged.
+The task functions themselves (:func:`bridge.experiments.sweep.execute_run`) start one fresh
+Python process per simulation (libsumo runs one simulation per process), so the local executor
+only needs threads to wait on those processes, and a Dask worker runs exactly the same function
+unchanged.
 """
 
 from __future__ import annotations
