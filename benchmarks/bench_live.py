@@ -51,7 +51,7 @@ def per_message_cost_us(n: int = 20000, size: int = 2000) -> tuple[float, float]
 
     from mcap.writer import Writer
 
-    from bridge.live import LiveServer
+    from bridge.cosim.live import LiveServer
 
     data = bytes(range(256)) * (size // 256)
     server = LiveServer("127.0.0.1", 0)

@@ -66,7 +66,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def add_live_options(p: argparse.ArgumentParser) -> None:
-    """``--live [HOST:]PORT`` and ``--realtime FACTOR`` (bridge/live.py)."""
+    """``--live [HOST:]PORT`` and ``--realtime FACTOR`` (bridge/cosim/live.py)."""
     p.add_argument(
         "--live", nargs="?", const="127.0.0.1:8765", metavar="[HOST:]PORT",
         help="serve the run to Foxglove over WebSocket while it runs (default 127.0.0.1:8765; "
@@ -80,10 +80,10 @@ def add_live_options(p: argparse.ArgumentParser) -> None:
 
 
 def live_options(args: argparse.Namespace) -> Any:
-    """The :class:`bridge.live.LiveOptions` of ``--live``/``--realtime``, or None."""
+    """The :class:`bridge.cosim.live.LiveOptions` of ``--live``/``--realtime``, or None."""
     if args.live is None and args.realtime is None:
         return None
-    from bridge.live import LiveOptions, Pacer, parse_endpoint
+    from bridge.cosim.live import LiveOptions, Pacer, parse_endpoint
 
     if args.realtime is not None:
         Pacer(args.realtime)  # validates the factor (> 0)
@@ -134,8 +134,8 @@ def cli_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 def run_command(args: argparse.Namespace) -> int:
     """Load, validate, run, summarise."""
-    from bridge.runner import run_scenario
-    from bridge.scenario import load_scenario
+    from bridge.cosim.runner import run_scenario
+    from bridge.cosim.scenario import load_scenario
 
     live = live_options(args)
     scenario = load_scenario(args.scenario, args.overrides, cli_overrides(args))

@@ -81,8 +81,8 @@ class Evaluation:
 
 def _evaluate_main(spec_json: str) -> int:
     """``python -m bridge.experiments.evaluate JSON``: run one evaluation, print its score."""
-    from bridge.runner import run_scenario
-    from bridge.scenario import load_scenario
+    from bridge.cosim.runner import run_scenario
+    from bridge.cosim.scenario import load_scenario
 
     ev = Evaluation(**json.loads(spec_json))
     sc = load_scenario(ev.scenario, list(ev.overrides), {"run": {"out": ev.out}})

@@ -226,7 +226,7 @@ def plan_sweep(spec: SweepSpec, out_dir: str | Path | None = None) -> list[RunSp
     Raises:
         ConfigError: a scenario file or an override is wrong (names the file and the field).
     """
-    from bridge.scenario import load_scenario
+    from bridge.cosim.scenario import load_scenario
 
     cwd = os.getcwd()
     root = Path(out_dir if out_dir is not None else spec.out_dir).resolve()

@@ -197,7 +197,7 @@ def tune(
     """
     from scipy.optimize import differential_evolution
 
-    from bridge.scenario import load_scenario
+    from bridge.cosim.scenario import load_scenario
 
     t0 = time.perf_counter()
     cwd = os.getcwd()

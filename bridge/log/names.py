@@ -34,7 +34,7 @@ GEO_BASES = "/geo/bases"  # foxglove.GeoJSON, once
 GEO_FOOTPRINTS = "/geo/footprints"  # foxglove.GeoJSON, with /swarm/scene
 GEO_TRAFFIC = "/geo/maps/traffic"  # foxglove.GeoJSON, coarse traffic-map cells, with /maps
 CITY_STREETS = "/city/streets"  # foxglove.Grid uint8 (0 open, 1 pedestrian, 2 road), once
-#: Topics whose last message a late live viewer gets at once (bridge/live.py; plus /maps/*).
+#: Topics whose last message a late live viewer gets at once (bridge/cosim/live.py; plus /maps/*).
 LIVE_STATIC_TOPICS = frozenset({CITY_STREETS, GEO_BASES, GEO_TRAFFIC})
 
 ENV_FIELDS = ("temperature", "humidity", "pollution")

@@ -168,7 +168,7 @@ class LogWriter:
             acquires one when it opens (warning about a left-over partial file it moved aside).
 
     After :meth:`close`, :attr:`final_path` is where the log is: ``path``, or the partial file
-        mirror: a :class:`bridge.live.LiveServer` (``--live``): it wraps the MCAP writer and
+        mirror: a :class:`bridge.cosim.live.LiveServer` (``--live``): it wraps the MCAP writer and
             serves every schema, channel and message of the log to Foxglove viewers.
 
     After :meth:`close`, :attr:`final_path` is where the log is: ``path``, or the partial file
@@ -189,7 +189,7 @@ class LogWriter:
         output: LogOutput | None = None,
         mirror: Any = None,
     ) -> None:
-        self._mirror = mirror  # a bridge.live.LiveServer: serves the log's own bytes live
+        self._mirror = mirror  # a bridge.cosim.live.LiveServer: serves the log's own bytes live
         self.path = Path(path)
         self.output = output if output is not None else LogOutput(self.path)
         self.final_path: Path | None = None

@@ -12,10 +12,10 @@ from analysis.loader import load_log
 from analysis.metrics import WindowEfficiency
 from analysis.report import compute_report, format_report
 from bridge.cli import main as cli_main
+from bridge.cosim.sensors import camera_hits
 from bridge.log import topics as T
 from bridge.log.settings import LogSettings
 from bridge.log.writer import LogWriter
-from bridge.sensors import camera_hits
 from bridge.traffic.protocol import TrafficFrame
 from swarmcity.grid import GridGeometry
 from swarmcity.modes import Mode

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from bridge.cli import main
-from bridge.scenario import load_scenario
+from bridge.cosim.scenario import load_scenario
 from swarmcity.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bridge.clock import Clock
-from bridge.sensors import camera_hits
+from bridge.cosim.clock import Clock
+from bridge.cosim.sensors import camera_hits
 from swarmcity.errors import ConfigError
 
 

@@ -25,7 +25,7 @@ from hypothesis import HealthCheck, Phase, event, given, settings
 from hypothesis import strategies as st
 
 from bridge.cli import main
-from bridge.scenario import Scenario
+from bridge.cosim.scenario import Scenario
 from swarmcity.config import describe
 
 ROOT = Path(__file__).resolve().parents[2]

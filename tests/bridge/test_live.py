@@ -25,7 +25,7 @@ from mcap.reader import make_reader
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-from bridge.live import LiveServer, Pacer, is_static, parse_endpoint
+from bridge.cosim.live import LiveServer, Pacer, is_static, parse_endpoint
 from bridge.log import topics as T
 from bridge.log.geo import log_writer, street_codes
 from swarmcity.errors import ConfigError, InputError

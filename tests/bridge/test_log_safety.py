@@ -260,7 +260,7 @@ def test_a_signal_inside_numba_is_held_until_the_run_loop_checks() -> None:
         with pytest.raises(RunInterrupted):
             check_interrupt()
     with pytest.raises(RunInterrupted), interrupt_signals(enabled=False):
-        _signal_from("bridge.sim", "_epoch")  # ordinary code: raised where it arrives
+        _signal_from("bridge.cosim.sim", "_epoch")  # ordinary code: raised where it arrives
     with pytest.raises(RunInterrupted):  # held to the end of the block: raised on leaving it
         with interrupt_signals(enabled=False):
             _signal_from("numba.core.compiler")

@@ -5,9 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from bridge.cli.run import summary_text
-from bridge.runner import RunResult
-from bridge.scenario import load_scenario
-from bridge.sim import RunStats
+from bridge.cosim.runner import RunResult
+from bridge.cosim.scenario import load_scenario
+from bridge.cosim.sim import RunStats
 
 
 def _summary(stats: RunStats) -> str:

@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bridge.clock import Clock
+from bridge.cosim.clock import Clock
+from bridge.cosim.runner import plain_world
+from bridge.cosim.scenario import load_scenario
+from bridge.cosim.sim import CoSimulation
 from bridge.log import LogReader, LogWriter
 from bridge.log import topics as T
-from bridge.runner import plain_world
-from bridge.scenario import load_scenario
-from bridge.sim import CoSimulation
 from bridge.traffic.protocol import TrafficFrame
 from swarmcity.ages import initial_ages
 from swarmcity.errors import SimulationError

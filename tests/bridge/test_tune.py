@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bridge.cosim.scenario import load_scenario
 from bridge.experiments.executors import LocalExecutor
 from bridge.experiments.genes import GENES, decode, default_vector, genes_for_task
 from bridge.experiments.tune import tune
-from bridge.scenario import load_scenario
 from swarmcity.errors import ConfigError
 from swarmcity.params import SwarmParams
 

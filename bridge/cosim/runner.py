@@ -18,9 +18,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from bridge import live as live_view
-from bridge.clock import Clock
-from bridge.live import LiveOptions
+from bridge.cosim import live as live_view
+from bridge.cosim.clock import Clock
+from bridge.cosim.live import LiveOptions
+from bridge.cosim.scenario import Scenario, scenario_toml_text
+from bridge.cosim.sim import CoSimulation, RunStats
 from bridge.log import topics as T
 from bridge.log.geo import geo_frame_for, log_writer, street_codes
 from bridge.log.output import OUT_FIELD, LogOutput
@@ -31,8 +33,6 @@ from bridge.log.writer import (
     interrupt_signals,
     software_versions,
 )
-from bridge.scenario import Scenario, scenario_toml_text
-from bridge.sim import CoSimulation, RunStats
 from bridge.traffic.protocol import TrafficSource
 from bridge.traffic.replay import ReplaySource
 from swarmcity.ages import a_min_s, initial_ages
@@ -219,7 +219,8 @@ def run_scenario(
     is; on a SUMO abort or any other error it says ``error`` and the exception propagates. A
     failed write (disk full) keeps the partial file and raises one
     :class:`~swarmcity.errors.LogWriteError`.
-    ``live``: serve the run to Foxglove and/or pace it (``--live``, ``--realtime``, bridge/live.py).
+    ``live``: serve the run to Foxglove and/or pace it (``--live``, ``--realtime``,
+    :mod:`bridge.cosim.live`).
     """
     with interrupt_signals(handle_signals):
         try:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from bridge.clock import Clock
+from bridge.cosim.clock import Clock
 from bridge.log.settings import LogSettings
 from city.config import CityConfig, EnvironmentConfig, PedestrianConfig, TrafficConfig
 from swarmcity.config import Config, apply_overrides, from_mapping, param, read_toml, to_mapping

@@ -1,6 +1,7 @@
 """The co-simulation loop: one documented order per epoch, integer ticks, everything logged.
 
-Order of one epoch ``k`` at ``t_k = k * T_b`` (the bridge owns the clock, :mod:`bridge.clock`):
+Order of one epoch ``k`` at ``t_k = k * T_b`` (the bridge owns the clock,
+:mod:`bridge.cosim.clock`):
 
 1. **Traffic**: ``frame = traffic.advance(t_k)`` (live SUMO or a replay), then
    :func:`~bridge.log.topics.quantise_frame` so that live and replay give identical frames.
@@ -33,10 +34,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from analysis.metrics import WindowEfficiency
-from bridge.clock import Clock
+from bridge.cosim.clock import Clock
+from bridge.cosim.sensors import KIND_CAR, KIND_PEDESTRIAN, camera_hits
 from bridge.log import topics as T
 from bridge.log.writer import LogWriter
-from bridge.sensors import KIND_CAR, KIND_PEDESTRIAN, camera_hits
 from bridge.traffic.protocol import TrafficFrame, TrafficSource
 from swarmcity.ages import AgeTracker
 from swarmcity.modes import Mode
