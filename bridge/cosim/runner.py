@@ -26,6 +26,7 @@ from bridge.cosim.sim import CoSimulation, RunStats
 from bridge.log import topics as T
 from bridge.log.geo import geo_frame_for, log_writer, street_codes
 from bridge.log.output import OUT_FIELD, LogOutput
+from bridge.log.replay import ReplaySource
 from bridge.log.writer import (
     LogWriter,
     RunInterrupted,
@@ -34,7 +35,6 @@ from bridge.log.writer import (
     software_versions,
 )
 from bridge.traffic.protocol import TrafficSource
-from bridge.traffic.replay import ReplaySource
 from swarmcity.ages import a_min_s, initial_ages
 from swarmcity.errors import ConfigError, InputError, LogWriteError, SwarmCityError
 from swarmcity.grid import GridGeometry, SearchGrid

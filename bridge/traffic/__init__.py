@@ -1,4 +1,5 @@
-"""Traffic sources: live SUMO (libsumo) and a replay of a recorded log, behind one protocol."""
+"""Traffic sources behind one protocol (:mod:`.protocol`): live SUMO through libsumo (:mod:`.live`);
+the replay of a recorded log is :mod:`bridge.log.replay`."""
 
 from bridge.traffic.protocol import TrafficFrame, TrafficSource
 

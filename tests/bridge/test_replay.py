@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from bridge.log import topics as T
+from bridge.log.replay import ReplaySource
 from bridge.log.settings import LogSettings
 from bridge.log.writer import LogWriter
 from bridge.traffic.protocol import TrafficFrame, TrafficSource
-from bridge.traffic.replay import ReplaySource
 from swarmcity.errors import SimulationError, SwarmCityError
 
 
