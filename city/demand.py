@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import gzip
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -274,7 +275,12 @@ def route_file_weights(path: Path, edges: tuple[str, ...]) -> FloatArray:
 
 
 def write_vtypes(path: Path) -> Path:
-    """Write the vehicle-type additional file (vTypes of :data:`VEHICLE_TYPES`)."""
+    """Write the vehicle-type additional file (vTypes of :data:`VEHICLE_TYPES`).
+
+    The file sits in the shared build cache, where other runs may be reading it: it is written
+    only when its content differs, beside it first and then renamed over it in one step (a
+    reader never sees a half-written file).
+    """
     lines = ["<additional>"]
     for tid, (vclass, emission, length, vmax, _share) in VEHICLE_TYPES.items():
         lines.append(
@@ -283,5 +289,13 @@ def write_vtypes(path: Path) -> Path:
         )
     lines.append('    <vType id="walker" vClass="pedestrian" speed="1.3"/>')
     lines.append("</additional>")
-    path.write_text("\n".join(lines) + "\n")
+    text = "\n".join(lines) + "\n"
+    try:
+        if path.read_text() == text:
+            return path
+    except OSError:
+        pass
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
     return path

@@ -276,9 +276,10 @@ def test_run_live_serves_scene_and_metrics_to_a_websocket_client(tmp_path: Path)
         got = c.pump(lambda g: sum(t == T.METRICS for t, _, _ in g) >= 1, 60)
         c.close()  # disconnect before the end: the run goes on
         rest, err = proc.communicate(timeout=300)
-    except (ConnectionClosed, AssertionError):
+    except (ConnectionClosed, AssertionError) as exc:
         proc.kill()
-        raise
+        _, err = proc.communicate(timeout=60)
+        raise AssertionError(f"{exc!r}; the run's stderr:\n{err[-3000:]}") from exc
     assert proc.returncode == 0, err
     scenes = [c.decode(t, p) for t, _, p in got if t == T.SCENE]
     metrics = [c.decode(t, p) for t, _, p in got if t == T.METRICS]
