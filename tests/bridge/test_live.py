@@ -49,6 +49,7 @@ class Client:
         self._by_sub: dict[int, str] = {}
         self._next_sub = 1
         self.server_info: dict[str, Any] = {}
+        self.refused: list[str] = []  # "Unknown channel ID: N" status messages
 
     def _handle_text(self, text: str) -> None:
         msg = json.loads(text)
@@ -57,6 +58,8 @@ class Client:
         elif msg["op"] == "advertise":
             for ch in msg["channels"]:
                 self.channels[ch["topic"]] = ch
+        elif msg["op"] == "status" and "Unknown channel ID" in msg.get("message", ""):
+            self.refused.append(msg["message"])
         elif msg["op"] == "unadvertise":
             gone = set(msg["channelIds"])
             self.channels = {t: c for t, c in self.channels.items() if c["id"] not in gone}
@@ -272,8 +275,16 @@ def test_run_live_serves_scene_and_metrics_to_a_websocket_client(tmp_path: Path)
         # advertised once the city is built and the log opens: minutes on a cold cache
         c.pump(lambda g: {T.SCENE, T.METRICS} <= set(c.channels), 600)
         assert {T.SCENE, T.METRICS} <= set(c.channels), sorted(c.channels)
-        c.subscribe([T.SCENE, T.METRICS])
-        got = c.pump(lambda g: sum(t == T.METRICS for t, _, _ in g) >= 1, 60)
+        # foxglove-sdk 0.30 advertises a new channel to a viewer a moment before that viewer's
+        # channel table knows it: a subscription sent at once can be refused with a status
+        # "Unknown channel ID" (seen on a loaded machine). Subscribe again, as a viewer would.
+        got: list[tuple[str, int, bytes]] = []
+        for _ in range(5):
+            c.refused.clear()
+            c.subscribe([T.SCENE, T.METRICS])
+            got += c.pump(lambda g: c.refused or sum(t == T.METRICS for t, _, _ in g) >= 1, 60)
+            if not c.refused:
+                break
         c.close()  # disconnect before the end: the run goes on
         rest, err = proc.communicate(timeout=300)
     except (ConnectionClosed, AssertionError) as exc:
