@@ -24,8 +24,9 @@ from bridge.traffic.live import LiveSumo
 """
 
 
-def run_py(code: str, cache: Path, timeout_s: float = 240.0) -> dict:
-    """Run ``code`` (after PRELUDE) in a fresh Python; return the dict it prints as JSON."""
+def run_py(code: str, cache: Path, timeout_s: float = 900.0) -> dict:
+    """Run ``code`` (after PRELUDE) in a fresh Python; return the dict it prints as JSON (the
+    timeout only stops a hung SUMO: an hour takes ~1 min on an idle 2-core machine)."""
     env = {**os.environ, "SWARMCITY_CACHE": str(cache), "PYTHONPATH": str(ROOT)}
     proc = subprocess.run(
         [sys.executable, "-c", PRELUDE + textwrap.dedent(code)],
