@@ -127,6 +127,7 @@ def log_metrics(path: str | Path) -> dict[str, Any]:
 
 
 def blank_row(run: RunSpec) -> dict[str, Any]:
+    """The row of ``run`` before it ran: its plan fields, status ``failed``, no metrics."""
     row: dict[str, Any] = dict.fromkeys(ROW_COLUMNS)
     row.update(
         run_id=run.run_id,

@@ -1,32 +1,8 @@
 """``swarmcity sweep``: the product of scenarios x variants x strategies x drone counts x seeds.
 
-The sweep file and the plan are in :mod:`bridge.experiments.plan`, the rows and the summary in
+The sweep file (its TOML format, with an example) and the plan are in
+:mod:`bridge.experiments.plan`, the rows and the summary in
 :mod:`bridge.experiments.results`, the child processes in :mod:`bridge.experiments.process`.
-
-A sweep file is TOML with one ``[sweep]`` table (validated like a scenario, errors name the file
-and the field)::
-
-    [sweep]
-    scenarios  = ["scenarios/traffic.toml"]   # base scenario file(s), relative to the cwd
-    strategies = ["bbsva", "random"]          # first one records the traffic (see below)
-    drones     = [10]
-    seeds      = [1, 2, 3]
-    duration_s = 600.0                        # optional: overrides run.duration_s
-    set        = ["traffic.cars=150"]         # optional: --set overrides for every run
-    out_dir    = "out/sweep-demo"             # logs, results.csv/json, summary.csv/json
-    replay     = true                         # strategies share the first strategy's traffic
-
-    [[sweep.variants]]                        # optional fault / parameter settings
-    name = "nominal"
-    set  = []
-    [[sweep.variants]]
-    name = "loss50"
-    set  = ["swarm.faults.p_loss=0.5"]
-    [[sweep.variants]]                        # only for some strategies / scenario files
-    name       = "tuned"
-    strategies = ["bbsva"]
-    scenarios  = ["scenarios/traffic.toml"]
-    set        = ["swarm.behaviours.d_r_m=48.0"]
 
 **Traffic replay.** Per (scenario, seed, traffic-relevant overrides) the first run in plan order
 (first variant, first strategy, first drone count) simulates SUMO live; every other run of that
