@@ -2,7 +2,7 @@
 
 All functions are pure over arrays. Grids follow :mod:`swarmcity.grid`: fine arrays (nx, ny),
 search-cell arrays (NI, NJ). Positions are world-frame metres; per-instant positions are
-:class:`analysis.metrics.Ragged` rows of (n, 2) float64 values.
+:class:`analysis.ragged.Ragged` rows of (n, 2) float64 values.
 
 - :func:`comparison_cells`: search cells with at least 10 % of their area on the task mask.
 - :func:`truth_density`: G_c, time-averaged objects per m² of mask.
@@ -20,7 +20,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import stats
 
-from analysis.metrics import Ragged, footprints
+from analysis.metrics import footprints
+from analysis.ragged import Ragged
 from swarmcity.grid import GridGeometry, SearchGrid
 from swarmcity.layers import add_sources
 from swarmcity.params import RoadTaskParams

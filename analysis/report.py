@@ -15,6 +15,7 @@ import numpy as np
 from analysis import fields as F
 from analysis import heatmap as H
 from analysis import metrics as M
+from analysis import operations as O
 from analysis.loader import KindData, LogData
 from bridge.log import topics as T
 from swarmcity.ages import a_min_s, initial_ages
@@ -251,11 +252,11 @@ def _field_part(d: LogData) -> dict[str, Any]:
 def _ops_part(d: LogData, p: dict[str, float]) -> dict[str, Any]:
     dt = d.epoch_s
     mode = d.mode
-    dur = M.mode_durations_s(mode, dt)
-    swaps = M.battery_swaps(mode)
-    waits = M.queue_waits_s(mode, dt)
+    dur = O.mode_durations_s(mode, dt)
+    swaps = O.battery_swaps(mode)
+    waits = O.queue_waits_s(mode, dt)
     airborne = (mode >= 0) & (mode != Mode.LANDED) & (mode != Mode.LOST)
-    sep = M.separation(
+    sep = O.separation(
         _pad_xy(d.drone_xy_m), airborne & np.isfinite(d.drone_xy_m).all(-1), p["safety_radius_m"]
     )
     ev_swaps = sum(1 for e in d.events if e.kind == "battery_exchange")

@@ -32,13 +32,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.metrics import WindowEfficiency
 from bridge.clock import Clock
 from bridge.log import topics as T
 from bridge.log.writer import LogWriter
 from bridge.sensors import KIND_CAR, KIND_PEDESTRIAN, camera_hits
 from bridge.traffic.protocol import TrafficFrame, TrafficSource
 from swarmcity.ages import AgeTracker
+from swarmcity.efficiency import WindowEfficiency
 from swarmcity.modes import Mode
 from swarmcity.swarm import Detections, Swarm, World, footprint_union
 

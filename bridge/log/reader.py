@@ -39,7 +39,7 @@ import heapq
 import mmap
 import os
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -404,13 +404,23 @@ class LogReader:
             return self.grid(topic, log_time_ns, data)
         return data
 
-    def grid(self, topic: str, log_time_ns: int, payload: Any) -> T.GridSnapshot:
-        """A Grid message as a :class:`GridSnapshot` (dequantised with its ``/maps/meta``)."""
+    def grid(
+        self,
+        topic: str,
+        log_time_ns: int,
+        payload: Any,
+        scales: Mapping[tuple[str, int], T.GridScale] | None = None,
+    ) -> T.GridSnapshot:
+        """A Grid message as a :class:`GridSnapshot` (dequantised with its ``/maps/meta``).
+
+        ``scales``: the ``/maps/meta`` records by (grid topic, log time ns), if the caller read
+        them in its own pass; by default the reader reads them all once (a pass over the log).
+        """
         geo, arr, dtype = T.grid_from_message(Grid.FromString(bytes(payload)))
         t_s = log_time_ns / 1e9
         if dtype == "float32":
             return T.GridSnapshot(t_s, topic, geo, arr)
-        sc = self._scales().get((topic, log_time_ns))
+        sc = (self._scales() if scales is None else scales).get((topic, log_time_ns))
         if sc is None:
             raise LogFormatError(
                 f"{self.path}: {topic} at t = {t_s} s has no scale record in {T.GRID_SCALE}"

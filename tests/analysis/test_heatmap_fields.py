@@ -16,7 +16,7 @@ from analysis.heatmap import (
     reconstruction,
     truth_density,
 )
-from analysis.metrics import Ragged
+from analysis.ragged import Ragged
 from swarmcity.grid import GridGeometry, SearchGrid
 
 

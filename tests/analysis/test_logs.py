@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from analysis.loader import load_log
-from analysis.metrics import WindowEfficiency
 from analysis.report import compute_report, format_report
 from bridge.cli import main as cli_main
 from bridge.log import topics as T
@@ -17,6 +16,7 @@ from bridge.log.settings import LogSettings
 from bridge.log.writer import LogWriter
 from bridge.sensors import camera_hits
 from bridge.traffic.protocol import TrafficFrame
+from swarmcity.efficiency import WindowEfficiency
 from swarmcity.grid import GridGeometry
 from swarmcity.modes import Mode
 

@@ -1,4 +1,4 @@
-"""Tests of analysis.metrics (spec metrics.md §7)."""
+"""Tests of analysis.metrics, analysis.operations and swarmcity.efficiency (spec metrics.md §7)."""
 
 from __future__ import annotations
 
@@ -10,17 +10,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from analysis.metrics import (
-    Ragged,
-    WindowEfficiency,
     age_efficiency,
-    battery_swaps,
     eta_max,
     mask_footprint_fraction,
-    queue_waits_s,
-    separation,
     window_efficiency,
 )
+from analysis.operations import battery_swaps, queue_waits_s, separation
+from analysis.ragged import Ragged
 from swarmcity.ages import a_min_s, initial_ages
+from swarmcity.efficiency import WindowEfficiency
 from swarmcity.grid import GridGeometry, SearchGrid, footprint_cells
 from swarmcity.modes import Mode
 
