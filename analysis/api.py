@@ -26,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from analysis.loader import KindData, LogData, load_log
+from analysis.loader import load_log
+from analysis.logdata import KindData, LogData
 from bridge.log import topics as T
 from swarmcity.grid import GridGeometry
 

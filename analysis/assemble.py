@@ -84,6 +84,8 @@ def _offsets(lengths: Sequence[int] | IntArray) -> IntArray:
 
 def _select(offsets: IntArray, values: np.ndarray, keep: BoolArray) -> Ragged:
     """The entries of a ragged array (offsets, values) where ``keep`` (n_total,)."""
+    if keep.all():
+        return Ragged(offsets, values)
     row = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
     counts = np.bincount(row[keep], minlength=len(offsets) - 1)
     return Ragged(_offsets(counts), values[keep])
@@ -108,17 +110,21 @@ def _kind(
         obj_rows.append([o for o, s in zip(d.object_id, sel, strict=True) if s] if sel else ())
         d_sel += sel
     # codes in order of first appearance over (truth row 0, detections 0, truth row 1, ...):
-    # the distinct names once, then one dict lookup per entry
-    rows = chain.from_iterable(zip(id_rows, obj_rows, strict=True))
+    # the distinct names once, then one dict lookup per entry; a truth row equal to the one
+    # before (the same objects, a third of the instants) reuses its codes
+    same = [False, *(a == b for a, b in zip(id_rows[1:], id_rows, strict=False))]
+    rows = chain.from_iterable(
+        (o,) if s else (ids, o) for ids, o, s in zip(id_rows, obj_rows, same, strict=True)
+    )
     index = {n: i for i, n in enumerate(dict.fromkeys(chain.from_iterable(rows)))}
+    get = index.__getitem__
     p_off = _offsets(np.fromiter(map(len, id_rows), np.int64, len(id_rows)))
     d_off = _offsets(np.fromiter(map(len, obj_rows), np.int64, len(obj_rows)))
-    codes = np.fromiter(
-        map(index.__getitem__, chain.from_iterable(id_rows)), np.int64, int(p_off[-1])
-    )
-    d_codes = np.fromiter(
-        map(index.__getitem__, chain.from_iterable(obj_rows)), np.int64, int(d_off[-1])
-    )
+    row_codes: list[IntArray] = []
+    for ids, s in zip(id_rows, same, strict=True):
+        row_codes.append(row_codes[-1] if s else np.fromiter(map(get, ids), np.int64, len(ids)))
+    codes = np.concatenate(row_codes) if row_codes else np.zeros(0, np.int64)
+    d_codes = np.fromiter(map(get, chain.from_iterable(obj_rows)), np.int64, int(d_off[-1]))
     xy = rows_xy([fr.vehicle_xy_m if car else fr.person_xy_m for fr in frames])
     keep = _inside(area, geometry, xy)
     present = _select(p_off, codes, keep)

@@ -65,7 +65,7 @@ def _key(rep: Mapping[str, Any], by: str, scenario: Mapping[str, Any] | None) ->
     if by in run:
         return str(run[by])
     if scenario is not None:
-        from analysis.loader import scenario_value
+        from analysis.logdata import scenario_value
 
         return str(scenario_value(scenario, [by], "?"))
     return "?"
@@ -81,7 +81,7 @@ def check_keys(
     Raises:
         InputError: naming the key and the valid choices.
     """
-    from analysis.loader import scenario_value
+    from analysis.logdata import scenario_value
     from swarmcity.errors import InputError
 
     run_keys = sorted({k for r in reports for k in r.get("run", {})} - {"path"})

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from analysis import plots
-from analysis.loader import LogData
+from analysis.logdata import LogData
 from analysis.report import FIELD_UNITS, age_series, field_maps, heat_maps
 from bridge.log import topics as T
 from swarmcity.errors import InputError

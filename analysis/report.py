@@ -16,7 +16,7 @@ from analysis import fields as F
 from analysis import heatmap as H
 from analysis import metrics as M
 from analysis import operations as O
-from analysis.loader import KindData, LogData
+from analysis.logdata import KindData, LogData
 from bridge.log import topics as T
 from swarmcity.ages import a_min_s, initial_ages
 from swarmcity.errors import InputError
