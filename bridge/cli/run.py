@@ -66,7 +66,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def add_live_options(p: argparse.ArgumentParser) -> None:
-    """``--live [HOST:]PORT`` and ``--realtime FACTOR`` (bridge/live.py)."""
+    """``--live [HOST:]PORT`` and ``--realtime FACTOR`` (bridge/cosim/live.py)."""
     p.add_argument(
         "--live", nargs="?", const="127.0.0.1:8765", metavar="[HOST:]PORT",
         help="serve the run to Foxglove over WebSocket while it runs (default 127.0.0.1:8765; "
@@ -80,10 +80,10 @@ def add_live_options(p: argparse.ArgumentParser) -> None:
 
 
 def live_options(args: argparse.Namespace) -> Any:
-    """The :class:`bridge.live.LiveOptions` of ``--live``/``--realtime``, or None."""
+    """The :class:`bridge.cosim.live.LiveOptions` of ``--live``/``--realtime``, or None."""
     if args.live is None and args.realtime is None:
         return None
-    from bridge.live import LiveOptions, Pacer, parse_endpoint
+    from bridge.cosim.live import LiveOptions, Pacer, parse_endpoint
 
     if args.realtime is not None:
         Pacer(args.realtime)  # validates the factor (> 0)
@@ -134,8 +134,8 @@ def cli_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 def run_command(args: argparse.Namespace) -> int:
     """Load, validate, run, summarise."""
-    from bridge.runner import run_scenario
-    from bridge.scenario import load_scenario
+    from bridge.cosim.runner import run_scenario
+    from bridge.cosim.scenario import load_scenario
 
     live = live_options(args)
     scenario = load_scenario(args.scenario, args.overrides, cli_overrides(args))
@@ -188,6 +188,15 @@ def summary_text(result: Any, scenario: Any) -> str:
         f"battery exchanges: {s.battery_exchanges}; drones lost: {s.losses}; "
         f"SUMO teleports: {s.teleports}"
     )
+    left_out = []
+    if s.traffic_invalid_positions:
+        left_out.append(
+            f"{s.traffic_invalid_positions} object positions (teleporting or not on the network)"
+        )
+    if s.traffic_object_errors:
+        left_out.append(f"{s.traffic_object_errors} objects that vanished during a step")
+    if left_out:
+        lines.append("left out of the traffic truth and the detections: " + "; ".join(left_out))
     lines.append(f"log: {result.out} ({result.size_bytes / 1e6:.1f} MB)")
     lines.append(f"next: swarmcity report {result.out}")
     lines.append(f"      swarmcity map {result.out} --out map.png")
