@@ -252,7 +252,10 @@ def assemble(
     peds = _kind("pedestrian", fr, de, area, geometry, drone_index)
 
     env = list(env_samples)
-    env_t = np.concatenate([np.full(len(e.drone), e.t_s) for e in env]) if env else np.zeros(0)
+    env_t = np.repeat(
+        np.array([e.t_s for e in env], dtype=np.float64),
+        np.fromiter((len(e.drone) for e in env), np.int64, len(env)),
+    )
     env_xy = rows_xy([e.xy_m for e in env])
     env_values = {
         "temperature": _cat([e.temperature_c for e in env]),
