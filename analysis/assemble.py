@@ -112,7 +112,7 @@ def _kind(
     # codes in order of first appearance over (truth row 0, detections 0, truth row 1, ...):
     # the distinct names once, then one dict lookup per entry; a truth row equal to the one
     # before (the same objects, a third of the instants) reuses its codes
-    same = [False, *(a == b for a, b in zip(id_rows[1:], id_rows, strict=False))]
+    same = [i > 0 and ids == id_rows[i - 1] for i, ids in enumerate(id_rows)]
     rows = chain.from_iterable(
         (o,) if s else (ids, o) for ids, o, s in zip(id_rows, obj_rows, same, strict=True)
     )
