@@ -10,9 +10,11 @@ Measures, on one log (a one-hour traffic log: ``swarmcity run scenarios/traffic.
 
 each ``--repeat`` times, interleaved, in this process (imports and numba compilation done
 once beforehand), and prints the best wall time and its CPU time, and the ratios to the plain
-read. Then ``compare`` over ``--compare-n`` logs (copies of the log under different names:
-hard links where possible; say so when you quote the figure) is run twice with an empty cache:
-the first time computes every report in parallel, the second reads the cache.
+read, with the machine's load averages before and after (on a shared machine the wall times
+grow with the load; the interleaved ratios much less). Then ``compare`` over ``--compare-n``
+logs (copies of the log under different names: hard links where possible; say so when you quote
+the figure) is run twice with an empty cache: the first time computes every report in parallel,
+the second reads the cache.
 
 Usage::
 
@@ -38,6 +40,14 @@ def _timed(fn: Callable[[], object]) -> tuple[float, float]:
     w0, c0 = time.perf_counter(), time.process_time()
     fn()
     return time.perf_counter() - w0, time.process_time() - c0
+
+
+def _load() -> str:
+    """The machine's load averages (1, 5, 15 min): figures taken on a busy machine say so."""
+    try:
+        return "load average " + ", ".join(f"{v:.2f}" for v in os.getloadavg())
+    except OSError:
+        return "load average unknown"
 
 
 def plain_read(path: Path) -> int:
@@ -98,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.log.is_file():
         ap.error(f"{args.log}: no such log file")
     size_mb = args.log.stat().st_size / 1e6
-    print(f"log {args.log} ({size_mb:.1f} MB), {os.cpu_count()} cores")
+    print(f"log {args.log} ({size_mb:.1f} MB), {os.cpu_count()} cores, {_load()}")
     with tempfile.TemporaryDirectory() as tmp:
         png = Path(tmp) / "map.png"
         n_msgs = plain_read(args.log)  # warm the page cache and the imports
@@ -118,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{'':12s} {'wall s':>8s} {'cpu s':>8s} {'x read (wall)':>14s} {'x read (cpu)':>13s}")
         for name, (w, c) in best.items():
             print(f"{name:12s} {w:8.2f} {c:8.2f} {w / base_w:14.2f} {c / base_c:13.2f}")
-        print(f"(plain read: {n_msgs} messages; best of {args.repeat}, interleaved)")
+        print(f"(plain read: {n_msgs} messages; best of {args.repeat}, interleaved; {_load()})")
         if args.compare_n > 0:
             from analysis.summaries import log_summaries
 
