@@ -6,9 +6,10 @@ returns a :class:`~analysis.logdata.LogData` (built by :func:`analysis.assemble.
 
 Speed: the log is read in one pass over its chunks (:meth:`bridge.log.reader.LogReader.raw`),
 the ``/maps/meta`` scales of the quantised grids in the same pass (the grids are dequantised
-after it); JSON is decoded with orjson into light records holding only what the metrics use,
-with the cyclic garbage collector paused (the records are millions of acyclic lists and strings,
-whose allocation would otherwise trigger full collections over and over).
+after it); JSON is decoded with orjson into light records holding only what the metrics use
+(the unused columns of the largest topics are cut before parsing, :func:`without_members`),
+with the cyclic garbage collector paused (the records are millions of acyclic lists and
+strings, whose allocation would otherwise trigger full collections over and over).
 """
 
 from __future__ import annotations
@@ -134,12 +135,51 @@ def _env(d: Mapping[str, Any]) -> _Env:
     )
 
 
-#: Topic -> light decoder of its JSON (the other topics are decoded by the reader).
+def without_members(payload: bytes, first: str, upto: str) -> bytes:
+    """The JSON object ``payload`` without its members from key ``first`` up to (not including)
+    key ``upto``; unchanged unless both are found, in that order.
+
+    Sound for the flat records of the log (an object of scalars and arrays of scalars): in JSON
+    text the bytes ``,"key":`` can only be a member boundary of an object followed by that key
+    (inside a string a quote is escaped, so ``,"`` there would end the string, and ``key":``
+    cannot follow a string), and the bytes between two member boundaries of the same object
+    are whole members. A record written in another key order may lose a member it needs: the
+    caller then parses the whole payload (:func:`_projected`).
+    """
+    i = payload.find(b',"' + first.encode() + b'":')
+    j = payload.find(b',"' + upto.encode() + b'":', i + 1) if i > 0 else -1
+    return payload[:i] + payload[j:] if j > 0 else payload
+
+
+#: The members of the largest JSON records that the analysis does not use, as runs of keys
+#: ``(first, up to)`` in the order the writer puts them (:mod:`bridge.log.truth`,
+#: :mod:`bridge.log.records`): the vehicles' types, colours and NOx (half of the parsing of
+#: ``/truth/traffic``, the largest topic), the drones' estimates, velocities and goals.
+_UNUSED: dict[str, tuple[tuple[str, str], ...]] = {
+    T.TRUTH_TRAFFIC: (("veh_type", "ped_id"),),
+    T.STATE: (("est_x", "mode"), ("goal_i", "sensing")),
+}
+
+
+def _projected(payload: Any, cuts: tuple[tuple[str, str], ...], make: Any) -> Any:
+    """``make`` of a JSON payload parsed without the members of ``cuts`` (the whole payload if
+    that loses a member ``make`` needs)."""
+    data = bytes(payload)
+    cut = data
+    for first, upto in cuts:
+        cut = without_members(cut, first, upto)
+    try:
+        return make(orjson.loads(cut))
+    except (orjson.JSONDecodeError, KeyError):
+        return make(orjson.loads(data))
+
+
+#: Topic -> light decoder of its JSON payload (the other topics are decoded by the reader).
 _LIGHT = {
-    T.TRUTH_TRAFFIC: _frame,
-    T.STATE: _state,
-    T.DETECTIONS: _dets,
-    T.ENV_SAMPLES: _env,
+    T.TRUTH_TRAFFIC: lambda p: _projected(p, _UNUSED[T.TRUTH_TRAFFIC], _frame),
+    T.STATE: lambda p: _projected(p, _UNUSED[T.STATE], _state),
+    T.DETECTIONS: lambda p: _dets(orjson.loads(p)),
+    T.ENV_SAMPLES: lambda p: _env(orjson.loads(p)),
 }
 
 
@@ -167,12 +207,11 @@ def _read(reader_cls: Any, p: Path) -> LogData:
             *(prefix + "*" for prefix in grid_prefixes),
         ]
         bad: dict[str, int] = {}
-        loads = orjson.loads
         for topic, t_ns, payload in r.raw(topics):
             try:
                 light = _LIGHT.get(topic)
                 if light is not None:
-                    recs.setdefault(topic, []).append(light(loads(payload)))
+                    recs.setdefault(topic, []).append(light(payload))
                 elif topic.startswith(grid_prefixes):
                     grid_msgs.append((topic, t_ns, bytes(payload)))
                 elif topic == T.GRID_SCALE:

@@ -52,3 +52,31 @@ def test_codes_in_order_of_first_appearance_with_repeated_rows() -> None:
 def test_no_instant_at_all() -> None:
     k = _kind("car", [], [], AREA, GEO, {})
     assert k.names == () and k.present.n_rows == 0 and k.detected.n_rows == 0
+
+
+def test_without_members_cuts_whole_members_only() -> None:
+    import orjson
+
+    from analysis.loader import _frame, _projected, without_members
+
+    rec = {
+        "t_s": 1.5,
+        "veh_id": ['a,"veh_type":', "b"],  # the key's bytes inside a string (escaped there)
+        "veh_x_cm": [1, 2],
+        "veh_y_cm": [3, 4],
+        "veh_type": ["x]", "y"],
+        "veh_colour": [1, 2],
+        "ped_id": ["p"],
+        "ped_x_cm": [5],
+        "ped_y_cm": [6],
+    }
+    data = orjson.dumps(rec)
+    cut = orjson.loads(without_members(data, "veh_type", "ped_id"))
+    assert cut == {k: v for k, v in rec.items() if k not in ("veh_type", "veh_colour")}
+    # keys absent or out of order: unchanged
+    assert without_members(data, "nope", "ped_id") == data
+    assert without_members(data, "ped_id", "veh_type") == data
+    # a record in another key order, where the cut would lose a needed member: parsed whole
+    other = orjson.dumps({k: rec[k] for k in ("t_s", "veh_type", "veh_id", "ped_id")} | rec)
+    assert _projected(other, (("veh_type", "ped_id"),), _frame).vehicle_ids == rec["veh_id"]
+    assert _projected(data, (("veh_type", "ped_id"),), _frame) == _frame(rec)
