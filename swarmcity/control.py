@@ -28,8 +28,10 @@ Public API (N drones, arrays float64):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -60,6 +62,62 @@ def _unit(v: FloatArray) -> FloatArray:
     return np.divide(v, n, out=np.zeros_like(v), where=n > 0)
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _unit2(x: float, y: float) -> tuple[float, float]:
+    """(x, y)/|(x, y)|, (0, 0) for the zero vector."""
+    n = math.sqrt(x * x + y * y)
+    if n > 0:
+        return x / n, y / n
+    return 0.0, 0.0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def carrot(
+    px: float, py: float, w1x: float, w1y: float, w2x: float, w2y: float, alpha_t: float,
+    v_n: float,
+) -> tuple[float, float]:  # fmt: skip
+    """Carrot-chasing velocity V_c, m/s, of one drone at p̂ = (px, py) on the leg W1 -> W2, m
+    (excerpt Eqs. 12.25-12.28, spec §7.1): r_a = unit(W2 − p̂), r_w = unit(W2 − W1),
+    r_t = r_a − r_w(r_w·r_a), V_c = V_n·unit(r_a + α_t·r_t)."""
+    rax, ray = _unit2(w2x - px, w2y - py)  # Eq. 12.25
+    rwx, rwy = _unit2(w2x - w1x, w2y - w1y)
+    dot = rwx * rax + rwy * ray
+    rtx = rax - rwx * dot  # Eq. 12.27c
+    rty = ray - rwy * dot
+    ux, uy = _unit2(rax + alpha_t * rtx, ray + alpha_t * rty)
+    return v_n * ux, v_n * uy  # Eq. 12.28
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def cap(vx: float, vy: float, v_max: float) -> tuple[float, float]:
+    """(vx, vy) scaled to length v_max if longer (spec §7.1: |V_c + F_A| ≤ 1.5 V_n)."""
+    nv = math.sqrt(vx * vx + vy * vy)
+    if nv > v_max:
+        s = v_max / (nv if nv > 0 else 1.0)
+        return vx * s, vy * s
+    return vx * 1.0, vy * 1.0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _carrot_rows(
+    p: FloatArray, w1: FloatArray, w2: FloatArray, v_n: float, alpha_t: float, out: FloatArray
+) -> None:
+    for a in range(p.shape[0]):
+        out[a, 0], out[a, 1] = carrot(
+            p[a, 0], p[a, 1], w1[a, 0], w1[a, 1], w2[a, 0], w2[a, 1], alpha_t, v_n
+        )
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _cap_rows(v: FloatArray, v_max: float, out: FloatArray) -> None:
+    for a in range(v.shape[0]):
+        out[a, 0], out[a, 1] = cap(v[a, 0], v[a, 1], v_max)
+
+
+def _rows2(x: FloatArray) -> FloatArray:
+    return np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(-1, 2))
+
+
 def carrot_velocity(
     p_hat_m: FloatArray,
     w1_m: FloatArray,
@@ -67,18 +125,22 @@ def carrot_velocity(
     v_nominal_m_s: float,
     alpha_t_per_m: float = 2.0,
 ) -> FloatArray:
-    """Carrot-chasing velocity command V_c (N, 2) m/s (excerpt Eqs. 12.25-12.28).
+    """Carrot-chasing velocity command V_c (N, 2) m/s (:func:`carrot` per row).
 
     Args:
         p_hat_m: (N, 2) position estimates p̂.
         w1_m: (N, 2) leg start W1 (c(g⁻), or where the leg started).
         w2_m: (N, 2) leg end W2 = c(g).
     """
-    p = np.asarray(p_hat_m, dtype=np.float64)
-    r_a = _unit(np.asarray(w2_m, dtype=np.float64) - p)  # Eq. 12.25
-    r_w = _unit(np.asarray(w2_m, dtype=np.float64) - np.asarray(w1_m, dtype=np.float64))
-    r_t = r_a - r_w * np.sum(r_w * r_a, axis=-1, keepdims=True)  # Eq. 12.27c
-    return v_nominal_m_s * _unit(r_a + alpha_t_per_m * r_t)  # Eq. 12.28
+    p, w1, w2 = np.broadcast_arrays(
+        *(np.asarray(x, dtype=np.float64) for x in (p_hat_m, w1_m, w2_m))
+    )
+    out = np.empty(p.shape)
+    _carrot_rows(
+        _rows2(p), _rows2(w1), _rows2(w2), float(v_nominal_m_s), float(alpha_t_per_m),
+        out.reshape(-1, 2),
+    )  # fmt: skip
+    return out
 
 
 def approach_velocity(
@@ -91,11 +153,11 @@ def approach_velocity(
 
 
 def cap_speed(v_m_s: FloatArray, v_max_m_s: float) -> FloatArray:
-    """Rows of v (N, 2) longer than v_max scaled to length v_max (spec §7.1)."""
+    """Rows of v (N, 2) longer than v_max scaled to length v_max (:func:`cap` per row)."""
     v = np.asarray(v_m_s, dtype=np.float64)
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    scale = np.where(n > v_max_m_s, v_max_m_s / np.where(n > 0, n, 1.0), 1.0)
-    return v * scale
+    out = np.empty(v.shape)
+    _cap_rows(_rows2(v), float(v_max_m_s), out.reshape(-1, 2))
+    return out
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,7 @@ below, the fused PM tick of :mod:`swarmcity.ticks`, the vectorised helpers of
 - :func:`energy_use_model_a`: model_a (excerpt Eqs. 12.16-12.18), one tick costs
   (α_Ed·max(|v|, V_n)·dt + α_Δψ·|Δψ|/π)/E_max, E_max = α_Ed·V_n·T_end (hovering costs cruise
   power); the time model costs dt/T_end (:func:`energy_use_time`).
+- :func:`drained`: e − use clipped at 0, depleted when e − use ≤ 0.
 - :func:`base_distance_m`, :func:`nearest_base_m`: d_b, the distance to the nearest base (NaN
   propagates, as ``min`` does).
 - :func:`return_due`: the trigger e·T_end ≤ t_res + (1 + m)·d_b/V_n.
@@ -45,6 +46,7 @@ IntArray = NDArray[np.int64]
 __all__ = [
     "base_distance_m",
     "battery_tick",
+    "drained",
     "energy_use_model_a",
     "energy_use_time",
     "nearest_base_m",
@@ -83,6 +85,14 @@ def energy_use_model_a(
     d = _np_maximum(speed_m_s, v_n) * dt_s
     turn = alpha_dpsi * abs(dpsi_rad) / math.pi
     return (alpha_ed_per_m * d + turn) / e_max
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def drained(charge: float, use: float) -> tuple[float, bool]:
+    """Charge after an airborne tick that used ``use``, clipped at 0, and whether it is
+    depleted (e ≤ 0: the agent is lost, spec §9)."""
+    c = charge - use
+    return _np_maximum(c, 0.0), c <= 0.0
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -204,17 +214,15 @@ def battery_tick(
         tb = target_in[i]
         qt = queue_in[i]
         air = m <= _TAKEOFF and m != _LANDED
+        lost = False
         if air:
             if model_a:
-                c = c - energy_use_model_a(
-                    speed[i], dpsi[i], dt_s, v_n, alpha_ed, alpha_dpsi, e_max
-                )
+                use = energy_use_model_a(speed[i], dpsi[i], dt_s, v_n, alpha_ed, alpha_dpsi, e_max)
             else:
-                c = c - use_time
-        lost = air and c <= 0.0
+                use = use_time
+            c, lost = drained(c, use)
         if lost:
             m = _LOST
-        c = _np_maximum(c, 0.0)
         start = False
         if m == _SURVEY:
             d_b = nearest_base_m(pos[i, 0], pos[i, 1], bases)

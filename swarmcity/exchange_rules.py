@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmcity.forces import closest_conflict, np_max, np_min
+from swarmcity.grid import centre_1d
 from swarmcity.modes import LANDED as _LANDED
 from swarmcity.modes import LOST as _LOST
 
@@ -199,8 +200,8 @@ def capture_rules(
         new_goal[a, 1] = ga1
         px = est[a, 0]
         py = est[a, 1]
-        cax = ox + (float(ga0) + 0.5) * cell
-        cay = oy + (float(ga1) + 0.5) * cell
+        cax = centre_1d(ga0, ox, cell)
+        cay = centre_1d(ga1, oy, cell)
         ex = px - cax
         ey = py - cay
         d_aa = np.sqrt(ex * ex + ey * ey)
@@ -229,8 +230,8 @@ def capture_rules(
             )  # fmt: skip
             if not (dist <= r_r and conf):  # not a conflict this epoch
                 continue
-            cbx = ox + (float(gb0) + 0.5) * cell
-            cby = oy + (float(gb1) + 0.5) * cell
+            cbx = centre_1d(gb0, ox, cell)
+            cby = centre_1d(gb1, oy, cell)
             x1 = px - cbx
             y1 = py - cby
             d_ab = np.sqrt(x1 * x1 + y1 * y1)

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from swarmcity.errors import ConfigError
+from swarmcity.footprints import footprint_constants, footprint_rows_kernel
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -71,6 +72,12 @@ class GridGeometry:
         return np.asarray(self.origin_m) + (np.asarray(idx, dtype=np.float64) + 0.5) * self.cell_m
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def centre_1d(i: int, origin_m: float, cell_m: float) -> float:
+    """Centre, m, of cell i along one axis: origin + (i + 0.5)·cell (``GridGeometry.centre_of``)."""
+    return origin_m + (float(i) + 0.5) * cell_m
+
+
 def footprint_offsets(radius_m: float, cell_m: float) -> IntArray:
     """Integer offsets (K, 2) of the fine cells whose centres lie within ``radius_m`` of a point.
 
@@ -101,7 +108,8 @@ def footprint_cells(geometry: GridGeometry, points_m: FloatArray, radius_m: floa
 def footprint_cells_rows(
     geometry: GridGeometry, points_m: FloatArray, rows: IntArray, n_rows: int, radius_m: float
 ) -> tuple[IntArray, IntArray]:
-    """:func:`footprint_cells` of many point sets at once (e.g. the drones of many instants).
+    """:func:`footprint_cells` of many point sets at once (e.g. the drones of many instants):
+    :func:`swarmcity.footprints.footprint_rows_kernel`.
 
     A fine cell is covered by a point when its centre ``origin + (index + 0.5) * dl`` lies within
     ``radius_m`` of the point (squared distance ``dx*dx + dy*dy <= radius_m**2``).
@@ -120,66 +128,9 @@ def footprint_cells_rows(
     """
     pts = np.ascontiguousarray(np.asarray(points_m, dtype=np.float64).reshape(-1, 2))
     rw = np.ascontiguousarray(np.asarray(rows, dtype=np.int64).reshape(-1))
-    nx, ny = geometry.shape
-    ox, oy = (float(v) for v in geometry.origin_m)
-    r = int(np.ceil(radius_m / geometry.cell_m)) + 1
-    return _footprint_rows_nb(
-        pts, rw, int(n_rows), ox, oy, float(geometry.cell_m), int(nx), int(ny), r, radius_m**2
+    return footprint_rows_kernel(
+        pts, rw, int(n_rows), *footprint_constants(geometry, float(radius_m))
     )
-
-
-@numba.njit(cache=True, nogil=True)
-def _footprint_rows_nb(
-    pts: FloatArray,
-    rows: IntArray,
-    n_rows: int,
-    ox: float,
-    oy: float,
-    dl: float,
-    nx: int,
-    ny: int,
-    r: int,
-    r2: float,
-) -> tuple[IntArray, IntArray]:
-    """Kernel of :func:`footprint_cells_rows`: candidate cells within ``r`` cells of each
-    point's cell, kept when their centre is within sqrt(r2); sorted unique (row, cell) keys."""
-    n_cells = nx * ny
-    w = 2 * r + 1
-    keys = np.empty(pts.shape[0] * w * w, dtype=np.int64)
-    k = 0
-    for p in range(pts.shape[0]):
-        px, py = pts[p, 0], pts[p, 1]
-        if not (np.isfinite(px) and np.isfinite(py)):
-            continue
-        bi = np.int64(np.floor((px - ox) / dl))
-        bj = np.int64(np.floor((py - oy) / dl))
-        base = rows[p] * n_cells
-        for a in range(-r, r + 1):
-            i = bi + a
-            if i < 0 or i >= nx:
-                continue
-            dx = (ox + (i + 0.5) * dl) - px
-            for b in range(-r, r + 1):
-                j = bj + b
-                if j < 0 or j >= ny:
-                    continue
-                dy = (oy + (j + 0.5) * dl) - py
-                if dx * dx + dy * dy <= r2:
-                    keys[k] = base + i * ny + j
-                    k += 1
-    keys = np.sort(keys[:k])
-    offsets = np.zeros(n_rows + 1, dtype=np.int64)
-    cells = np.empty(k, dtype=np.int64)
-    m = 0
-    for q in range(k):
-        if q > 0 and keys[q] == keys[q - 1]:
-            continue
-        cells[m] = keys[q] % n_cells
-        offsets[keys[q] // n_cells + 1] += 1
-        m += 1
-    for q in range(n_rows):
-        offsets[q + 1] += offsets[q]
-    return offsets, cells[:m]
 
 
 def footprint_mask(geometry: GridGeometry, points_m: FloatArray, radius_m: float) -> BoolArray:

@@ -40,6 +40,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Literal, Protocol
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -102,20 +103,50 @@ class VehicleModel(Protocol):
 
 
 # --- pure numerics ----------------------------------------------------------------------------
+def zoh_coefficients(tau_s: FloatArray, dt_s: float) -> tuple[FloatArray, FloatArray]:
+    """(a, gain) of the exact ZOH step over dt_s: a = e^(−dt/τ), gain = τ(1 − a); both 0 for
+    τ = 0 (v = w over the whole tick). Any shape."""
+    tau = np.asarray(tau_s, dtype=np.float64)
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        a = np.where(tau > 0, np.exp(-dt_s / np.where(tau > 0, tau, 1.0)), 0.0)
+    return a, np.where(tau > 0, tau * (1.0 - a), 0.0)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def zoh_step(
+    x: float, v: float, w: float, dt_s: float, a: float, gain_s: float
+) -> tuple[float, float]:
+    """Exact ZOH step of τ·dv/dt = w − v, dx/dt = v over dt_s with w held, for one axis:
+    (x + w·dt + (v − w)·gain, w + (v − w)·a), coefficients of :func:`zoh_coefficients`."""
+    dv = v - w
+    return x + w * dt_s + dv * gain_s, w + dv * a
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _zoh_all(
+    x: FloatArray, v: FloatArray, w: FloatArray, dt_s: float, a: FloatArray, gain: FloatArray,
+    x_out: FloatArray, v_out: FloatArray,
+) -> None:  # fmt: skip
+    for i in range(x.shape[0]):
+        x_out[i], v_out[i] = zoh_step(x[i], v[i], w[i], dt_s, a[i], gain[i])
+
+
 def first_order_zoh(
     pos_m: FloatArray, vel_m_s: FloatArray, target_m_s: FloatArray, tau_s: FloatArray, dt_s: float
 ) -> tuple[FloatArray, FloatArray]:
-    """Exact ZOH step of τ·dv/dt = w − v, dx/dt = v, over dt_s, with w held (any shape).
-
-    ``tau_s`` broadcasts against ``vel_m_s``; τ = 0 gives v = w over the whole tick.
-    """
-    tau = np.asarray(tau_s, dtype=np.float64)
-    w = np.asarray(target_m_s, dtype=np.float64)
-    dv = np.asarray(vel_m_s, dtype=np.float64) - w
-    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-        a = np.where(tau > 0, np.exp(-dt_s / np.where(tau > 0, tau, 1.0)), 0.0)
-    gain = np.where(tau > 0, tau * (1.0 - a), 0.0)
-    return pos_m + w * dt_s + dv * gain, w + dv * a
+    """:func:`zoh_step` of every element (any shapes that broadcast): (pos, vel); ``tau_s``
+    broadcasts against ``vel_m_s``; τ = 0 gives v = w over the whole tick."""
+    a, gain = zoh_coefficients(tau_s, dt_s)
+    arrs = np.broadcast_arrays(
+        *(np.asarray(z, dtype=np.float64) for z in (pos_m, vel_m_s, target_m_s, a, gain))
+    )
+    shape = arrs[0].shape
+    flat = [np.ascontiguousarray(z).reshape(-1) for z in arrs]
+    x_out = np.empty(shape)
+    v_out = np.empty(shape)
+    _zoh_all(flat[0], flat[1], flat[2], float(dt_s), flat[3], flat[4], x_out.reshape(-1),
+             v_out.reshape(-1))  # fmt: skip
+    return x_out, v_out
 
 
 def delay_ticks(delay_s: float, dt_s: float) -> int:

@@ -53,7 +53,13 @@ from swarmcity.footprints import footprint_union
 from swarmcity.grid import MOORE
 from swarmcity.knowledge import Knowledge
 from swarmcity.layers import TASKS, build_layers
-from swarmcity.models import PointMass, VehicleModel, VehicleState, make_vehicle
+from swarmcity.models import (
+    PointMass,
+    VehicleModel,
+    VehicleState,
+    make_vehicle,
+    zoh_coefficients,
+)
 from swarmcity.modes import Mode, is_sensing
 from swarmcity.params import SwarmParams
 from swarmcity.radio import (
@@ -65,7 +71,8 @@ from swarmcity.strategies import make_strategy
 from swarmcity.swarm_decisions import SwarmDecisions
 from swarmcity.swarm_epoch import SwarmEpoch
 from swarmcity.swarm_exchange import SwarmExchange
-from swarmcity.swarm_tick import PairConstants, SwarmTick, TickConstants
+from swarmcity.swarm_tick import PairConstants, SwarmTick
+from swarmcity.ticks import tick_record
 from swarmcity.world import Detections, World
 
 FloatArray = NDArray[np.float64]
@@ -194,20 +201,19 @@ class Swarm(SwarmEpoch, SwarmExchange, SwarmTick, SwarmDecisions):
         # centre of goal_cell
         self.goal_m = np.full((n, 2), np.nan)
         self._waypoints = bool(getattr(self._strategy, "uses_waypoints", False))
-        self._init_fast_tick()
+        self._init_tick()
         self._strategy.setup(self)
         if self._waypoints:  # first decision at the first tick (the goal is where it stands)
             self.goal_m = self.est_xy_m.copy()
 
-    def _init_fast_tick(self) -> None:
-        """Constants and buffers of the fused tick (swarmcity.ticks; see _step_fast)."""
+    def _init_tick(self) -> None:
+        """Constants and buffers of the control tick (swarmcity.ticks; see SwarmTick.step)."""
         p = self.params
         n = self.n_drones
         grid = self.world.grid
         self._t_fail_min = float(np.min(self.t_fail_s)) if n else np.inf
         # every PID row holds the reset value (0.0, not -0.0; has_prev False), so that the
-        # resets of held agents in _step_fast change nothing and are skipped (PM has no PID;
-        # only the full path's drive updates the state)
+        # resets of held agents change nothing and are skipped (only drive updates the state)
         pid = self._pid
         self._pid_clear = not (
             pid.has_prev.any()
@@ -220,10 +226,8 @@ class Swarm(SwarmEpoch, SwarmExchange, SwarmTick, SwarmDecisions):
         # is_sensing(mode) of the tick, written by ticks.due_decisions (read within the tick
         # only: _avoid and the held agents; nobody keeps it)
         self._active_buf = np.zeros(n, dtype=bool)
-        self._no_rows = np.zeros(0, dtype=np.int64)  # no collision forces (ticks.motion_pm)
+        self._no_rows = np.zeros(0, dtype=np.int64)  # no collision forces (ticks.motion_tick)
         self._zero_force = np.zeros((n, 2))
-        ox, oy = (float(v) for v in grid.coarse.origin_m)
-        self._tick_consts = (ox, oy, float(grid.cell_m), float(p.behaviours.r_dec_m))
         cx, cy = (float(v) for v in grid.coarse.origin_m)
         self._coarse_consts = (cx, cy, float(grid.coarse.cell_m))  # GridGeometry.centre_of
         self._valid_cells = np.ascontiguousarray(grid.valid, dtype=bool)
@@ -243,33 +247,29 @@ class Swarm(SwarmEpoch, SwarmExchange, SwarmTick, SwarmDecisions):
             rho0_m=float(ap.rho0_factor * ap.r_s_m),
             mu_c=float(ap.mu_c),
         )
-        self._fast_tick_ok = (
-            not self._waypoints
-            and isinstance(self._model, PointMass)
-            and p.battery.model == "time"
-            and self.world.bases_xy_m.shape[0] > 0
-        )
-        if not self._fast_tick_ok:
-            return
-        # ZOH constants computed exactly as models.first_order_zoh does (0-d numpy arrays)
+        # model PM is stepped in the tick kernel; with the time battery model the plain
+        # drain too (swarmcity.ticks.motion_tick)
+        self._pm = isinstance(self._model, PointMass)
         dt = self.control_dt_s
-        tau = np.asarray(self._model.tau_s, dtype=np.float64)
-        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-            a = np.where(tau > 0, np.exp(-dt / np.where(tau > 0, tau, 1.0)), 0.0)
-        gain = np.where(tau > 0, tau * (1.0 - a), 0.0)
-        v_n = p.motion.speed_m_s
+        zoh_a, zoh_gain = zoh_coefficients(self._model.tau_s if self._pm else 0.0, dt)
         bp = p.battery
         cp = p.control
-        self._zoh_consts = TickConstants(
-            v_n_m_s=float(v_n),
+        self._tick_rec = tick_record(
+            origin_x_m=cx,
+            origin_y_m=cy,
+            cell_m=float(grid.cell_m),
+            r_dec_m=float(p.behaviours.r_dec_m),
+            v_n_m_s=float(v_nom),
             alpha_t_per_m=float(cp.alpha_t_per_m),
-            v_max_m_s=float(cp.speed_cap * v_n),
+            v_max_m_s=float(cp.speed_cap * v_nom),
             dt_s=float(dt),
-            zoh_a=float(a),
-            zoh_gain_s=float(gain),
+            integrate_pm=self._pm,
+            zoh_a=float(zoh_a),
+            zoh_gain_s=float(zoh_gain),
+            fused_battery=self._pm and bp.model == "time",
             charge_per_tick=float(energy_use_time(dt, bp.endurance_s)),
             reserve_s=float(bp.reserve_s),
-            margin=float(bp.margin),
+            one_plus_margin=1.0 + float(bp.margin),
             endurance_s=float(bp.endurance_s),
         )
 

@@ -11,50 +11,26 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmcity import ticks as _ticks
-from swarmcity.avoidance import (
-    clear_lists,
-)
+from swarmcity.avoidance import clear_lists
 from swarmcity.battery import (
     BatteryState,
     battery_step,
     queue_targets,
 )
-from swarmcity.control import (
-    approach_velocity,
-    cap_speed,
-    carrot_velocity,
-    drive,
-    pid_reset,
-)
+from swarmcity.control import approach_velocity, carrot_velocity, drive, pid_reset
 from swarmcity.forces import rows_forces
 from swarmcity.models import VehicleState, hold
 from swarmcity.modes import LANDED as _LANDED
 from swarmcity.modes import LOST as _LOST
 from swarmcity.modes import QUEUED as _QUEUED
 from swarmcity.modes import RETURN as _RETURN
-from swarmcity.modes import SURVEY as _SURVEY
-from swarmcity.modes import Mode, is_sensing
+from swarmcity.modes import Mode
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
 _MODE_NAMES = {int(m): m.name for m in Mode}
-
-
-class TickConstants(NamedTuple):
-    """Scalars of the fused PM tick (``ticks.motion_pm``), fixed for a run."""
-
-    v_n_m_s: float  # nominal speed V_n
-    alpha_t_per_m: float  # carrot gain α_t, 1/m (spec §7.1)
-    v_max_m_s: float  # speed cap 1.5 V_n
-    dt_s: float  # control tick dt_c
-    zoh_a: float  # e^(−dt/τ_pm), exact ZOH of PM (spec §7.3)
-    zoh_gain_s: float  # τ_pm (1 − zoh_a)
-    charge_per_tick: float  # dt/T_end (swarmcity.energy.energy_use_time)
-    reserve_s: float  # t_res of the return trigger (spec §9)
-    margin: float  # m of the return trigger
-    endurance_s: float  # T_end
 
 
 class PairConstants(NamedTuple):
@@ -77,30 +53,26 @@ class SwarmTick:
     """Control tick of :class:`swarmcity.swarm.Swarm`."""
 
     def step(self) -> None:
-        """Advance all drones one control tick: decisions, tracking, avoidance, vehicle, battery."""
-        if self._fast_tick_ok:
-            self._step_fast()
-        else:
-            self._step_full()
+        """Advance all drones one control tick (spec §10): decisions due, reference velocities,
+        the collision force, the vehicle model, energy and the mode logic of §9, failures.
 
-    def _step_fast(self) -> bool:
-        """The tick of model PM with the time battery model in fused kernels (swarmcity.ticks):
-        the float operations of _step_full, which runs every other model (the two are still
-        separate: docs/contracts.md, "left").
-
-        Applies when the model is PM and the battery model ``time`` (checked by the caller:
-        ``_fast_tick_ok``). The reference velocities of RETURN / QUEUED agents are computed
-        here with the numpy functions of the full path; the battery logic runs in full when
-        some agent is in a battery mode, starts a return or is depleted. Returns True.
+        One implementation for every vehicle and battery model: the kernels of
+        :mod:`swarmcity.ticks` compute the decision test and the velocity commands; model PM is
+        stepped in the kernel (``integrate_pm``), the others by ``control.drive``; with PM and
+        the battery model ``time`` the plain drain is taken in the kernel too (``fused_battery``)
+        and the full battery logic (:meth:`_battery`) runs only when some agent is in a battery
+        mode, starts a return or is depleted; otherwise it runs every tick. The reference
+        velocities of QUEUED agents (and then of RETURN agents) come from the numpy functions of
+        :mod:`swarmcity.control` and ``battery.queue_targets``.
         """
         vs = self._vs
         err = self._err_m
         n = self.n_drones
-        ox, oy, cell, r_dec = self._tick_consts
+        rec = self._tick_rec
         mode = self.mode
-        n_due, n_surv, n_ret, n_que, n_lost = _ticks.due_decisions(
-            vs.pos_m, err, self.goal_cell, self.leg_start_m, self.has_prev, mode,
-            ox, oy, cell, r_dec, self._due_buf, self._active_buf,
+        n_due, n_surv, n_ret, n_que = _ticks.due_decisions(
+            vs.pos_m, err, self.goal_cell, self.goal_m, self.leg_start_m, self.has_prev, mode,
+            rec, self._due_buf, self._active_buf,
         )  # fmt: skip
         p = self.params
         if n_due:  # (clear_lists and flatnonzero keep no reference to the buffer)
@@ -108,56 +80,56 @@ class SwarmTick:
             self._exch = clear_lists(self._exch, due_mask)
             self._decide(np.flatnonzero(due_mask))
         vref = self._zero_force
-        active: BoolArray | None = None
-        n_active = n_surv
+        active = self._active_buf  # is_sensing(mode), the modes that fly, avoid and sense
+        n_active = n_surv + n_ret + n_que  # (active.sum())
         # with RETURN but no QUEUED agents, the kernel flies the RETURN carrot towards the
         # base centre itself (queue_targets' RETURN rows; the same float operations)
         ret_carrot = n_que == 0
-        if n_surv + n_lost < n:  # (not every agent in SURVEY or LOST; counts of the kernel)
-            active = self._active_buf  # is_sensing(mode), the modes that fly, avoid and sense
-            n_active = n_surv + n_ret + n_que  # (active.sum())
-            if n_que:  # reference velocities of the full path (spec §9)
-                est = vs.pos_m + err
-                cp = p.control
-                v_n = p.motion.speed_m_s
-                vref = np.zeros((n, 2))
-                targets, _ = queue_targets(mode, self._bat, est, self.world.bases_xy_m, p.battery)
-                if n_ret:
-                    ret = mode == _RETURN
-                    vref[ret] = carrot_velocity(
-                        est[ret], self.leg_start_m[ret], targets[ret], v_n, cp.alpha_t_per_m
-                    )
-                que = mode == _QUEUED
-                vref[que] = approach_velocity(est[que], targets[que], v_n, cp.slow_radius_m)
+        if n_que:  # reference velocities of RETURN / QUEUED agents (spec §9)
+            est = vs.pos_m + err
+            cp = p.control
+            v_n = p.motion.speed_m_s
+            vref = np.zeros((n, 2))
+            targets, _ = queue_targets(mode, self._bat, est, self.world.bases_xy_m, p.battery)
+            if n_ret:  # straight leg with path tracking (spec §9 "returning")
+                ret = mode == _RETURN
+                vref[ret] = carrot_velocity(
+                    est[ret], self.leg_start_m[ret], targets[ret], v_n, cp.alpha_t_per_m
+                )
+            que = mode == _QUEUED  # ring slot or pad (design choice: go-to-point, slow-down)
+            vref[que] = approach_velocity(est[que], targets[que], v_n, cp.slow_radius_m)
         force_rows = self._no_rows  # the agents with a collision force, and F_A (R, 2)
         force = self._zero_force
-        ap = p.avoidance
-        if ap.enabled and n > 1 and n_active > 1:
-            est = vs.pos_m + err
-            if active is None:  # (only SURVEY and LOST agents: mode == SURVEY)
-                active = self._active_buf
-            rows, f_a = self._avoid(est, active)
+        if p.avoidance.enabled and n > 1 and n_active > 1:  # forecast + force (spec §8.1-§8.2)
+            rows, f_a = self._avoid(vs.pos_m + err, active)
             if rows.size >= 2:
                 force_rows = np.ascontiguousarray(rows, dtype=np.int64)
                 force = f_a
+        v_cmd = np.empty((n, 2))
         pos = np.empty((n, 2))
         vel = np.empty((n, 2))
         charge = np.empty(n)
-        zc = self._zoh_consts
-        flag = _ticks.motion_pm(
-            vs.pos_m, vs.vel_m_s, err, self.goal_cell, self.leg_start_m, mode, ret_carrot,
-            self._bat.target_base, vref, force_rows, force, ox, oy, cell, zc.v_n_m_s,
-            zc.alpha_t_per_m, zc.v_max_m_s, zc.dt_s, zc.zoh_a, zc.zoh_gain_s,
-            self._bat.charge, zc.charge_per_tick, self.world.bases_xy_m, zc.reserve_s, zc.margin,
-            zc.endurance_s,
-            pos, vel, charge,
+        flag = _ticks.motion_tick(
+            vs.pos_m, vs.vel_m_s, err, self.goal_cell, self.goal_m, self.leg_start_m, mode,
+            ret_carrot, self._bat.target_base, vref, force_rows, force, self._bat.charge,
+            self.world.bases_xy_m, rec, v_cmd, pos, vel, charge,
         )  # fmt: skip
+        new_leg = self._new_leg
         self._new_leg = np.zeros(n, dtype=bool)
-        self._vs = VehicleState(pos, vel, vs.fifo, vs.t_turn_s, vs.dpsi_rad, vs.heading_rad)
-        if n_surv < n and not self._pid_clear:  # LANDED / TAKEOFF / LOST: held (PID reset;
-            still = (mode != _SURVEY) if active is None else ~active  # a no-op when clear)
-            if still.any():
-                self._pid = pid_reset(self._pid, still)
+        still = None if n_surv == n else ~active  # LANDED / TAKEOFF / LOST: held in place
+        if self._pm:
+            self._vs = VehicleState(pos, vel, vs.fifo, vs.t_turn_s, vs.dpsi_rad, vs.heading_rad)
+        else:
+            self._vs, self._pid = drive(
+                self._model, vs, self._pid, v_cmd, self.control_dt_s, p.control, new_leg
+            )
+            self._pid_clear = False
+            if still is not None and still.any():  # velocity 0, position kept
+                kept = np.where(still[:, None], vs.pos_m, self._vs.pos_m)
+                self._vs = dataclasses.replace(hold(self._vs, still), pos_m=kept)
+        # PID reset of held agents (a no-op, skipped, while every PID row holds the reset value)
+        if still is not None and not self._pid_clear and still.any():
+            self._pid = pid_reset(self._pid, still)
         self._tick += 1
         self.t_s += self.control_dt_s
         if flag:
@@ -168,70 +140,6 @@ class SwarmTick:
             self._dpsi = np.zeros(n)
         if self.t_s + 1e-9 >= self._t_fail_min:
             self._apply_failures()
-        return True
-
-    def _step_full(self) -> None:
-        """The reference numpy tick (spec §10)."""
-        p = self.params
-        dt = self.control_dt_s
-        bases = self.world.bases_xy_m
-        v_n = p.motion.speed_m_s
-        cp = p.control
-        est = self.est_xy_m
-        mode = self.mode
-        surv = mode == _SURVEY
-        c_g = self._goal_xy()
-        d = est - c_g
-        near = np.hypot(d[:, 0], d[:, 1]) < p.behaviours.r_dec_m
-        # passed c(g) along the leg (spec §3.1); the leg starts at c(g-) or where it started
-        passed = self.has_prev & (np.sum(d * (c_g - self.leg_start_m), axis=1) > 0)
-        due = np.flatnonzero(surv & (near | passed))
-        if due.size:
-            due_mask = np.zeros(self.n_drones, dtype=bool)
-            due_mask[due] = True
-            self._exch = clear_lists(self._exch, due_mask)
-            self._decide(due)
-            c_g = self._goal_xy()
-        # reference velocity (spec §7.1, §9)
-        v_ref = np.zeros((self.n_drones, 2))
-        if surv.any():
-            v_ref[surv] = carrot_velocity(
-                est[surv], self.leg_start_m[surv], c_g[surv], v_n, cp.alpha_t_per_m
-            )
-        home = (mode == _RETURN) | (mode == _QUEUED)
-        if home.any():
-            targets, _ = queue_targets(mode, self._bat, est, bases, p.battery)
-            ret = mode == _RETURN
-            if ret.any():  # straight leg with path tracking (spec §9 "returning")
-                v_ref[ret] = carrot_velocity(
-                    est[ret], self.leg_start_m[ret], targets[ret], v_n, cp.alpha_t_per_m
-                )
-            que = mode == _QUEUED
-            if que.any():  # ring slot or pad (design choice: go-to-point with slow-down)
-                v_ref[que] = approach_velocity(est[que], targets[que], v_n, cp.slow_radius_m)
-        active = is_sensing(mode)  # the modes that fly, avoid and sense (_AIR_ACTIVE)
-        # forecast + virtual force (spec §8.1-§8.2)
-        ap = p.avoidance
-        if ap.enabled and self.n_drones > 1 and active.sum() > 1:
-            rows, f_a = self._avoid(est, active)
-            if rows.size >= 2:
-                v_ref[rows] += f_a
-        v_cmd = cap_speed(v_ref, cp.speed_cap * v_n)
-        v_cmd[~active] = 0.0
-        new_leg = self._new_leg
-        self._new_leg = np.zeros(self.n_drones, dtype=bool)
-        still = ~active
-        pos0 = self._vs.pos_m
-        self._vs, self._pid = drive(self._model, self._vs, self._pid, v_cmd, dt, cp, new_leg)
-        self._pid_clear = False
-        if still.any():  # LANDED / TAKEOFF / LOST are held in place, velocity 0
-            pos = np.where(still[:, None], pos0, self._vs.pos_m)
-            self._vs = dataclasses.replace(hold(self._vs, still), pos_m=pos)
-            self._pid = pid_reset(self._pid, still)
-        self._tick += 1
-        self.t_s += dt
-        self._battery()
-        self._apply_failures()
 
     def _goal_xy(self) -> FloatArray:
         """(N, 2) goal points, m: c(g), or the metre waypoint of a waypoint strategy."""

@@ -1,29 +1,32 @@
-"""Fused kernels (numba) of the control tick (spec algorithm.md §3.1, §7.1, §7.3 model PM,
-§9 time endurance) and of the decision round.
+"""Kernels (numba) of the control tick (spec algorithm.md §3.1, §7.1, §7.3, §9) and of the
+decision round, for every vehicle and battery model.
 
 The kernels keep numpy's element-wise semantics where the swarm's other code uses numpy
-(``np.maximum``/``np.minimum`` NaN rules, ``x**2`` as ``x*x``), so the fused and the vectorised
-parts of the swarm agree; energy and the return trigger come from :mod:`swarmcity.energy`:
+(``np.maximum``/``np.minimum`` NaN rules, ``x**2`` as ``x*x``); the formulas they use are stated
+once elsewhere: carrot chasing and the speed cap in :mod:`swarmcity.control`, the ZOH step of
+PM in :mod:`swarmcity.models`, drain and return trigger in :mod:`swarmcity.energy`:
 
 - ``due_decisions``: the decision test of §3.1 (|p̂ − c(g)| < r_dec by ``hypot``, or passed c(g)
   along the leg), for SURVEY agents.
-- ``motion_pm``: carrot chasing (Eqs. 12.25-12.28) towards c(g) for SURVEY agents, the
-  reference velocity computed by the caller (numpy, as in the full path) for RETURN / QUEUED
-  agents (or, when no agent is QUEUED, the RETURN carrot towards the base centre in the
-  kernel), plus the collision force F_A on the rows that have one, speed cap, the exact ZOH step
-  of PM; LANDED / TAKEOFF / LOST agents held (V_cmd = 0, then position kept, velocity 0); then
-  the time-model drain and the return trigger, into separate buffers (the caller commits the
-  charge only when every agent is in SURVEY or LOST and none starts a return or is depleted;
-  otherwise it runs the full battery logic from the old state).
+- ``motion_tick``: the velocity command of every agent (carrot towards its goal point for SURVEY
+  agents; for RETURN / QUEUED agents the reference velocity computed by the caller, or, when no
+  agent is QUEUED, the RETURN carrot towards the base centre in the kernel; plus the collision
+  force F_A, the speed cap; 0 for LANDED / TAKEOFF / LOST). With ``integrate_pm`` (model PM) it
+  also takes the exact ZOH step (held agents keep their position, velocity 0), and with
+  ``fused_battery`` (PM and the battery model ``time``) the drain and the return trigger, into
+  separate buffers: the caller commits the charge only when every agent is in SURVEY or LOST and
+  none starts a return or is depleted; otherwise it runs the full battery logic from the old state.
+  Other vehicle models are stepped by the caller (``control.drive``) from the command.
 
 - ``decide_prep``, ``decide_commit``: the candidates of a decision round (valid cells of
   N8(g), spec §3.1) and the state updates after the choice.
 
-The avoidance kernels are in :mod:`swarmcity.forces`, the goal exchange in
-:mod:`swarmcity.exchange_rules`, the footprints in :mod:`swarmcity.footprints`.
+The scalars of the tick are one record (``TICK_RECORD``, built by ``tick_record``). The avoidance
+kernels are in :mod:`swarmcity.forces`, the goal exchange in :mod:`swarmcity.exchange_rules`, the
+footprints in :mod:`swarmcity.footprints`.
 
-Applicability of ``motion_pm`` (checked by the caller): model PM, battery model ``time``.
-Arrays: positions/velocities (N, 2) float64 C-contiguous, cells (N, 2) int64.
+Arrays: positions/velocities (N, 2) float64 C-contiguous, cells (N, 2) int64; goal points
+``goal_m`` (N, 2), NaN in column 0 for "the centre of the goal cell".
 """
 
 from __future__ import annotations
@@ -34,7 +37,10 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmcity.energy import nearest_base_m, return_due
+from swarmcity.control import cap, carrot
+from swarmcity.energy import drained, nearest_base_m, return_due
+from swarmcity.grid import centre_1d
+from swarmcity.models import zoh_step
 from swarmcity.modes import LOST as _LOST
 from swarmcity.modes import QUEUED as _QUEUED
 from swarmcity.modes import RETURN as _RETURN
@@ -44,7 +50,60 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
-__all__ = ["decide_commit", "decide_prep", "due_decisions", "motion_pm"]
+__all__ = [
+    "TICK_RECORD",
+    "decide_commit",
+    "decide_prep",
+    "due_decisions",
+    "motion_tick",
+    "tick_record",
+]
+
+#: The scalars of the control tick, fixed for a run (one numpy record: named fields in the kernels).
+TICK_RECORD = np.dtype(
+    [
+        ("origin_x_m", np.float64),  # search grid origin and cell l_s (GridGeometry.centre_of)
+        ("origin_y_m", np.float64),
+        ("cell_m", np.float64),
+        ("r_dec_m", np.float64),  # decision radius r_dec (spec §3.1)
+        ("v_n_m_s", np.float64),  # nominal speed V_n
+        ("alpha_t_per_m", np.float64),  # carrot gain α_t, 1/m (spec §7.1)
+        ("v_max_m_s", np.float64),  # speed cap 1.5 V_n
+        ("dt_s", np.float64),  # control tick dt_c
+        ("integrate_pm", np.bool_),  # model PM: the kernel takes the ZOH step
+        ("zoh_a", np.float64),  # e^(−dt/τ_pm) (models.zoh_coefficients)
+        ("zoh_gain_s", np.float64),  # τ_pm (1 − zoh_a)
+        ("fused_battery", np.bool_),  # PM and battery model time: drain + trigger here
+        ("charge_per_tick", np.float64),  # dt/T_end (energy.energy_use_time)
+        ("reserve_s", np.float64),  # t_res of the return trigger (spec §9)
+        ("one_plus_margin", np.float64),  # 1 + m of the return trigger
+        ("endurance_s", np.float64),  # T_end
+    ],
+    align=True,
+)
+
+
+def tick_record(**fields: float | bool) -> NDArray[np.void]:
+    """A (1,) array of ``TICK_RECORD`` with every field given by name (the kernels read
+    ``consts[0]``)."""
+    missing = set(TICK_RECORD.names) - set(fields)
+    extra = set(fields) - set(TICK_RECORD.names)
+    if missing or extra:
+        raise TypeError(f"tick_record: missing {sorted(missing)}, unknown {sorted(extra)}")
+    rec = np.zeros(1, dtype=TICK_RECORD)
+    for name, value in fields.items():
+        rec[name] = value
+    return rec
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _goal_point(
+    a: int, goal: IntArray, goal_m: FloatArray, ox: float, oy: float, cell: float
+) -> tuple[float, float]:
+    """Goal point of agent a, m: the waypoint goal_m[a] if finite, else c(goal[a])."""
+    if math.isfinite(goal_m[a, 0]):
+        return goal_m[a, 0], goal_m[a, 1]
+    return centre_1d(goal[a, 0], ox, cell), centre_1d(goal[a, 1], oy, cell)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -52,28 +111,26 @@ def due_decisions(
     pos: FloatArray,
     err: FloatArray,
     goal: IntArray,
+    goal_m: FloatArray,
     leg: FloatArray,
     has_prev: BoolArray,
     mode: NDArray[np.int8],
-    ox: float,
-    oy: float,
-    cell: float,
-    r_dec: float,
+    consts: NDArray[np.void],
     due: BoolArray,
     active: BoolArray,
-) -> tuple[int, int, int, int, int]:
+) -> tuple[int, int, int, int]:
     """Write the (N,) decision-due mask into ``due`` (spec §3.1; SURVEY agents only) and
     the (N,) mask of the modes that fly, avoid and sense (SURVEY, RETURN, QUEUED:
     ``modes.is_sensing``) into ``active``.
 
-    Returns (number due, and the numbers in SURVEY, RETURN, QUEUED, LOST).
+    Returns (number due, and the numbers in SURVEY, RETURN, QUEUED).
     """
+    k = consts[0]
     n = pos.shape[0]
     count = 0
     n_surv = 0
     n_ret = 0
     n_que = 0
-    n_lost = 0
     for a in range(n):
         due[a] = False
         m = mode[a]
@@ -83,51 +140,26 @@ def due_decisions(
                 n_ret += 1
             elif m == _QUEUED:
                 n_que += 1
-            elif m == _LOST:
-                n_lost += 1
             continue
         n_surv += 1
-        cx = ox + (float(goal[a, 0]) + 0.5) * cell
-        cy = oy + (float(goal[a, 1]) + 0.5) * cell
+        cx, cy = _goal_point(a, goal, goal_m, k.origin_x_m, k.origin_y_m, k.cell_m)
         dx = (pos[a, 0] + err[a, 0]) - cx
         dy = (pos[a, 1] + err[a, 1]) - cy
-        near = math.hypot(dx, dy) < r_dec
+        near = math.hypot(dx, dy) < k.r_dec_m
         passed = has_prev[a] and (dx * (cx - leg[a, 0]) + dy * (cy - leg[a, 1])) > 0
         if near or passed:
             due[a] = True
             count += 1
-    return count, n_surv, n_ret, n_que, n_lost
+    return count, n_surv, n_ret, n_que
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _unit2(x: float, y: float) -> tuple[float, float]:
-    n = math.sqrt(x * x + y * y)
-    if n > 0:
-        return x / n, y / n
-    return 0.0, 0.0
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _carrot(
-    px: float, py: float, w1x: float, w1y: float, w2x: float, w2y: float, alpha_t: float,
-    v_n: float,
-) -> tuple[float, float]:  # fmt: skip
-    """control.carrot_velocity for one row (Eqs. 12.25-12.28), the same float operations."""
-    rax, ray = _unit2(w2x - px, w2y - py)  # Eq. 12.25
-    rwx, rwy = _unit2(w2x - w1x, w2y - w1y)
-    dot = rwx * rax + rwy * ray
-    rtx = rax - rwx * dot  # Eq. 12.27c
-    rty = ray - rwy * dot
-    ux, uy = _unit2(rax + alpha_t * rtx, ray + alpha_t * rty)
-    return v_n * ux, v_n * uy  # Eq. 12.28
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def motion_pm(
+def motion_tick(
     pos: FloatArray,
     vel: FloatArray,
     err: FloatArray,
     goal: IntArray,
+    goal_m: FloatArray,
     leg: FloatArray,
     mode: NDArray[np.int8],
     ret_carrot: bool,
@@ -135,95 +167,81 @@ def motion_pm(
     vref: FloatArray,
     force_rows: IntArray,
     force: FloatArray,
-    ox: float,
-    oy: float,
-    cell: float,
-    v_n: float,
-    alpha_t: float,
-    v_max: float,
-    dt: float,
-    zoh_a: float,
-    zoh_gain: float,
     charge: FloatArray,
-    use: float,
     bases: FloatArray,
-    reserve_s: float,
-    margin: float,
-    endurance_s: float,
+    consts: NDArray[np.void],
+    v_cmd: FloatArray,
     pos_out: FloatArray,
     vel_out: FloatArray,
     charge_out: FloatArray,
 ) -> int:
-    """One PM control tick (see the module docstring); ``vref`` (N, 2) holds the reference
-    velocity of the RETURN / QUEUED agents (other rows are not read), except that with
-    ``ret_carrot`` the RETURN agents fly the carrot of their leg towards the centre of
-    base ``target_base[a]`` (N,) (NaN when -1: battery.queue_targets' RETURN targets).
-    ``force`` (R, 2) is the collision force F_A of the agents ``force_rows`` (R,) (a later
-    row wins for a repeated agent, as numpy's ``f[rows] = force`` does).
+    """One control tick (see the module docstring) into ``v_cmd`` (N, 2) and, with
+    ``integrate_pm``, ``pos_out``, ``vel_out`` (N, 2); ``charge_out`` (N,) the charge after
+    the plain drain (``fused_battery``) or the charge unchanged.
+
+    ``vref`` (N, 2) holds the reference velocity of the RETURN / QUEUED agents (other rows
+    are not read), except that with ``ret_carrot`` the RETURN agents fly the carrot of their
+    leg towards the centre of base ``target_base[a]`` (N,) (NaN when -1: battery.queue_targets'
+    RETURN targets). ``force`` (R, 2) is the collision force F_A of the agents ``force_rows``
+    (R,) (a later row wins for a repeated agent, as numpy's ``f[rows] = force`` does).
 
     Returns 0 if the battery tick is the plain drain (charge_out committed by the caller),
-    1 if some agent is depleted, starts a return or is in a battery mode (RETURN, QUEUED,
-    LANDED, TAKEOFF): the caller then runs the full logic.
+    1 otherwise (no fused battery, or some agent is depleted, starts a return or is in a
+    battery mode: RETURN, QUEUED, LANDED, TAKEOFF): the caller then runs the full logic.
     """
+    k = consts[0]
     n = pos.shape[0]
     f_row = np.full(n, -1, dtype=np.int64)  # agent -> its row of force, -1 none
     for r in range(force_rows.shape[0]):
         f_row[force_rows[r]] = r
-    flag = 0
+    fused = k.fused_battery and k.integrate_pm
+    flag = 0 if fused else 1
     for a in range(n):
         m = mode[a]
         home = m == _RETURN or m == _QUEUED
         if m != _SURVEY and m != _LOST:
             flag = 1
+        charge_out[a] = charge[a]
         if m != _SURVEY and not home:  # LANDED / TAKEOFF / LOST: held (models.hold)
+            v_cmd[a, 0] = 0.0
+            v_cmd[a, 1] = 0.0
             pos_out[a, 0] = pos[a, 0]
             pos_out[a, 1] = pos[a, 1]
             vel_out[a, 0] = 0.0
             vel_out[a, 1] = 0.0
-            charge_out[a] = charge[a]
             continue
-        if m == _RETURN and ret_carrot:  # control.carrot_velocity towards the base
+        px = pos[a, 0] + err[a, 0]
+        py = pos[a, 1] + err[a, 1]
+        if m == _RETURN and ret_carrot:  # the carrot towards the base
             b = target_base[a]
             w2x = bases[b, 0] if b >= 0 else math.nan
             w2y = bases[b, 1] if b >= 0 else math.nan
-            px = pos[a, 0] + err[a, 0]
-            py = pos[a, 1] + err[a, 1]
-            vx, vy = _carrot(px, py, leg[a, 0], leg[a, 1], w2x, w2y, alpha_t, v_n)
+            vx, vy = carrot(px, py, leg[a, 0], leg[a, 1], w2x, w2y, k.alpha_t_per_m, k.v_n_m_s)
         elif home:
             vx = vref[a, 0]
             vy = vref[a, 1]
         else:
-            px = pos[a, 0] + err[a, 0]
-            py = pos[a, 1] + err[a, 1]
-            w2x = ox + (float(goal[a, 0]) + 0.5) * cell
-            w2y = oy + (float(goal[a, 1]) + 0.5) * cell
-            vx, vy = _carrot(px, py, leg[a, 0], leg[a, 1], w2x, w2y, alpha_t, v_n)
+            w2x, w2y = _goal_point(a, goal, goal_m, k.origin_x_m, k.origin_y_m, k.cell_m)
+            vx, vy = carrot(px, py, leg[a, 0], leg[a, 1], w2x, w2y, k.alpha_t_per_m, k.v_n_m_s)
         r = f_row[a]
         if r >= 0:
             vx += force[r, 0]
             vy += force[r, 1]
-        nv = math.sqrt(vx * vx + vy * vy)  # cap |V_cmd| <= 1.5 V_n (spec §7.1)
-        if nv > v_max:
-            s = v_max / (nv if nv > 0 else 1.0)
-            vx = vx * s
-            vy = vy * s
-        else:
-            vx = vx * 1.0
-            vy = vy * 1.0
-        dvx = vel[a, 0] - vx  # exact ZOH of tau dv/dt = w - v (models.first_order_zoh)
-        dvy = vel[a, 1] - vy
-        pos_out[a, 0] = pos[a, 0] + vx * dt + dvx * zoh_gain
-        pos_out[a, 1] = pos[a, 1] + vy * dt + dvy * zoh_gain
-        vel_out[a, 0] = vx + dvx * zoh_a
-        vel_out[a, 1] = vy + dvy * zoh_a
+        vx, vy = cap(vx, vy, k.v_max_m_s)
+        v_cmd[a, 0] = vx
+        v_cmd[a, 1] = vy
+        if not k.integrate_pm:
+            continue
+        dt, za, zg = k.dt_s, k.zoh_a, k.zoh_gain_s
+        pos_out[a, 0], vel_out[a, 0] = zoh_step(pos[a, 0], vel[a, 0], vx, dt, za, zg)
+        pos_out[a, 1], vel_out[a, 1] = zoh_step(pos[a, 1], vel[a, 1], vy, dt, za, zg)
+        if not fused:
+            continue
         # energy (time model) and the return trigger at the new estimate (swarmcity.energy)
-        c = charge[a] - use
-        if c <= 0.0:
-            flag = 1
-        c = max(c, 0.0)
+        c, depleted = drained(charge[a], k.charge_per_tick)
         charge_out[a] = c
         d_b = nearest_base_m(pos_out[a, 0] + err[a, 0], pos_out[a, 1] + err[a, 1], bases)
-        if return_due(c, d_b, endurance_s, reserve_s, 1.0 + margin, v_n):
+        if depleted or return_due(c, d_b, k.endurance_s, k.reserve_s, k.one_plus_margin, k.v_n_m_s):
             flag = 1
     return flag
 
@@ -256,15 +274,15 @@ def decide_prep(
     for r in range(goal.shape[0]):
         g0 = goal[r, 0]
         g1 = goal[r, 1]
-        c_goal[r, 0] = ox + (float(g0) + 0.5) * cell
-        c_goal[r, 1] = oy + (float(g1) + 0.5) * cell
+        c_goal[r, 0] = centre_1d(g0, ox, cell)
+        c_goal[r, 1] = centre_1d(g1, oy, cell)
         for c in range(moore.shape[0]):
             i = g0 + moore[c, 0]
             j = g1 + moore[c, 1]
             cand[r, c, 0] = i
             cand[r, c, 1] = j
-            c_cand[r, c, 0] = ox + (float(i) + 0.5) * cell
-            c_cand[r, c, 1] = oy + (float(j) + 0.5) * cell
+            c_cand[r, c, 0] = centre_1d(i, ox, cell)
+            c_cand[r, c, 1] = centre_1d(j, oy, cell)
             ok = i >= 0 and i < ni and j >= 0 and j < nj and valid_cells[i, j]
             if ok and has_exclude and i == exclude[r, 0] and j == exclude[r, 1]:
                 ok = False
@@ -310,8 +328,8 @@ def decide_commit(
             continue
         count += 1
         a = agents[r]
-        ox_d = (ox + (float(goal_cell[a, 0]) + 0.5) * cell) - leg_start[a, 0]
-        oy_d = (oy + (float(goal_cell[a, 1]) + 0.5) * cell) - leg_start[a, 1]
+        ox_d = centre_1d(goal_cell[a, 0], ox, cell) - leg_start[a, 0]
+        oy_d = centre_1d(goal_cell[a, 1], oy, cell) - leg_start[a, 1]
         prev_cell[a, 0] = goal[r, 0]
         prev_cell[a, 1] = goal[r, 1]
         goal_cell[a, 0] = cand[r, k, 0]

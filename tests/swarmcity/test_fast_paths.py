@@ -159,8 +159,21 @@ def test_exchange_kernels_equal_numpy() -> None:
     assert n_take > 20 and n_red > 20 and n_cap > 20, (n_take, n_red, n_cap)
 
 
-def test_motion_pm_return_carrot_equals_vref() -> None:
-    """ticks.motion_pm with ``ret_carrot`` (RETURN carrot towards the base in the kernel) ==
+def _record(**over: float | bool) -> np.ndarray:
+    from swarmcity import ticks
+
+    fields = dict(
+        origin_x_m=-10.0, origin_y_m=-20.0, cell_m=25.0, r_dec_m=5.0, v_n_m_s=5.0,
+        alpha_t_per_m=2.0, v_max_m_s=7.5, dt_s=0.1, integrate_pm=True, zoh_a=0.6,
+        zoh_gain_s=0.04, fused_battery=True, charge_per_tick=1e-4, reserve_s=60.0,
+        one_plus_margin=1.2, endurance_s=1200.0,
+    )  # fmt: skip
+    fields.update(over)
+    return ticks.tick_record(**fields)
+
+
+def test_motion_tick_return_carrot_equals_vref() -> None:
+    """ticks.motion_tick with ``ret_carrot`` (RETURN carrot towards the base in the kernel) ==
     the reference velocities of control.carrot_velocity to battery.queue_targets' targets,
     bit for bit (including the NaN target of a RETURN agent without base)."""
     from swarmcity import ticks
@@ -194,18 +207,67 @@ def test_motion_pm_return_carrot_equals_vref() -> None:
     vref[ret] = carrot_velocity(est[ret], leg[ret], targets[ret], v_n, alpha)
     force_rows = np.flatnonzero(rng.random(n) < 0.5).astype(np.int64)
     force = rng.normal(0.0, 2.0, (len(force_rows), 2))
+    goal_m = np.full((n, 2), np.nan)
     outs = []
     for ret_carrot, vr in ((False, vref), (True, np.full((n, 2), np.inf))):
-        out = (np.empty((n, 2)), np.empty((n, 2)), np.empty(n))
-        flag = ticks.motion_pm(
-            pos, vel, err, goal, leg, mode, ret_carrot, tb, vr, force_rows, force, -10.0, -20.0,
-            25.0, v_n, alpha, 1.5 * v_n, 0.1, 0.6, 0.04, charge, 1e-4, bases, 60.0, 0.2, 1200.0,
-            *out,
+        out = (np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2)), np.empty(n))
+        flag = ticks.motion_tick(
+            pos, vel, err, goal, goal_m, leg, mode, ret_carrot, tb, vr, force_rows, force,
+            charge, bases, _record(), *out,
         )  # fmt: skip
         outs.append((flag, *out))
     assert outs[0][0] == outs[1][0]
     for a, b in zip(outs[0][1:], outs[1][1:], strict=True):
         assert a.tobytes() == b.tobytes()
+
+
+def test_motion_tick_by_hand() -> None:
+    """One SURVEY drone on a leg along +x at V_n, PM with τ = 1 s (spec §7.1, §7.3, §9): the
+    carrot is V_n along the leg; the ZOH step and the time drain worked out by hand; a held
+    (LANDED) drone keeps its place with velocity 0; a model other than PM gets the command
+    only; a waypoint replaces the cell centre."""
+    import math
+
+    from swarmcity import ticks
+
+    dt, tau, v_n = 0.1, 1.0, 5.0
+    a = math.exp(-dt / tau)
+    fields = dict(
+        origin_x_m=0.0, origin_y_m=0.0, cell_m=10.0, zoh_a=a, zoh_gain_s=tau * (1 - a),
+        charge_per_tick=dt / 1000.0, endurance_s=1000.0, reserve_s=0.0, one_plus_margin=1.0,
+    )  # fmt: skip
+    rec = _record(**fields)
+    pos = np.array([[5.0, 5.0], [50.0, 50.0]])
+    vel = np.array([[1.0, 0.0], [2.0, 2.0]])
+    goal = np.array([[3, 0], [0, 0]], dtype=np.int64)  # centre (35, 5): straight ahead
+    leg = np.array([[5.0, 5.0], [0.0, 0.0]])
+    mode = np.array([0, 3], dtype=np.int8)  # SURVEY, LANDED
+    bases = np.array([[5.0, 5.0]])
+    charge = np.array([0.5, 0.5])
+
+    def run(rec: np.ndarray, goal_m: np.ndarray) -> tuple:
+        out = (np.empty((2, 2)), np.empty((2, 2)), np.empty((2, 2)), np.empty(2))
+        flag = ticks.motion_tick(
+            pos, vel, np.zeros((2, 2)), goal, goal_m, leg, mode, True, np.full(2, -1),
+            np.zeros((2, 2)), np.zeros(0, np.int64), np.zeros((0, 2)), charge, bases, rec, *out,
+        )  # fmt: skip
+        return flag, *out
+
+    flag, v_cmd, p_out, v_out, c_out = run(rec, np.full((2, 2), np.nan))
+    assert flag == 1  # a LANDED agent: the caller runs the battery logic
+    np.testing.assert_allclose(v_cmd, [[5.0, 0.0], [0.0, 0.0]], atol=1e-12)
+    # x + w dt + (v - w) tau (1 - a), w + (v - w) a with w = 5, v = 1
+    np.testing.assert_allclose(p_out[0], [5.0 + 0.5 - 4.0 * (1 - a), 5.0], rtol=1e-12)
+    np.testing.assert_allclose(v_out[0], [5.0 - 4.0 * a, 0.0], rtol=1e-12)
+    np.testing.assert_array_equal(p_out[1], pos[1])
+    np.testing.assert_array_equal(v_out[1], [0.0, 0.0])
+    np.testing.assert_allclose(c_out, [0.5 - 1e-4, 0.5], rtol=1e-12)
+    flag, v_cmd2, *_ = run(_record(**fields, integrate_pm=False), np.full((2, 2), np.nan))
+    assert flag == 1  # no fused battery
+    np.testing.assert_array_equal(v_cmd2, v_cmd)
+    wp = np.array([[5.0, 45.0], [np.nan, np.nan]])  # waypoint straight up: V_n along +y
+    _, v_cmd3, *_ = run(rec, wp)
+    np.testing.assert_allclose(v_cmd3[0], [0.0, 5.0], atol=1e-12)
 
 
 def test_due_decisions_active_is_sensing() -> None:
@@ -219,9 +281,10 @@ def test_due_decisions_active_is_sensing() -> None:
     due = np.ones(n, dtype=bool)
     active = rng.random(n) < 0.5
     pos = rng.uniform(0.0, 100.0, (n, 2))
+    rec = _record(origin_x_m=0.0, origin_y_m=0.0, cell_m=25.0, r_dec_m=5.0)
     ticks.due_decisions(
-        pos, np.zeros((n, 2)), rng.integers(0, 4, (n, 2)), pos.copy(), rng.random(n) < 0.5,
-        mode, 0.0, 0.0, 25.0, 5.0, due, active,
+        pos, np.zeros((n, 2)), rng.integers(0, 4, (n, 2)), np.full((n, 2), np.nan), pos.copy(),
+        rng.random(n) < 0.5, mode, rec, due, active,
     )  # fmt: skip
     assert np.array_equal(active, is_sensing(mode))
     assert not due[mode != 0].any()
