@@ -230,7 +230,7 @@ def test_motion_tick_by_hand() -> None:
 
     from swarmcity import ticks
 
-    dt, tau, v_n = 0.1, 1.0, 5.0
+    dt, tau = 0.1, 1.0
     a = math.exp(-dt / tau)
     fields = dict(
         origin_x_m=0.0, origin_y_m=0.0, cell_m=10.0, zoh_a=a, zoh_gain_s=tau * (1 - a),
