@@ -164,15 +164,7 @@ def capture_rules(
     goal: IntArray,
     nxt: IntArray,
     active: BoolArray,
-    ox: float,
-    oy: float,
-    cell: float,
-    far_m: float,
-    v_n: float,
-    r_r: float,
-    r_s: float,
-    r_s2: float,
-    horizon: float,
+    consts: NDArray[np.void],
     captured: BoolArray,
     partner: IntArray,
     new_goal: IntArray,
@@ -184,11 +176,15 @@ def capture_rules(
 
     est, vel (N, 2) own estimates and velocities; q, nb_v (N, N, 2) the neighbours'
     extrapolated positions and velocities, ok (N, N) usable; goal (N, 2), nxt (N, N, 2)
-    own and neighbours' next_cell; active (N,) agents allowed to capture; the search grid
-    origin and cell, m; far_m = capture factor · R_f; V_n; R_r, R_s, R_s**2, t_h. Writes
+    own and neighbours' next_cell; active (N,) agents allowed to capture; ``consts`` a
+    ``forces.PAIR_RECORD`` (search grid, capture factor · R_f, V_n, R_r, R_s, R_s**2, t_h). Writes
     captured (N,), partner (N,) (-1), new_goal (N, 2), and for captured agents
     listed[a, partner] = True and exch_cell[a] = goal[a] (in place).
     """
+    k = consts[0]
+    ox, oy, cell = k.origin_x_m, k.origin_y_m, k.cell_m
+    far_m, v_n, r_r = k.capture_far_m, k.v_n_m_s, k.r_r_m
+    r_s, r_s2, horizon = k.r_s_m, k.r_s2_m2, k.horizon_s
     n = est.shape[0]
     count = 0
     for a in range(n):

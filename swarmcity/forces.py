@@ -1,9 +1,11 @@
 """Collision avoidance kernels (numba): the forecast and the virtual force (spec algorithm.md
 §8.1-§8.2; excerpt Eqs. 12.30-12.39) and the gate of the agents that can be in range.
 
-- ``pair_forces``: per pair of a set of agents, the conflict forecast (Eqs. 12.31-12.35) and the
-  virtual force (Eqs. 12.36-12.38), with numpy's element-wise semantics (``np.maximum`` /
-  ``np.minimum`` NaN rules, ``x**2`` as ``x*x``); the caller sums the pairs (Eq. 12.39).
+- ``closest_approach`` / ``closest_conflict``: the forecast of one pair (Eqs. 12.31-12.35);
+  ``pair_force``: the virtual force of one pair (Eqs. 12.36-12.38); both with numpy's
+  element-wise semantics (``np.maximum`` / ``np.minimum`` NaN rules, ``x**2`` as ``x*x``).
+- ``pair_forces``: per pair of a set of agents, the conflict and the force; the caller sums
+  the pairs (Eq. 12.39).
 - ``rows_forces``: the neighbour tables of the rows, then ``pair_forces``.
 - ``avoid_gate``: the agents that can be within R_r of a usable neighbour before the next epoch.
 """
@@ -21,7 +23,40 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
-__all__ = ["avoid_gate", "closest_conflict", "np_max", "np_min", "pair_forces", "rows_forces"]
+__all__ = [
+    "PAIR_RECORD",
+    "avoid_gate",
+    "closest_approach",
+    "closest_conflict",
+    "np_max",
+    "np_min",
+    "pair_force",
+    "pair_forces",
+    "rows_forces",
+]
+
+#: The scalars of the forecast, the force and the capture rule, fixed for a run
+#: (``avoidance.pair_record`` builds it; spec §6.2, §8.1-§8.3).
+PAIR_RECORD = np.dtype(
+    [
+        ("t_stale_s", np.float64),  # T_stale of the neighbour table
+        ("extrapolate_max_s", np.float64),  # cap of the extrapolation, 2 s
+        ("enabled", np.bool_),  # avoidance on
+        ("r_r_m", np.float64),  # resolution radius R_r
+        ("r_s_m", np.float64),  # safety radius R_s
+        ("r_s2_m2", np.float64),  # R_s**2 (the Python power)
+        ("horizon_s", np.float64),  # t_h = l_s / V_n unless set
+        ("force_scale_m_s", np.float64),  # V_n α_c
+        ("rho0_m", np.float64),  # ρ0 = ρ̃0 R_s
+        ("mu_c", np.float64),  # exponent μ_c
+        ("v_n_m_s", np.float64),  # V_n (capture rule 3)
+        ("capture_far_m", np.float64),  # capture factor · R_f (capture rule 1)
+        ("origin_x_m", np.float64),  # search grid origin and cell l_s
+        ("origin_y_m", np.float64),
+        ("cell_m", np.float64),
+    ],
+    align=True,
+)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -50,11 +85,14 @@ def _np_pow(x: float, mu: float) -> float:
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def closest_conflict(
-    rx: float, ry: float, vx: float, vy: float, r_s: float, r_s2: float, horizon: float
-) -> tuple[float, bool]:
-    """(|r|, |r| < R_s or t_col <= t_h) of ``avoidance._closest_approach`` for one pair:
-    offset r, relative velocity V, R_s, R_s**2 (the Python power), horizon t_h."""
+def closest_approach(
+    rx: float, ry: float, vx: float, vy: float, r_s: float, r_s2: float
+) -> tuple[float, float, float]:
+    """(|r|, d_min, t_col) of one pair (excerpt Eqs. 12.31-12.35, spec §8.1): offset r = q_b − p̂_a,
+    relative velocity V = v_a − v_b, R_s and R_s**2 (the Python power). s = r·V/|V| (Eq. 12.32);
+    closing when s > 0: d_min = sqrt(max(|r|² − s², 0)) (Eq. 12.33), else inf;
+    t_col = (s − sqrt(max(R_s² − min(d_min, R_s)², 0)))/|V| when closing with d_min < R_s
+    (Eqs. 12.34-12.35 divided by |V|), 0 when |r| < R_s, else inf."""
     dist = np.sqrt(rx * rx + ry * ry)
     speed = np.sqrt(vx * vx + vy * vy)
     moving = speed > 0
@@ -66,7 +104,33 @@ def closest_conflict(
     t_col = (s - pd_pc) / speed if (closing and d_min < r_s) else np.inf
     if dist < r_s:
         t_col = 0.0
+    return dist, d_min, t_col
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def closest_conflict(
+    rx: float, ry: float, vx: float, vy: float, r_s: float, r_s2: float, horizon: float
+) -> tuple[float, bool]:
+    """(|r|, |r| < R_s or t_col <= t_h) of :func:`closest_approach` for one pair."""
+    dist, _, t_col = closest_approach(rx, ry, vx, vy, r_s, r_s2)
     return dist, (dist < r_s or t_col <= horizon)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def pair_force(
+    rx: float, ry: float, vx: float, vy: float, dist: float, v_alpha: float, rho0: float,
+    mu: float,
+) -> tuple[float, float]:  # fmt: skip
+    """Virtual force on agent a from one conflicting pair, m/s (excerpt Eqs. 12.36-12.38, spec
+    §8.2): V_n·α_c·max(0, 1 − |r|/ρ0)^μ_c·(−n + sign(V·p)·p), n = r/|r|, p = (−r_y, r_x)/|r|,
+    sign(0) = +1; r, V and |r| > 0 as in :func:`closest_approach`, v_alpha = V_n·α_c."""
+    mag = v_alpha * _np_pow(np_max(0.0, 1.0 - dist / rho0), mu)
+    nx = rx / dist
+    ny = ry / dist
+    px = -ry / dist
+    py = rx / dist
+    sgn = 1.0 if (vx * px + vy * py) >= 0 else -1.0
+    return mag * (-nx + sgn * px), mag * (-ny + sgn * py)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -77,24 +141,20 @@ def pair_forces(
     vb: FloatArray,
     known: BoolArray,
     active: BoolArray,
-    enabled: bool,
-    r_r: float,
-    r_s: float,
-    r_s2: float,
-    horizon: float,
-    v_alpha: float,
-    rho0: float,
-    mu: float,
+    consts: NDArray[np.void],
     f_out: FloatArray,
     conflict: BoolArray,
 ) -> None:
-    """Per-pair forces F (R, R, 2) into ``f_out`` and the conflict mask (R, R).
+    """Per-pair forces F (R, R, 2) into ``f_out`` and the conflict mask (R, R) (spec §8.1-§8.2):
+    a pair (a, b) is in conflict when known, a active, avoidance enabled, |r| ≤ R_r and
+    :func:`closest_conflict`; its force is :func:`pair_force` (0 otherwise); the caller sums
+    the pairs (Eq. 12.39).
 
     p, v: (R, 2) own estimates and velocities; q, vb: (R, R, 2) neighbour positions and
     velocities as known by each agent; known (R, R) usable pairs; active (R,) agents that
-    avoid. Scalars as in ``avoidance.forecast`` / ``virtual_force``: R_r, R_s, R_s**2 (the
-    Python power), t_h, V_n·α_c, ρ0, μ_c.
+    avoid; ``consts`` a ``PAIR_RECORD``.
     """
+    k = consts[0]
     n = p.shape[0]
     for a in range(n):
         for b in range(n):
@@ -102,23 +162,17 @@ def pair_forces(
             ry = q[a, b, 1] - p[a, 1]
             vx = v[a, 0] - vb[a, b, 0]
             vy = v[a, 1] - vb[a, b, 1]
-            dist, hit = closest_conflict(rx, ry, vx, vy, r_s, r_s2, horizon)
-            mask = known[a, b] and active[a] and enabled and a != b
-            c = mask and dist <= r_r and hit
+            dist, hit = closest_conflict(rx, ry, vx, vy, k.r_s_m, k.r_s2_m2, k.horizon_s)
+            mask = known[a, b] and active[a] and k.enabled and a != b
+            c = mask and dist <= k.r_r_m and hit
             conflict[a, b] = c
             if not (c and dist > 0):
                 f_out[a, b, 0] = 0.0
                 f_out[a, b, 1] = 0.0
                 continue
-            safe = dist
-            mag = v_alpha * _np_pow(np_max(0.0, 1.0 - dist / rho0), mu)
-            nx = rx / safe
-            ny = ry / safe
-            px = -ry / safe
-            py = rx / safe
-            sgn = 1.0 if (vx * px + vy * py) >= 0 else -1.0
-            f_out[a, b, 0] = mag * (-nx + sgn * px)
-            f_out[a, b, 1] = mag * (-ny + sgn * py)
+            f_out[a, b, 0], f_out[a, b, 1] = pair_force(
+                rx, ry, vx, vy, dist, k.force_scale_m_s, k.rho0_m, k.mu_c
+            )
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -132,24 +186,19 @@ def rows_forces(
     nb_t: FloatArray,
     nb_mode: NDArray[np.int8],
     t_s: float,
-    t_stale: float,
-    extrap: float,
-    enabled: bool,
-    r_r: float,
-    r_s: float,
-    r_s2: float,
-    horizon: float,
-    v_alpha: float,
-    rho0: float,
-    mu: float,
+    consts: NDArray[np.void],
     f_out: FloatArray,
     conflict: BoolArray,
 ) -> int:
     """:func:`pair_forces` among the agents ``rows`` (R,), reading the neighbour tables
     (N, N[, 2]) as ``Knowledge.neighbours`` does (q = x + v min(t - t_k, extrap), non-finite
-    -> 0; usable: fresh, airborne, not self); est, vel (N, 2), active (N,).
+    -> 0; usable: fresh, airborne, not self); est, vel (N, 2), active (N,); ``consts`` a
+    ``PAIR_RECORD``.
 
     Returns the number of True entries of ``conflict`` (R, R)."""
+    k = consts[0]
+    t_stale = k.t_stale_s
+    extrap = k.extrapolate_max_s
     nr = rows.shape[0]
     p = np.empty((nr, 2))
     v = np.empty((nr, 2))
@@ -174,10 +223,7 @@ def rows_forces(
                 vb[ia, ib, c] = nb_v[a, b, c]
             md = nb_mode[a, b]
             known[ia, ib] = age <= t_stale and md != _LANDED and md != _LOST and a != b
-    pair_forces(
-        p, v, q, vb, known, act, enabled, r_r, r_s, r_s2, horizon, v_alpha, rho0, mu,
-        f_out, conflict,
-    )  # fmt: skip
+    pair_forces(p, v, q, vb, known, act, consts, f_out, conflict)
     n_conf = 0
     for ia in range(nr):
         for ib in range(nr):

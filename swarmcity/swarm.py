@@ -32,12 +32,7 @@ from numpy.typing import NDArray
 
 from swarmcity.ages import a_min_s
 from swarmcity.ages import initial_ages as _initial_ages
-from swarmcity.avoidance import (
-    ExchangeState,
-    exchange_init,
-    horizon_s,
-    resolution_radius_m,
-)
+from swarmcity.avoidance import ExchangeState, exchange_init, pair_record
 from swarmcity.battery import (
     BatteryState,
     initial_battery,
@@ -71,7 +66,7 @@ from swarmcity.strategies import make_strategy
 from swarmcity.swarm_decisions import SwarmDecisions
 from swarmcity.swarm_epoch import SwarmEpoch
 from swarmcity.swarm_exchange import SwarmExchange
-from swarmcity.swarm_tick import PairConstants, SwarmTick
+from swarmcity.swarm_tick import SwarmTick
 from swarmcity.ticks import tick_record
 from swarmcity.world import Detections, World
 
@@ -234,19 +229,12 @@ class Swarm(SwarmEpoch, SwarmExchange, SwarmTick, SwarmDecisions):
         ap = p.avoidance
         kp = p.knowledge
         v_nom = p.motion.speed_m_s
-        # the scalar arguments of ticks.rows_forces after t_s (see _pair_forces), per run
-        self._pair_consts = PairConstants(
-            t_stale_s=float(kp.t_stale_s),
-            extrapolate_max_s=float(kp.extrapolate_max_s),
-            enabled=bool(ap.enabled),
-            r_r_m=float(resolution_radius_m(ap, v_nom, self.epoch_s)),
-            r_s_m=float(ap.r_s_m),
-            r_s2_m2=float(ap.r_s_m**2),
-            horizon_s=float(horizon_s(ap, v_nom, grid.cell_m)),
-            force_scale_m_s=float(v_nom * ap.alpha_c),
-            rho0_m=float(ap.rho0_factor * ap.r_s_m),
-            mu_c=float(ap.mu_c),
-        )
+        # the scalars of the forecast, force and capture kernels (forces.PAIR_RECORD), per run
+        self._pair_rec = pair_record(
+            ap, v_nom, self.epoch_s, grid.cell_m,
+            t_stale_s=kp.t_stale_s, extrapolate_max_s=kp.extrapolate_max_s,
+            capture_far_m=ap.capture_factor * p.sensing.footprint_radius_m, origin_m=(cx, cy),
+        )  # fmt: skip
         # model PM is stepped in the tick kernel; with the time battery model the plain
         # drain too (swarmcity.ticks.motion_tick)
         self._pm = isinstance(self._model, PointMass)

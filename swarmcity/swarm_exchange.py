@@ -8,7 +8,6 @@ from numpy.typing import NDArray
 
 from swarmcity.avoidance import (
     ExchangeState,
-    horizon_s,
     resolution_radius_m,
 )
 from swarmcity.exchange_rules import capture_rules, coincident_rules, exchange_idle
@@ -102,14 +101,10 @@ class SwarmExchange:
         cap_goal = np.empty((n, 2), dtype=np.int64)
         listed2 = listed.copy()
         exch_cell = np.array(ex.exchanged_next_cell, dtype=np.int64, order="C")
-        ox, oy, cell = self._coarse_consts
-        v_n = p.motion.speed_m_s
         n_cap = capture_rules(
             np.ascontiguousarray(est, dtype=np.float64),
             np.ascontiguousarray(self.vel_m_s, dtype=np.float64), q, kn.nb_v, ok, goal,
-            nxt, surv & ~took & ~redecide, ox, oy, cell,
-            float(ap.capture_factor * p.sensing.footprint_radius_m), float(v_n), float(r_r),
-            float(ap.r_s_m), float(ap.r_s_m**2), float(horizon_s(ap, v_n, grid.cell_m)),
+            nxt, surv & ~took & ~redecide, self._pair_rec,
             captured, partner, cap_goal, listed2, exch_cell,
         )  # fmt: skip
         self._exch = ExchangeState(listed2, since, exch_cell)

@@ -5,7 +5,6 @@ Part of :class:`swarmcity.swarm.Swarm`."""
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,22 +30,6 @@ BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
 _MODE_NAMES = {int(m): m.name for m in Mode}
-
-
-class PairConstants(NamedTuple):
-    """Scalars of the pairwise forecast and force (``forces.rows_forces``), in its argument
-    order after t_s (spec §6.2, §8.1-§8.2)."""
-
-    t_stale_s: float  # T_stale of the neighbour table
-    extrapolate_max_s: float  # cap of the extrapolation, 2 s
-    enabled: bool  # avoidance on
-    r_r_m: float  # resolution radius R_r
-    r_s_m: float  # safety radius R_s
-    r_s2_m2: float  # R_s**2
-    horizon_s: float  # t_h = l_s / V_n
-    force_scale_m_s: float  # V_n α_c
-    rho0_m: float  # ρ0 = ρ̃0 R_s
-    mu_c: float  # exponent μ_c
 
 
 class SwarmTick:
@@ -309,7 +292,7 @@ class SwarmTick:
             kn.nb_t,
             kn.nb_mode,
             float(self.t_s),
-            *self._pair_consts,  # PairConstants, in the order of rows_forces' arguments
+            self._pair_rec,
             f,
             conflict,
         )

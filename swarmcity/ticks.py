@@ -45,6 +45,7 @@ from swarmcity.modes import LOST as _LOST
 from swarmcity.modes import QUEUED as _QUEUED
 from swarmcity.modes import RETURN as _RETURN
 from swarmcity.modes import SURVEY as _SURVEY
+from swarmcity.records import make_record
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -86,14 +87,7 @@ TICK_RECORD = np.dtype(
 def tick_record(**fields: float | bool) -> NDArray[np.void]:
     """A (1,) array of ``TICK_RECORD`` with every field given by name (the kernels read
     ``consts[0]``)."""
-    missing = set(TICK_RECORD.names) - set(fields)
-    extra = set(fields) - set(TICK_RECORD.names)
-    if missing or extra:
-        raise TypeError(f"tick_record: missing {sorted(missing)}, unknown {sorted(extra)}")
-    rec = np.zeros(1, dtype=TICK_RECORD)
-    for name, value in fields.items():
-        rec[name] = value
-    return rec
+    return make_record(TICK_RECORD, **fields)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")

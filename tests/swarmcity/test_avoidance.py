@@ -9,18 +9,19 @@ import pytest
 
 from swarmcity.avoidance import (
     AvoidanceParams,
+    CaptureResult,
+    ExchangeState,
     avoidance_force,
     capture_goals,
     clear_lists,
     exchange_init,
-    forecast,
     horizon_s,
     redecide_candidates,
     resolution_radius_m,
     resolve_coincident,
-    virtual_force,
 )
 from swarmcity.control import ControlParams, cap_speed, carrot_velocity, drive, pid_init
+from swarmcity.forces import closest_approach
 from swarmcity.grid import GridGeometry
 from swarmcity.models import VehicleParams, make_vehicle
 
@@ -49,21 +50,30 @@ def test_forecast_cases() -> None:
     # remap: agent a sees the row-a neighbour data in column known
     for a, b in [(0, 1), (1, 2), (2, 3), (3, 0)]:
         qq[a, b], vv[a, b] = q[a], vb[a]
-    fc = forecast(p, v, qq, vv, known, 10.25, 4.0, 3.2)
-    assert fc.conflict[0, 1] and fc.d_min_m[0, 1] == pytest.approx(0.0)
-    assert fc.t_col_s[0, 1] == pytest.approx((10 - 4) / 10)
-    assert fc.conflict[1, 2] and fc.d_min_m[1, 2] == pytest.approx(3.0)
-    assert not fc.conflict[2, 3] and fc.d_min_m[2, 3] == pytest.approx(5.0)  # passes at 5 m
-    assert not fc.conflict[3, 0]  # separating (neighbour behind)
-    assert not fc.conflict.diagonal().any()
+    spec = AvoidanceParams(k_r=2.5)  # R_r = 10.25 m, t_h = l_s/V_n = 3.2 s
+    _, conflict = avoidance_force(p, v, qq, vv, known, V_N, T_B, L_S, spec)
+    assert conflict[0, 1] and conflict[1, 2]
+    assert not conflict[2, 3]  # passes at 5 m
+    assert not conflict[3, 0]  # separating (neighbour behind)
+    assert conflict.sum() == 2 and not conflict.diagonal().any()
+    # the numbers of Eqs. 12.31-12.35 by hand: r = q - p, V = v_a - v_b = (10, 0), R_s = 4
+    dist, d_min, t_col = closest_approach(10.0, 0.0, 10.0, 0.0, 4.0, 16.0)
+    assert (dist, d_min) == (10.0, 0.0) and t_col == pytest.approx((10 - 4) / 10)
+    dist, d_min, t_col = closest_approach(9.0, 3.0, 10.0, 0.0, 4.0, 16.0)  # s = 9
+    assert d_min == pytest.approx(3.0) and t_col == pytest.approx((9 - np.sqrt(7)) / 10)
+    _, d_min, t_col = closest_approach(8.0, 5.0, 10.0, 0.0, 4.0, 16.0)
+    assert d_min == pytest.approx(5.0) and t_col == np.inf  # never within R_s
+    _, d_min, t_col = closest_approach(-8.0, 0.0, 5.0, 0.0, 4.0, 16.0)
+    assert d_min == np.inf and t_col == np.inf  # separating
+    assert closest_approach(3.0, 0.0, 0.0, 0.0, 4.0, 16.0)[2] == 0.0  # inside R_s
 
 
 def test_force_antisymmetric_and_sideways() -> None:
     pos = np.array([[0.0, 0.0], [6.0, 0.0]])
     vel = np.array([[5.0, 0.0], [-5.0, 0.0]])
     p = AvoidanceParams()
-    fa, fc = avoidance_force(pos, vel, pos, vel, None, V_N, T_B, L_S, p)
-    assert fc.conflict[0, 1] and fc.conflict[1, 0]
+    fa, conflict = avoidance_force(pos, vel, pos, vel, None, V_N, T_B, L_S, p)
+    assert conflict[0, 1] and conflict[1, 0]
     assert np.allclose(fa[0], -fa[1])  # F_B = −F_A
     mag = V_N * (1 - 6 / 8) ** 2
     assert np.allclose(fa[0], mag * np.array([-1.0, 1.0]))  # back and to the left (sign(0)=+1)
@@ -71,8 +81,8 @@ def test_force_antisymmetric_and_sideways() -> None:
     assert not off.any()
     # no force beyond ρ0 = 8 m even in conflict
     far = np.array([[0.0, 0.0], [9.0, 0.0]])
-    fc2 = forecast(far, vel, far, vel, None, 10.25, 4.0, 3.2)
-    assert fc2.conflict[0, 1] and not virtual_force(fc2, vel, vel, V_N, p).any()
+    f_far, c_far = avoidance_force(far, vel, far, vel, None, V_N, T_B, L_S, p)
+    assert c_far[0, 1] and not f_far.any()
 
 
 def _closed_loop(
@@ -114,7 +124,7 @@ def _closed_loop(
             snap_p, snap_v, snap_t = vs.pos_m.copy(), vs.vel_m_s.copy(), t
             snap_g, snap_e = goal.copy(), ex.exchanged_next_cell.copy()
         q = snap_p + snap_v * min(t - snap_t, 2.0)
-        fa, fc = avoidance_force(vs.pos_m, vs.vel_m_s, q, snap_v, None, V_N, T_B, L_S, ap)
+        fa, _ = avoidance_force(vs.pos_m, vs.vel_m_s, q, snap_v, None, V_N, T_B, L_S, ap)
         if epoch and enabled and exchange:
             co = resolve_coincident(
                 goal, snap_g, snap_e, np.ones((2, 2), bool), ex, np.ones(2, bool), t, ap
@@ -123,8 +133,9 @@ def _closed_loop(
             w1 = np.where(moved[:, None], vs.pos_m, w1)
             goal, ex = co.goal, co.state
             cap = capture_goals(
-                vs.pos_m, goal, q, snap_g, None, fc, ex, np.ones(2, bool), COARSE, R_F, V_N, ap
-            )
+                vs.pos_m, vs.vel_m_s, goal, q, snap_v, snap_g, None, ex, np.ones(2, bool),
+                COARSE, R_F, V_N, T_B, ap,
+            )  # fmt: skip
             changed = cap.captured | co.took
             cell = COARSE.index_of(vs.pos_m)
             new_dir = np.sign(cap.goal[:, 0] - cell[:, 0])
@@ -167,23 +178,24 @@ def test_capture_swaps_goals_once() -> None:
     vel = np.array([[5.0, 0.0], [-5.0, 0.0]])
     goal = np.array([[3, 2], [0, 2]])
     ap = AvoidanceParams()
-    _, fc = avoidance_force(pos, vel, pos, vel, None, V_N, T_B, L_S, ap)
     ex = exchange_init(2)
-    cap = capture_goals(pos, goal, pos, goal, None, fc, ex, np.ones(2, bool), COARSE, R_F, V_N, ap)
+
+    def capture(goal: np.ndarray, ex: ExchangeState, active: np.ndarray) -> CaptureResult:
+        return capture_goals(
+            pos, vel, goal, pos, vel, goal, None, ex, active, COARSE, R_F, V_N, T_B, ap
+        )
+
+    cap = capture(goal, ex, np.ones(2, bool))
     # A's goal (3,2) is not adjacent to... B's cell (2,2): adjacent, saving positive
     assert cap.captured.all()
     assert np.array_equal(cap.goal, goal[::-1])
     assert np.array_equal(cap.state.exchanged_next_cell, goal)
     assert cap.state.exchanged[0, 1] and cap.state.exchanged[1, 0]
     # already in the list: no second capture
-    again = capture_goals(
-        pos, cap.goal, pos, cap.goal, None, fc, cap.state, np.ones(2, bool), COARSE, R_F, V_N, ap
-    )
+    again = capture(cap.goal, cap.state, np.ones(2, bool))
     assert not again.captured.any()
     # inactive (e.g. RETURN) agents never capture
-    none = capture_goals(
-        pos, goal, pos, goal, None, fc, ex, np.zeros(2, bool), COARSE, R_F, V_N, ap
-    )
+    none = capture(goal, ex, np.zeros(2, bool))
     assert not none.captured.any()
 
 
