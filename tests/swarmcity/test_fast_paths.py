@@ -45,18 +45,29 @@ def test_sparse_epoch_update_equals_dense_masks() -> None:
         np.testing.assert_allclose(kept[0], g.block_mean(sparse.phi[name][0]), rtol=1e-12)
 
 
-def test_footprint_union_equals_the_union_of_footprints() -> None:
-    """The per-row interval merge of footprints.footprint_union_kernel == the union of the per-point
-    footprints of grid.footprint_cells (centres within R_f, spec §2): overlapping discs,
-    points on cell edges, discs cut by the grid border, drones off."""
-    from swarmcity.grid import GridGeometry, footprint_cells
+def _brute_footprint(fine: object, pts: np.ndarray, r: float) -> np.ndarray:
+    """Flat fine cells whose centres lie within r of a point, by testing every cell."""
+    xs, ys = fine.centres()
+    mask = np.zeros(fine.shape, dtype=bool)
+    for px, py in pts:
+        if np.isfinite(px) and np.isfinite(py):
+            mask |= (xs[:, None] - px) ** 2 + (ys[None, :] - py) ** 2 <= r**2
+    return np.flatnonzero(mask)
+
+
+def test_footprint_kernel_equals_every_cell_tested() -> None:
+    """footprints.footprint_rows_kernel (per-row intervals, merged) == the cells whose centres
+    lie within R_f of a point, each cell tested (spec §2): overlapping discs, points on cell
+    edges, discs cut by the grid border, drones off, non-finite points; one set
+    (``footprint_union``) and many sets at once (``grid.footprint_cells_rows``)."""
+    from swarmcity.grid import GridGeometry, footprint_cells_rows
     from swarmcity.swarm import footprint_union
 
     fine = GridGeometry((-3.0, 5.0), 2.0, (60, 45))
     rng = np.random.default_rng(7)
     lo = np.array([-40.0, -30.0])
     hi = np.array([-3.0 + 120.0 + 30.0, 5.0 + 90.0 + 30.0])
-    for it in range(600):
+    for it in range(300):
         n = int(rng.integers(0, 12))
         if it % 3 == 0:  # clustered
             pts = rng.uniform(0.0, 100.0, 2) + rng.normal(0.0, 8.0, (n, 2))
@@ -66,10 +77,16 @@ def test_footprint_union_equals_the_union_of_footprints() -> None:
             pts = lo + rng.random((n, 2)) * (hi - lo)
         who = rng.random(n) < 0.8
         r = [10.0, 2.0, 3.0, 9.999, 0.5, 7.0][it % 6]
-        ref = footprint_cells(fine, pts[who], r)
         got = footprint_union(fine, pts, r, who)
         assert got.dtype == np.int64
-        np.testing.assert_array_equal(got, ref.astype(np.int64))
+        np.testing.assert_array_equal(got, _brute_footprint(fine, pts[who], r))
+        if n:
+            pts[rng.random(n) < 0.1] = np.nan
+        rows = rng.integers(0, 3, n)
+        off, cells = footprint_cells_rows(fine, pts, rows, 3, r)
+        for k in range(3):
+            ref = _brute_footprint(fine, pts[rows == k], r)
+            np.testing.assert_array_equal(cells[off[k] : off[k + 1]], ref)
 
 
 def _record(**over: float | bool) -> np.ndarray:
