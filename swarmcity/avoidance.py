@@ -245,27 +245,46 @@ def capture_goals(
         (N, N) usable pairs or None; active: (N,) bool agents allowed to capture (SURVEY);
         coarse: the search grid.
     """
-    p = _rows(p_hat_m)
-    n = len(p)
-    captured = np.empty(n, dtype=bool)
-    partner = np.empty(n, dtype=np.int64)
-    new_goal = np.empty((n, 2), dtype=np.int64)
-    listed = np.array(state.exchanged, dtype=bool, order="C")
-    exch_cell = np.array(state.exchanged_next_cell, dtype=np.int64, order="C")
     rec = pair_record(
         params, v_nominal_m_s, epoch_s, coarse.cell_m,
         capture_far_m=params.capture_factor * footprint_radius_m,
         origin_m=(float(coarse.origin_m[0]), float(coarse.origin_m[1])),
     )  # fmt: skip
-    capture_rules(
-        p, _rows(vel_m_s), _as_pairs(nbr_pos_m, n), _as_pairs(nbr_vel_m_s, n),
-        _pair_mask(known, n), np.ascontiguousarray(goal, dtype=np.int64),
-        _as_pairs(nbr_goal, n, np.int64), np.ascontiguousarray(active, dtype=bool), rec,
-        captured, partner, new_goal, listed, exch_cell,
+    n = len(np.asarray(goal))
+    return capture_step(
+        _rows(p_hat_m), _rows(vel_m_s), np.ascontiguousarray(goal, dtype=np.int64),
+        _as_pairs(nbr_pos_m, n), _as_pairs(nbr_vel_m_s, n), _as_pairs(nbr_goal, n, np.int64),
+        _pair_mask(known, n), state, np.ascontiguousarray(active, dtype=bool), rec,
+    )[0]  # fmt: skip
+
+
+def capture_step(
+    est: FloatArray,
+    vel: FloatArray,
+    goal: IntArray,
+    q: FloatArray,
+    nb_v: FloatArray,
+    nxt: IntArray,
+    ok: BoolArray,
+    state: ExchangeState,
+    active: BoolArray,
+    rec: NDArray[np.void],
+) -> tuple[CaptureResult, int]:
+    """:func:`swarmcity.exchange_rules.capture_rules` on C-contiguous arrays (est, vel (N, 2);
+    goal (N, 2) int; q, nb_v (N, N, 2); nxt (N, N, 2) int; ok (N, N) usable pairs; active
+    (N,)) and a ``PAIR_RECORD``: (the result, the number captured)."""
+    n = len(goal)
+    captured = np.empty(n, dtype=bool)
+    partner = np.empty(n, dtype=np.int64)
+    new_goal = np.empty((n, 2), dtype=np.int64)
+    listed = np.array(state.exchanged, dtype=bool, order="C")
+    exch_cell = np.array(state.exchanged_next_cell, dtype=np.int64, order="C")
+    n_cap = capture_rules(
+        est, vel, q, nb_v, ok, goal, nxt, active, rec, captured, partner, new_goal, listed,
+        exch_cell,
     )  # fmt: skip
-    return CaptureResult(
-        captured, partner, new_goal, ExchangeState(listed, state.coincide_since_s, exch_cell)
-    )
+    st = ExchangeState(listed, state.coincide_since_s, exch_cell)
+    return CaptureResult(captured, partner, new_goal, st), n_cap
 
 
 @dataclass(frozen=True)
@@ -305,6 +324,27 @@ def resolve_coincident(
     """
     g = np.ascontiguousarray(goal, dtype=np.int64)
     n = len(g)
+    return coincident_step(
+        g, _as_pairs(nbr_goal, n, np.int64), _as_pairs(nbr_exch, n, np.int64),
+        np.ascontiguousarray(np.asarray(received, dtype=bool).T), state,
+        np.ascontiguousarray(active, dtype=bool), t_s, params,
+    )[0]  # fmt: skip
+
+
+def coincident_step(
+    goal: IntArray,
+    nxt: IntArray,
+    nb_exch: IntArray,
+    delivered: BoolArray,
+    state: ExchangeState,
+    active: BoolArray,
+    t_s: float,
+    params: AvoidanceParams,
+) -> tuple[CoincidentResult, IntArray]:
+    """:func:`swarmcity.exchange_rules.coincident_rules` on C-contiguous arrays (goal (N, 2)
+    int; nxt, nb_exch (N, N, 2) int; delivered (N, N) ``[sender, receiver]``; active (N,)):
+    (the result, the sender each agent took its cell from (N,), -1 none)."""
+    n = len(goal)
     new_goal = np.empty((n, 2), dtype=np.int64)
     took = np.empty(n, dtype=bool)
     first = np.empty(n, dtype=np.int64)
@@ -312,16 +352,12 @@ def resolve_coincident(
     listed = np.empty((n, n), dtype=bool)
     since = np.empty((n, n))
     coincident_rules(
-        g, _as_pairs(nbr_goal, n, np.int64), _as_pairs(nbr_exch, n, np.int64),
-        np.ascontiguousarray(np.asarray(received, dtype=bool).T),
-        np.ascontiguousarray(state.exchanged, dtype=bool),
-        np.ascontiguousarray(state.coincide_since_s, dtype=np.float64),
-        np.ascontiguousarray(active, dtype=bool), float(t_s), float(params.t_c_s - 1e-9),
-        new_goal, took, first, redecide, listed, since,
+        goal, nxt, nb_exch, delivered, np.ascontiguousarray(state.exchanged, dtype=bool),
+        np.ascontiguousarray(state.coincide_since_s, dtype=np.float64), active, float(t_s),
+        float(params.t_c_s - 1e-9), new_goal, took, first, redecide, listed, since,
     )  # fmt: skip
-    return CoincidentResult(
-        new_goal, took, redecide, ExchangeState(listed, since, state.exchanged_next_cell)
-    )
+    st = ExchangeState(listed, since, state.exchanged_next_cell)
+    return CoincidentResult(new_goal, took, redecide, st), first
 
 
 def redecide_candidates(

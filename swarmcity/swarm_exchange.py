@@ -6,11 +6,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmcity.avoidance import (
-    ExchangeState,
-    resolution_radius_m,
-)
-from swarmcity.exchange_rules import capture_rules, coincident_rules, exchange_idle
+from swarmcity.avoidance import capture_step, coincident_step, resolution_radius_m
+from swarmcity.exchange_rules import exchange_idle
 from swarmcity.modes import SURVEY as _SURVEY
 
 FloatArray = NDArray[np.float64]
@@ -73,47 +70,33 @@ class SwarmExchange:
         q, ok, nxt = kn.neighbours(self.t_s, np.arange(n), kp.t_stale_s, kp.extrapolate_max_s)
         ex = self._exch
         old = self.goal_cell.copy()
-        co_goal = np.empty((n, 2), dtype=np.int64)
-        took = np.empty(n, dtype=bool)
-        first = np.empty(n, dtype=np.int64)
-        redecide = np.empty(n, dtype=bool)
-        listed = np.empty((n, n), dtype=bool)
-        since = np.empty((n, n))
-        coincident_rules(
-            old, nxt, kn.nb_exch, np.ascontiguousarray(delivered, dtype=bool),
-            np.ascontiguousarray(ex.exchanged, dtype=bool),
-            np.ascontiguousarray(ex.coincide_since_s, dtype=np.float64), surv, float(self.t_s),
-            float(ap.t_c_s - 1e-9), co_goal, took, first, redecide, listed, since,
+        co, first = coincident_step(
+            old, nxt, kn.nb_exch, np.ascontiguousarray(delivered, dtype=bool), ex, surv,
+            self.t_s, ap,
         )  # fmt: skip
-        self._exch = ExchangeState(listed, since, ex.exchanged_next_cell)
-        for a in np.flatnonzero(took).tolist():
-            self._set_goal_from_p(a, co_goal[a], est[a])
-            self._emit_exchange(a, "take", int(first[a]), old[a], co_goal[a])
-        red = np.flatnonzero(redecide & surv)
+        self._exch = co.state
+        for a in np.flatnonzero(co.took).tolist():
+            self._set_goal_from_p(a, co.goal[a], est[a])
+            self._emit_exchange(a, "take", int(first[a]), old[a], co.goal[a])
+        red = np.flatnonzero(co.redecide & surv)
         if red.size:
             self._decide(red, centre=grid.cell_of(est[red]), exclude=self.goal_cell[red].copy())
             for a in red:
                 self._emit_exchange(int(a), "redecide", -1, old[a], self.goal_cell[a])
         # capture (rules 1-4), with this epoch's forecast
-        goal = np.ascontiguousarray(self.goal_cell, dtype=np.int64)
-        captured = np.empty(n, dtype=bool)
-        partner = np.empty(n, dtype=np.int64)
-        cap_goal = np.empty((n, 2), dtype=np.int64)
-        listed2 = listed.copy()
-        exch_cell = np.array(ex.exchanged_next_cell, dtype=np.int64, order="C")
-        n_cap = capture_rules(
+        cap, n_cap = capture_step(
             np.ascontiguousarray(est, dtype=np.float64),
-            np.ascontiguousarray(self.vel_m_s, dtype=np.float64), q, kn.nb_v, ok, goal,
-            nxt, surv & ~took & ~redecide, self._pair_rec,
-            captured, partner, cap_goal, listed2, exch_cell,
+            np.ascontiguousarray(self.vel_m_s, dtype=np.float64),
+            np.ascontiguousarray(self.goal_cell, dtype=np.int64), q, kn.nb_v, nxt, ok,
+            self._exch, surv & ~co.took & ~co.redecide, self._pair_rec,
         )  # fmt: skip
-        self._exch = ExchangeState(listed2, since, exch_cell)
+        self._exch = cap.state
         if not n_cap:
             return
-        for a in np.flatnonzero(captured).tolist():
+        for a in np.flatnonzero(cap.captured).tolist():
             prev_goal = self.goal_cell[a].copy()
-            self._set_goal_from_p(a, cap_goal[a], est[a])
-            self._emit_exchange(a, "capture", int(partner[a]), prev_goal, cap_goal[a])
+            self._set_goal_from_p(a, cap.goal[a], est[a])
+            self._emit_exchange(a, "capture", int(cap.partner[a]), prev_goal, cap.goal[a])
 
     def _set_goal_from_p(self, a: int, goal: IntArray, p_hat: FloatArray) -> None:
         """New goal for agent a with the new leg starting at p̂ (spec §8.3).
