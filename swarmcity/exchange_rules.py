@@ -14,10 +14,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmcity.forces import closest_conflict, np_max, np_min
+from swarmcity.forces import closest_conflict, neighbour_position, neighbour_usable, np_max
 from swarmcity.grid import centre_1d
-from swarmcity.modes import LANDED as _LANDED
-from swarmcity.modes import LOST as _LOST
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -64,15 +62,11 @@ def exchange_idle(
                 and (nb_next[a, b, 1] == goal[a, 1])
             ):
                 return False
-            age = t_s - nb_t[a, b]
-            md = nb_mode[a, b]
-            if not (age <= t_stale and md != _LANDED and md != _LOST):
+            if not neighbour_usable(nb_t, nb_mode, a, b, t_s, t_stale):
                 continue
-            m = np_min(age, extrap)
-            qx = nb_xy[a, b, 0] + nb_v[a, b, 0] * m
-            qy = nb_xy[a, b, 1] + nb_v[a, b, 1] * m
-            dx = (qx if np.isfinite(qx) else 0.0) - est[a, 0]
-            dy = (qy if np.isfinite(qy) else 0.0) - est[a, 1]
+            qx, qy = neighbour_position(nb_xy, nb_v, nb_t, a, b, t_s, extrap)
+            dx = qx - est[a, 0]
+            dy = qy - est[a, 1]
             if np.sqrt(dx * dx + dy * dy) <= r_r:
                 return False
     return True

@@ -28,6 +28,8 @@ __all__ = [
     "avoid_gate",
     "closest_approach",
     "closest_conflict",
+    "neighbour_position",
+    "neighbour_usable",
     "np_max",
     "np_min",
     "pair_force",
@@ -69,6 +71,29 @@ def np_max(a: float, b: float) -> float:
 def np_min(a: float, b: float) -> float:
     """``np.minimum(a, b)`` for scalars."""
     return a if (a <= b or a != a) else b
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def neighbour_position(
+    nb_xy: FloatArray, nb_v: FloatArray, nb_t: FloatArray, a: int, b: int, t_s: float,
+    extrap_s: float,
+) -> tuple[float, float]:  # fmt: skip
+    """Where agent a places neighbour b at t_s (spec §6.2): q = x_b + v_b·min(t − t_b, extrap),
+    0 where not finite (never heard); tables (N, N[, 2]) ``[a, b]``."""
+    m = np_min(t_s - nb_t[a, b], extrap_s)
+    qx = nb_xy[a, b, 0] + nb_v[a, b, 0] * m
+    qy = nb_xy[a, b, 1] + nb_v[a, b, 1] * m
+    return (qx if np.isfinite(qx) else 0.0), (qy if np.isfinite(qy) else 0.0)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def neighbour_usable(
+    nb_t: FloatArray, nb_mode: NDArray[np.int8], a: int, b: int, t_s: float, t_stale_s: float
+) -> bool:
+    """Whether a's entry of b is usable at t_s (spec §6.2): fresh (t − t_b ≤ T_stale), b
+    airborne (not LANDED / LOST) and b ≠ a."""
+    md = nb_mode[a, b]
+    return t_s - nb_t[a, b] <= t_stale_s and md != _LANDED and md != _LOST and a != b
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -215,14 +240,10 @@ def rows_forces(
         act[ia] = active[a]
         for ib in range(nr):
             b = rows[ib]
-            age = t_s - nb_t[a, b]
-            m = np_min(age, extrap)
-            for c in range(2):
-                x = nb_xy[a, b, c] + nb_v[a, b, c] * m
-                q[ia, ib, c] = x if np.isfinite(x) else 0.0
-                vb[ia, ib, c] = nb_v[a, b, c]
-            md = nb_mode[a, b]
-            known[ia, ib] = age <= t_stale and md != _LANDED and md != _LOST and a != b
+            q[ia, ib, 0], q[ia, ib, 1] = neighbour_position(nb_xy, nb_v, nb_t, a, b, t_s, extrap)
+            vb[ia, ib, 0] = nb_v[a, b, 0]
+            vb[ia, ib, 1] = nb_v[a, b, 1]
+            known[ia, ib] = neighbour_usable(nb_t, nb_mode, a, b, t_s, t_stale)
     pair_forces(p, v, q, vb, known, act, consts, f_out, conflict)
     n_conf = 0
     for ia in range(nr):
@@ -253,10 +274,7 @@ def avoid_gate(
         rows[a] = False
     for a in range(n):
         for b in range(n):
-            if b == a:
-                continue
-            md = nb_mode[a, b]
-            if not (t_s - nb_t[a, b] <= t_stale and md != _LANDED and md != _LOST):
+            if not neighbour_usable(nb_t, nb_mode, a, b, t_s, t_stale):
                 continue
             dx = nb_xy[a, b, 0] - est[a, 0]
             dy = nb_xy[a, b, 1] - est[a, 1]

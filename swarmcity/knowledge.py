@@ -11,10 +11,10 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from swarmcity.forces import neighbour_position, neighbour_usable
 from swarmcity.grid import SearchGrid
 from swarmcity.layers import LayerSet
 from swarmcity.modes import LANDED as _LANDED
-from swarmcity.modes import LOST as _LOST
 from swarmcity.modes import QUEUED as _QUEUED
 from swarmcity.modes import RETURN as _RETURN
 from swarmcity.modes import TAKEOFF as _TAKEOFF
@@ -152,14 +152,8 @@ def neighbour_table(
     for r in range(agents.shape[0]):
         a = agents[r]
         for b in range(n):
-            age = t_s - nb_t[a, b]
-            m = age if (age <= extrap or age != age) else extrap  # np.minimum (NaN first)
-            qx = nb_xy[a, b, 0] + nb_v[a, b, 0] * m
-            qy = nb_xy[a, b, 1] + nb_v[a, b, 1] * m
-            q[r, b, 0] = qx if np.isfinite(qx) else 0.0
-            q[r, b, 1] = qy if np.isfinite(qy) else 0.0
-            md = nb_mode[a, b]
-            ok[r, b] = age <= t_stale and md != _LANDED and md != _LOST and b != a
+            q[r, b, 0], q[r, b, 1] = neighbour_position(nb_xy, nb_v, nb_t, a, b, t_s, extrap)
+            ok[r, b] = neighbour_usable(nb_t, nb_mode, a, b, t_s, t_stale)
             nxt[r, b, 0] = nb_next[a, b, 0]
             nxt[r, b, 1] = nb_next[a, b, 1]
 
