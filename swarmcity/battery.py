@@ -56,6 +56,7 @@ from swarmcity.modes import LANDED as _LANDED
 from swarmcity.modes import QUEUED as _QUEUED
 from swarmcity.modes import RETURN as _RETURN
 from swarmcity.modes import TAKEOFF as _TAKEOFF
+from swarmcity.records import make_record
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -195,21 +196,6 @@ def remaining_time_s(charge: FloatArray, params: BatteryParams) -> FloatArray:
     return np.asarray(charge, dtype=np.float64) * params.endurance_s
 
 
-def _norm_last(d: FloatArray) -> FloatArray:
-    """Euclidean norm over the last axis of a real array (..., 2) -> (...), metres.
-
-    The operations of ``np.linalg.norm(d, axis=-1)`` for real input (sqrt of the add-reduce
-    of d * d), without its argument handling (bit-identical, a few µs less per call).
-    """
-    return np.sqrt(np.add.reduce(d * d, axis=-1))
-
-
-def _base_distances(positions_m: FloatArray, bases_m: FloatArray) -> FloatArray:
-    p = np.asarray(positions_m, dtype=np.float64)
-    b = np.asarray(bases_m, dtype=np.float64)
-    return _norm_last(p[:, None, :] - b[None, :, :])  # (N, B)
-
-
 def needs_return(
     charge: FloatArray,
     positions_m: FloatArray,
@@ -238,12 +224,22 @@ def choose_base(
     params: BatteryParams,
     base_load: IntArray | None = None,
 ) -> IntArray:
-    """(N,) chosen base index: nearest, or least ETA = d/V_n + exchange_s·load (ties: lowest)."""
-    d = _base_distances(positions_m, bases_m)
-    if params.base_choice == "nearest" or base_load is None:
-        return np.argmin(d, axis=1).astype(np.int64)
-    eta = d / v_nominal_m_s + params.exchange_s * np.asarray(base_load, dtype=np.float64)
-    return np.argmin(eta, axis=1).astype(np.int64)
+    """(N,) chosen base index (:func:`swarmcity.energy.base_choice` per drone): nearest, or least
+    ETA = d/V_n + exchange_s·load with ``base_load`` (B,) or (N, B) (ties: lowest)."""
+    p = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)
+    b = np.ascontiguousarray(bases_m, dtype=np.float64).reshape(-1, 2)
+    least = params.base_choice != "nearest" and base_load is not None
+    load = np.zeros((len(p), len(b)))
+    if least:
+        load = np.broadcast_to(np.asarray(base_load, dtype=np.float64), (len(p), len(b)))
+    load = np.ascontiguousarray(load)
+    return np.array(
+        [
+            _en.base_choice(p[i, 0], p[i, 1], b, least, load[i], v_nominal_m_s, params.exchange_s)
+            for i in range(len(p))
+        ],
+        dtype=np.int64,
+    )
 
 
 def _pad_busy(mode: NDArray[np.int8], target: IntArray, n_bases: int) -> BoolArray:
@@ -308,6 +304,10 @@ def queue_targets(
     return targets, to_pad
 
 
+_EMPTY = np.zeros(0)
+_NO_LOAD = np.zeros((1, 1))
+
+
 def battery_step(
     mode: NDArray[np.int8],
     state: BatteryState,
@@ -336,33 +336,10 @@ def battery_step(
     A transition happens at most once per agent per tick (except LANDED -> SURVEY when
     takeoff_s = 0, which is one transition).
 
-    The whole tick is :func:`swarmcity.energy.battery_tick` (one numba kernel).
+    The whole tick is :func:`swarmcity.energy.battery_tick` (one numba kernel); the inputs are
+    converted to its dtypes (float64, target int64, mode int8), a ``least_eta`` load of shape
+    (B,) or (N, B).
     """
-    return _battery_step_kernel(
-        mode, state, positions_m, speed_m_s, dpsi_rad, t_s, dt_s, bases_m,
-        v_nominal_m_s, params, base_load,
-    )  # fmt: skip
-
-
-_EMPTY = np.zeros(0)
-_NO_LOAD = np.zeros((1, 1))
-
-
-def _battery_step_kernel(
-    mode: NDArray[np.int8],
-    state: BatteryState,
-    positions_m: FloatArray,
-    speed_m_s: FloatArray,
-    dpsi_rad: FloatArray,
-    t_s: float,
-    dt_s: float,
-    bases_m: FloatArray,
-    v_nominal_m_s: float,
-    params: BatteryParams,
-    base_load: IntArray | None,
-) -> BatteryUpdate:
-    """:func:`battery_step` by the numba kernel: inputs converted to its dtypes (float64,
-    target int64, mode int8), a ``least_eta`` load of shape (B,) or (N, B)."""
     m = np.ascontiguousarray(mode, dtype=np.int8).reshape(-1)
     b = np.ascontiguousarray(bases_m, dtype=np.float64).reshape(-1, 2)
     n = m.shape[0]
@@ -397,26 +374,25 @@ def _battery_step_kernel(
             per_row = True
         else:
             raise ValueError(f"base_load must be ({nb},) or ({n}, {nb}), got {load.shape}")
-    consts = np.array(
-        [
-            use,
-            dt_s,
-            v_nominal_m_s,
-            params.alpha_ed_per_m,
-            params.alpha_dpsi,
-            e_max,
-            params.endurance_s,
-            params.reserve_s,
-            1.0 + params.margin,
-            params.exchange_s,
-            params.queue_ring_m,
-            params.land_radius_m,
-            params.takeoff_s,
-            t_s,
-            1.0 if model_a else 0.0,
-            1.0 if least else 0.0,
-            1.0 if per_row else 0.0,
-        ]
+    consts = make_record(
+        _en.BATTERY_RECORD,
+        use_time=use,
+        dt_s=dt_s,
+        v_n_m_s=v_nominal_m_s,
+        alpha_ed_per_m=params.alpha_ed_per_m,
+        alpha_dpsi=params.alpha_dpsi,
+        e_max=e_max,
+        endurance_s=params.endurance_s,
+        reserve_s=params.reserve_s,
+        one_plus_margin=1.0 + params.margin,
+        exchange_s=params.exchange_s,
+        ring_m=params.queue_ring_m,
+        land_radius_m=params.land_radius_m,
+        takeoff_s=params.takeoff_s,
+        t_s=t_s,
+        model_a=model_a,
+        least_eta=least,
+        load_per_agent=per_row,
     )
     new_mode = np.empty(n, dtype=np.int8)
     fout = np.empty((3, n))

@@ -10,13 +10,13 @@ below, the fused PM tick of :mod:`swarmcity.ticks`, the vectorised helpers of
 - :func:`drained`: e − use clipped at 0, depleted when e − use ≤ 0.
 - :func:`base_distance_m`, :func:`nearest_base_m`: d_b, the distance to the nearest base (NaN
   propagates, as ``min`` does).
+- :func:`base_choice`: the base of a return, nearest or least ETA.
 - :func:`return_due`: the trigger e·T_end ≤ t_res + (1 + m)·d_b/V_n.
 
 ``battery_tick`` runs drain -> depletion -> return trigger -> base choice -> ring arrival ->
 landing check -> exchange -> take-off for all agents in three loops (the landing check needs
 the modes of every agent after the arrivals; the other stages are per agent):
 
-- base choice by ``argmin`` (first minimum, first NaN) of d or of ``d/V_n + exchange_s·load``;
 - landing: the candidate's pad is free (no LANDED / TAKEOFF agent targets it) and the candidate
   is first of its base's QUEUED agents in the order (queue time, index) (NaN last).
 
@@ -44,6 +44,8 @@ BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
 __all__ = [
+    "BATTERY_RECORD",
+    "base_choice",
     "base_distance_m",
     "battery_tick",
     "drained",
@@ -52,6 +54,31 @@ __all__ = [
     "nearest_base_m",
     "return_due",
 ]
+
+
+#: The scalars of one battery tick (``battery.battery_step`` builds it; spec §9).
+BATTERY_RECORD = np.dtype(
+    [
+        ("use_time", np.float64),  # dt/T_end (time model)
+        ("dt_s", np.float64),
+        ("v_n_m_s", np.float64),  # V_n
+        ("alpha_ed_per_m", np.float64),  # α_Ed (model_a)
+        ("alpha_dpsi", np.float64),  # α_Δψ (model_a)
+        ("e_max", np.float64),  # E_max = α_Ed·V_n·T_end (model_a)
+        ("endurance_s", np.float64),  # T_end
+        ("reserve_s", np.float64),  # t_res
+        ("one_plus_margin", np.float64),  # 1 + m
+        ("exchange_s", np.float64),  # battery exchange time
+        ("ring_m", np.float64),  # queue ring radius
+        ("land_radius_m", np.float64),
+        ("takeoff_s", np.float64),
+        ("t_s", np.float64),  # time at the end of the tick
+        ("model_a", np.bool_),  # energy model model_a (else time)
+        ("least_eta", np.bool_),  # base choice least_eta, with a load
+        ("load_per_agent", np.bool_),  # the load has a row per agent
+    ],
+    align=True,
+)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -133,6 +160,33 @@ def return_due(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def base_choice(
+    x: float,
+    y: float,
+    bases: FloatArray,
+    least_eta: bool,
+    load: FloatArray,
+    v_n: float,
+    exchange_s: float,
+) -> int:
+    """The base a drone at p = (x, y) returns to (spec §9): the nearest (argmin_j |p − b_j|), or
+    with ``least_eta`` the least |p − b_j|/V_n + exchange_s·load_j (load (B,)); the first
+    minimum, the first NaN (``np.argmin``)."""
+    best = 0
+    bv = 0.0
+    for j in range(bases.shape[0]):
+        v = base_distance_m(x, y, bases, j)
+        if least_eta:
+            v = v / v_n + exchange_s * load[j]
+        if j == 0 or v < bv or (v != v and bv == bv):
+            best = j
+            bv = v
+        if bv != bv:
+            break
+    return best
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _dist(pos: FloatArray, i: int, bases: FloatArray, j: int) -> float:
     """|p_i − b_j|, m (:func:`base_distance_m`)."""
     return base_distance_m(pos[i, 0], pos[i, 1], bases, j)
@@ -178,33 +232,31 @@ def battery_tick(
         speed, dpsi: (N,) |v|, m/s, and |Δψ|, rad (read for model_a only).
         bases: (B, 2) pads, m.
         load: (R, B) float64 ``least_eta`` load, R = N (row per agent) or 1 (shared).
-        consts: (17,) float64 [dt_s/T_end, dt_s, V_n, α_Ed, α_Δψ, E_max, T_end, t_res,
-            1 + m, exchange_s, ring_m, land_radius_m, takeoff_s, t_s, then flags 1.0 / 0.0:
-            model_a, least_eta (with a load), the load has a row per agent].
+        consts: a ``BATTERY_RECORD``.
         mode: (N,) int8 new modes (output).
         fout: (3, N) float64 output rows charge, queue_t_s, timer_s.
         iout: (2, N) int64 output rows target_base, resumed_base.
         bout: (5, N) bool output rows started_return, queued, landed, resumed, lost.
     """
     n = mode_in.shape[0]
-    nb = bases.shape[0]
-    use_time = consts[0]
-    dt_s = consts[1]
-    v_n = consts[2]
-    alpha_ed = consts[3]
-    alpha_dpsi = consts[4]
-    e_max = consts[5]
-    endurance = consts[6]
-    reserve = consts[7]
-    one_m = consts[8]
-    exchange_s = consts[9]
-    ring = consts[10]
-    land_r = consts[11]
-    takeoff_s = consts[12]
-    t_s = consts[13]
-    model_a = consts[14] != 0.0
-    least_eta = consts[15] != 0.0
-    per_row = consts[16] != 0.0
+    k = consts[0]
+    use_time = k.use_time
+    dt_s = k.dt_s
+    v_n = k.v_n_m_s
+    alpha_ed = k.alpha_ed_per_m
+    alpha_dpsi = k.alpha_dpsi
+    e_max = k.e_max
+    endurance = k.endurance_s
+    reserve = k.reserve_s
+    one_m = k.one_plus_margin
+    exchange_s = k.exchange_s
+    ring = k.ring_m
+    land_r = k.land_radius_m
+    takeoff_s = k.takeoff_s
+    t_s = k.t_s
+    model_a = k.model_a
+    least_eta = k.least_eta
+    per_row = k.load_per_agent
     dist = np.empty(n)
     any_land = False
     # drain, depletion, trigger + base choice, ring arrival; landing candidates
@@ -229,18 +281,7 @@ def battery_tick(
             if return_due(c, d_b, endurance, reserve, one_m, v_n):
                 start = True
                 r = i if per_row else 0
-                best = 0
-                bv = 0.0
-                for j in range(nb):
-                    v = _dist(pos, i, bases, j)
-                    if least_eta:
-                        v = v / v_n + exchange_s * load[r, j]
-                    if j == 0 or v < bv or (v != v and bv == bv):
-                        best = j
-                        bv = v
-                    if bv != bv:
-                        break
-                tb = best
+                tb = base_choice(pos[i, 0], pos[i, 1], bases, least_eta, load[r], v_n, exchange_s)
                 m = _RETURN
         di = math.inf
         if tb >= 0:

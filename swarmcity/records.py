@@ -21,7 +21,4 @@ def make_record(dtype: np.dtype, **fields: float | bool) -> NDArray[np.void]:
     extra = set(fields) - names
     if missing or extra:
         raise TypeError(f"record fields: missing {sorted(missing)}, unknown {sorted(extra)}")
-    rec = np.zeros(1, dtype=dtype)
-    for name, value in fields.items():
-        rec[name] = value
-    return rec
+    return np.array([tuple(fields[name] for name in dtype.names)], dtype=dtype)
