@@ -37,14 +37,15 @@ def exchange_idle(
     nb_mode: NDArray[np.int8],
     est: FloatArray,
     t_s: float,
-    t_stale: float,
-    extrap: float,
-    r_r: float,
+    consts: NDArray[np.void],
 ) -> bool:
     """Whether the goal exchange of this epoch provably changes nothing (spec §8.3): no
     delivered coincident goal to a SURVEY agent (delivered[b, a], nb_next[a, b] == goal[a],
     b != a), no running T_c timer (coincide_since all NaN), and no SURVEY agent with a
-    usable neighbour (``Knowledge.neighbours``) within R_r of its estimate."""
+    usable neighbour (``Knowledge.neighbours``) within R_r of its estimate; ``consts`` a
+    ``forces.PAIR_RECORD`` (T_stale, extrapolation cap, R_r)."""
+    k = consts[0]
+    t_stale, extrap, r_r = k.t_stale_s, k.extrapolate_max_s, k.r_r_m
     n = est.shape[0]
     for a in range(n):
         for b in range(n):

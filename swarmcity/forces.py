@@ -261,14 +261,15 @@ def avoid_gate(
     nb_mode: NDArray[np.int8],
     est: FloatArray,
     t_s: float,
-    t_stale: float,
-    r_r: float,
-    ext: float,
+    consts: NDArray[np.void],
     move: float,
     rows: BoolArray,
 ) -> None:
     """The agents of ``Swarm._avoid_gate`` into ``rows`` (N,): a or b of a usable pair
-    (fresh, b not LANDED/LOST, b != a) with |x_b - p̂_a| <= R_r + ext |v_b| + move + 1."""
+    (fresh, b not LANDED/LOST, b != a) with |x_b - p̂_a| <= R_r + ext |v_b| + move + 1
+    (``consts`` a ``PAIR_RECORD``: T_stale, R_r, ext = the extrapolation cap)."""
+    k = consts[0]
+    t_stale, r_r, ext = k.t_stale_s, k.r_r_m, k.extrapolate_max_s
     n = est.shape[0]
     for a in range(n):
         rows[a] = False

@@ -7,9 +7,6 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmcity.avoidance import (
-    resolution_radius_m,
-)
 from swarmcity.footprints import footprint_union
 from swarmcity.forces import avoid_gate
 from swarmcity.knowledge import suppress_recent_nb
@@ -93,22 +90,12 @@ class SwarmEpoch:
             self._avoid_rows = np.zeros(0, dtype=np.int64)
             return
         v_n = p.motion.speed_m_s
-        r_r = resolution_radius_m(p.avoidance, v_n, self.epoch_s)
-        ext = p.knowledge.extrapolate_max_s
         rows_mask = np.empty(n, dtype=bool)
         avoid_gate(
-            kn.nb_xy,
-            kn.nb_v,
-            kn.nb_t,
-            kn.nb_mode,
-            np.ascontiguousarray(est, dtype=np.float64),
-            float(self.t_s),
-            float(p.knowledge.t_stale_s),
-            float(r_r),
-            float(ext),
-            float(2.0 * p.control.speed_cap * v_n * self.epoch_s),
-            rows_mask,
-        )
+            kn.nb_xy, kn.nb_v, kn.nb_t, kn.nb_mode, np.ascontiguousarray(est, dtype=np.float64),
+            float(self.t_s), self._pair_rec,
+            float(2.0 * p.control.speed_cap * v_n * self.epoch_s), rows_mask,
+        )  # fmt: skip
         self._avoid_rows = np.flatnonzero(rows_mask)
 
     def _accept_sources(self, det: Detections, est: FloatArray) -> list[list[IntArray]]:

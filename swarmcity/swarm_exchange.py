@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmcity.avoidance import capture_step, coincident_step, resolution_radius_m
+from swarmcity.avoidance import capture_step, coincident_step
 from swarmcity.exchange_rules import exchange_idle
 from swarmcity.modes import SURVEY as _SURVEY
 
@@ -25,13 +25,11 @@ class SwarmExchange:
             return
         if self._waypoints:  # lanes are disjoint strips; swapping cells has no meaning there
             return
-        p = self.params
         kn = self.knowledge
         surv = self.mode == _SURVEY
         if not surv.any():  # (no SURVEY agent: surv.sum() < 1)
             return
         est = self.est_xy_m
-        r_r = resolution_radius_m(ap, p.motion.speed_m_s, self.epoch_s)
         if exchange_idle(
             np.ascontiguousarray(delivered, dtype=bool),
             np.ascontiguousarray(surv),
@@ -44,23 +42,19 @@ class SwarmExchange:
             kn.nb_mode,
             np.ascontiguousarray(est, dtype=np.float64),
             float(self.t_s),
-            float(p.knowledge.t_stale_s),
-            float(p.knowledge.extrapolate_max_s),
-            float(r_r),
+            self._pair_rec,
         ):
             # with no delivered coincident goal and no running T_c timer the coincident-goal
             # rules change nothing; with no SURVEY agent having a usable neighbour within R_r
             # there is no conflict, hence no capture (spec §8.3)
             return
-        self._exchange_rules(delivered, surv, est, r_r)
+        self._exchange_rules(delivered, surv, est)
 
-    def _exchange_rules(
-        self, delivered: BoolArray, surv: BoolArray, est: FloatArray, r_r: float
-    ) -> None:
+    def _exchange_rules(self, delivered: BoolArray, surv: BoolArray, est: FloatArray) -> None:
         """The goal exchange rules (spec §8.3) in the fused kernels (swarmcity.ticks
         ``coincident_rules``, then ``capture_rules`` with this epoch's forecast): goals, lists,
         timers, redecisions and events. delivered (N, N) ``[sender, receiver]``, surv (N,),
-        est (N, 2) m, r_r = R_r, m."""
+        est (N, 2) m."""
         p = self.params
         ap = p.avoidance
         kp = p.knowledge
