@@ -41,9 +41,8 @@ Public API:
     CoincidentResult``: the coincident-goal rules
     (:func:`swarmcity.exchange_rules.coincident_rules`); ``goal`` (N, 2) new goals, ``took`` (N,)
     bool (took a sender's exchanged_next_cell), ``redecide`` (N,) bool (a lower-id agent has
-    shared the goal for ≥ T_c: decide again among N8(cell of p̂) without g, see
-    :func:`redecide_candidates`), ``state``.
-``redecide_candidates(cell_of_pos, goal, valid) -> (cells (N, 8, 2), ok (N, 8) bool)``.
+    shared the goal for ≥ T_c: decide again among N8(cell of p̂) without g, the candidates of
+    ``ticks.decide_prep`` with an excluded cell), ``state``.
 """
 
 from __future__ import annotations
@@ -62,8 +61,6 @@ from swarmcity.records import make_record
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
-
-_N8 = np.array([[-1, -1], [-1, 0], [-1, 1], [0, -1], [0, 1], [1, -1], [1, 0], [1, 1]])
 
 
 @dataclass(frozen=True)
@@ -358,21 +355,3 @@ def coincident_step(
     )  # fmt: skip
     st = ExchangeState(listed, since, state.exchanged_next_cell)
     return CoincidentResult(new_goal, took, redecide, st), first
-
-
-def redecide_candidates(
-    cell_of_pos: IntArray, goal: IntArray, valid: BoolArray
-) -> tuple[IntArray, BoolArray]:
-    """Cells (N, 8, 2) of N8(cell of p̂) and ok (N, 8): inside the grid, valid, not g."""
-    c = np.asarray(cell_of_pos, dtype=np.int64)[:, None, :] + _N8[None]
-    valid = np.asarray(valid, dtype=bool)
-    inside = (
-        (c[..., 0] >= 0)
-        & (c[..., 0] < valid.shape[0])
-        & (c[..., 1] >= 0)
-        & (c[..., 1] < valid.shape[1])
-    )
-    ok = inside.copy()
-    ok[inside] = valid[c[inside][:, 0], c[inside][:, 1]]
-    ok &= np.any(c != np.asarray(goal, dtype=np.int64)[:, None, :], axis=-1)
-    return c, ok

@@ -17,7 +17,6 @@ Public API (N drones, B bases; arrays float64 unless stated):
 ``drain(charge, airborne, speed_m_s, dpsi_rad, dt_s, v_nominal_m_s, params) -> charge``: one
     tick of energy use: time model de = −dt/T_end; model_a (excerpt Eqs. 12.16-12.18)
     de = −(α_Ed·max(|v|, V_n)·dt + α_Δψ·|Δψ|/π)/E_max with E_max = α_Ed·V_n·T_end.
-``remaining_time_s(charge, params) -> (N,)``: e·T_end, flight time left at cruise power.
 ``needs_return(charge, positions_m, bases_m, v_nominal_m_s, params) -> (N,) bool``:
     e·T_end ≤ t_res + (1 + m)·d_b/V_n with d_b the distance to the nearest base.
 ``choose_base(positions_m, bases_m, v_nominal_m_s, params, base_load=None) -> (N,) int``:
@@ -145,15 +144,6 @@ def initial_positions(n: int, bases_m: FloatArray, params: BatteryParams) -> Flo
     return b[base] + radius[:, None] * np.stack([np.sin(theta), np.cos(theta)], axis=1)
 
 
-def is_airborne(mode: NDArray[np.int8]) -> BoolArray:
-    """(N,) bool: modes that draw energy (SURVEY, RETURN, QUEUED, TAKEOFF).
-
-    Mode codes 0..4 are exactly these (LANDED = 3 excluded): direct comparisons, no np.isin.
-    """
-    m = np.asarray(mode)
-    return (m <= _TAKEOFF) & (m != _LANDED)
-
-
 def drain(
     charge: FloatArray,
     airborne: BoolArray,
@@ -189,11 +179,6 @@ def drain(
             )  # fmt: skip
             out[i] = charge[i] - use
     return out
-
-
-def remaining_time_s(charge: FloatArray, params: BatteryParams) -> FloatArray:
-    """(N,) flight time left at cruise power, e·T_end, s."""
-    return np.asarray(charge, dtype=np.float64) * params.endurance_s
 
 
 def needs_return(

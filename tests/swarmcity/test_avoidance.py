@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from swarmcity import ticks
 from swarmcity.avoidance import (
     AvoidanceParams,
     CaptureResult,
@@ -16,13 +17,12 @@ from swarmcity.avoidance import (
     clear_lists,
     exchange_init,
     horizon_s,
-    redecide_candidates,
     resolution_radius_m,
     resolve_coincident,
 )
 from swarmcity.control import ControlParams, cap_speed, carrot_velocity, drive, pid_init
 from swarmcity.forces import closest_approach
-from swarmcity.grid import GridGeometry
+from swarmcity.grid import MOORE, GridGeometry
 from swarmcity.models import VehicleParams, make_vehicle
 
 V_N, T_B, L_S, R_F, DT = 5.0, 0.5, 16.0, 10.0, 0.1
@@ -227,9 +227,16 @@ def test_coincident_goals_resolve_within_t_c() -> None:
         ex = co.state
         if co.redecide[1]:
             resolved_at = t - 10.0
-            cells, ok = redecide_candidates(np.array([[4, 2]] * 3), goal, np.ones((12, 6), bool))
-            assert ok[1].sum() == 8 and not any(np.array_equal(c, goal[1]) for c in cells[1][ok[1]])
-            choice = cells[1][ok[1]][0]
+            # the candidates of the new decision: N8(cell of p̂ = (4, 2)) without g (spec §8.3)
+            cells = np.empty((1, 8, 2), np.int64)
+            ok = np.empty((1, 8), bool)
+            moore = np.ascontiguousarray(MOORE, dtype=np.int64)
+            ticks.decide_prep(
+                np.array([[4, 2]]), goal[1:2].astype(np.int64), True, np.ones((12, 6), bool),
+                moore, 0.0, 0.0, L_S, cells, ok, np.empty((1, 2)), np.empty((1, 8, 2)),
+            )  # fmt: skip
+            assert ok[0].sum() == 8 and not any(np.array_equal(c, goal[1]) for c in cells[0])
+            choice = cells[0][0]
             goal = goal.copy()
             goal[1] = choice
             ex = clear_lists(ex, co.redecide)
