@@ -27,11 +27,11 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = str(ROOT / "scenarios" / "traffic.toml")
 MINIMAL_LOG = [
     "--set",
-    "log.maps_period_s=1e9",
+    "log.maps_period_s=2e6",
     "--set",
-    "log.scene_period_s=1e9",
+    "log.scene_period_s=2e6",
     "--set",
-    "log.truth_env_period_s=1e9",
+    "log.truth_env_period_s=2e6",
     "--set",
     "log.decisions=false",
 ]
