@@ -14,9 +14,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmcity.forces import closest_conflict, np_max, np_min
-from swarmcity.modes import LANDED as _LANDED
-from swarmcity.modes import LOST as _LOST
+from swarmcity.forces import closest_conflict, neighbour_position, neighbour_usable, np_max
+from swarmcity.grid import centre_1d
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -38,14 +37,15 @@ def exchange_idle(
     nb_mode: NDArray[np.int8],
     est: FloatArray,
     t_s: float,
-    t_stale: float,
-    extrap: float,
-    r_r: float,
+    consts: NDArray[np.void],
 ) -> bool:
     """Whether the goal exchange of this epoch provably changes nothing (spec §8.3): no
     delivered coincident goal to a SURVEY agent (delivered[b, a], nb_next[a, b] == goal[a],
     b != a), no running T_c timer (coincide_since all NaN), and no SURVEY agent with a
-    usable neighbour (``Knowledge.neighbours``) within R_r of its estimate."""
+    usable neighbour (``Knowledge.neighbours``) within R_r of its estimate; ``consts`` a
+    ``forces.PAIR_RECORD`` (T_stale, extrapolation cap, R_r)."""
+    k = consts[0]
+    t_stale, extrap, r_r = k.t_stale_s, k.extrapolate_max_s, k.r_r_m
     n = est.shape[0]
     for a in range(n):
         for b in range(n):
@@ -63,15 +63,11 @@ def exchange_idle(
                 and (nb_next[a, b, 1] == goal[a, 1])
             ):
                 return False
-            age = t_s - nb_t[a, b]
-            md = nb_mode[a, b]
-            if not (age <= t_stale and md != _LANDED and md != _LOST):
+            if not neighbour_usable(nb_t, nb_mode, a, b, t_s, t_stale):
                 continue
-            m = np_min(age, extrap)
-            qx = nb_xy[a, b, 0] + nb_v[a, b, 0] * m
-            qy = nb_xy[a, b, 1] + nb_v[a, b, 1] * m
-            dx = (qx if np.isfinite(qx) else 0.0) - est[a, 0]
-            dy = (qy if np.isfinite(qy) else 0.0) - est[a, 1]
+            qx, qy = neighbour_position(nb_xy, nb_v, nb_t, a, b, t_s, extrap)
+            dx = qx - est[a, 0]
+            dy = qy - est[a, 1]
             if np.sqrt(dx * dx + dy * dy) <= r_r:
                 return False
     return True
@@ -163,15 +159,7 @@ def capture_rules(
     goal: IntArray,
     nxt: IntArray,
     active: BoolArray,
-    ox: float,
-    oy: float,
-    cell: float,
-    far_m: float,
-    v_n: float,
-    r_r: float,
-    r_s: float,
-    r_s2: float,
-    horizon: float,
+    consts: NDArray[np.void],
     captured: BoolArray,
     partner: IntArray,
     new_goal: IntArray,
@@ -183,11 +171,15 @@ def capture_rules(
 
     est, vel (N, 2) own estimates and velocities; q, nb_v (N, N, 2) the neighbours'
     extrapolated positions and velocities, ok (N, N) usable; goal (N, 2), nxt (N, N, 2)
-    own and neighbours' next_cell; active (N,) agents allowed to capture; the search grid
-    origin and cell, m; far_m = capture factor · R_f; V_n; R_r, R_s, R_s**2, t_h. Writes
+    own and neighbours' next_cell; active (N,) agents allowed to capture; ``consts`` a
+    ``forces.PAIR_RECORD`` (search grid, capture factor · R_f, V_n, R_r, R_s, R_s**2, t_h). Writes
     captured (N,), partner (N,) (-1), new_goal (N, 2), and for captured agents
     listed[a, partner] = True and exch_cell[a] = goal[a] (in place).
     """
+    k = consts[0]
+    ox, oy, cell = k.origin_x_m, k.origin_y_m, k.cell_m
+    far_m, v_n, r_r = k.capture_far_m, k.v_n_m_s, k.r_r_m
+    r_s, r_s2, horizon = k.r_s_m, k.r_s2_m2, k.horizon_s
     n = est.shape[0]
     count = 0
     for a in range(n):
@@ -199,8 +191,8 @@ def capture_rules(
         new_goal[a, 1] = ga1
         px = est[a, 0]
         py = est[a, 1]
-        cax = ox + (float(ga0) + 0.5) * cell
-        cay = oy + (float(ga1) + 0.5) * cell
+        cax = centre_1d(ga0, ox, cell)
+        cay = centre_1d(ga1, oy, cell)
         ex = px - cax
         ey = py - cay
         d_aa = np.sqrt(ex * ex + ey * ey)
@@ -229,8 +221,8 @@ def capture_rules(
             )  # fmt: skip
             if not (dist <= r_r and conf):  # not a conflict this epoch
                 continue
-            cbx = ox + (float(gb0) + 0.5) * cell
-            cby = oy + (float(gb1) + 0.5) * cell
+            cbx = centre_1d(gb0, ox, cell)
+            cby = centre_1d(gb1, oy, cell)
             x1 = px - cbx
             y1 = py - cby
             d_ab = np.sqrt(x1 * x1 + y1 * y1)

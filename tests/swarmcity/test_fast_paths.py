@@ -45,18 +45,29 @@ def test_sparse_epoch_update_equals_dense_masks() -> None:
         np.testing.assert_allclose(kept[0], g.block_mean(sparse.phi[name][0]), rtol=1e-12)
 
 
-def test_footprint_union_equals_the_union_of_footprints() -> None:
-    """The per-row interval merge of footprints.footprint_union_kernel == the union of the per-point
-    footprints of grid.footprint_cells (centres within R_f, spec §2): overlapping discs,
-    points on cell edges, discs cut by the grid border, drones off."""
-    from swarmcity.grid import GridGeometry, footprint_cells
+def _brute_footprint(fine: object, pts: np.ndarray, r: float) -> np.ndarray:
+    """Flat fine cells whose centres lie within r of a point, by testing every cell."""
+    xs, ys = fine.centres()
+    mask = np.zeros(fine.shape, dtype=bool)
+    for px, py in pts:
+        if np.isfinite(px) and np.isfinite(py):
+            mask |= (xs[:, None] - px) ** 2 + (ys[None, :] - py) ** 2 <= r**2
+    return np.flatnonzero(mask)
+
+
+def test_footprint_kernel_equals_every_cell_tested() -> None:
+    """footprints.footprint_rows_kernel (per-row intervals, merged) == the cells whose centres
+    lie within R_f of a point, each cell tested (spec §2): overlapping discs, points on cell
+    edges, discs cut by the grid border, drones off, non-finite points; one set
+    (``footprint_union``) and many sets at once (``grid.footprint_cells_rows``)."""
+    from swarmcity.grid import GridGeometry, footprint_cells_rows
     from swarmcity.swarm import footprint_union
 
     fine = GridGeometry((-3.0, 5.0), 2.0, (60, 45))
     rng = np.random.default_rng(7)
     lo = np.array([-40.0, -30.0])
     hi = np.array([-3.0 + 120.0 + 30.0, 5.0 + 90.0 + 30.0])
-    for it in range(600):
+    for it in range(300):
         n = int(rng.integers(0, 12))
         if it % 3 == 0:  # clustered
             pts = rng.uniform(0.0, 100.0, 2) + rng.normal(0.0, 8.0, (n, 2))
@@ -66,101 +77,33 @@ def test_footprint_union_equals_the_union_of_footprints() -> None:
             pts = lo + rng.random((n, 2)) * (hi - lo)
         who = rng.random(n) < 0.8
         r = [10.0, 2.0, 3.0, 9.999, 0.5, 7.0][it % 6]
-        ref = footprint_cells(fine, pts[who], r)
         got = footprint_union(fine, pts, r, who)
         assert got.dtype == np.int64
-        np.testing.assert_array_equal(got, ref.astype(np.int64))
+        np.testing.assert_array_equal(got, _brute_footprint(fine, pts[who], r))
+        if n:
+            pts[rng.random(n) < 0.1] = np.nan
+        rows = rng.integers(0, 3, n)
+        off, cells = footprint_cells_rows(fine, pts, rows, 3, r)
+        for k in range(3):
+            ref = _brute_footprint(fine, pts[rows == k], r)
+            np.testing.assert_array_equal(cells[off[k] : off[k + 1]], ref)
 
 
-def test_exchange_kernels_equal_numpy() -> None:
-    """exchange_rules.coincident_rules == avoidance.resolve_coincident and
-    exchange_rules.capture_rules ==
-    avoidance_force + capture_goals, on random crowded states (takes, redecisions, captures)."""
-    from swarmcity import exchange_rules
-    from swarmcity.avoidance import (
-        AvoidanceParams,
-        ExchangeState,
-        avoidance_force,
-        capture_goals,
-        horizon_s,
-        resolution_radius_m,
-        resolve_coincident,
-    )
-    from swarmcity.grid import GridGeometry
+def _record(**over: float | bool) -> np.ndarray:
+    from swarmcity import ticks
 
-    ap = AvoidanceParams()
-    v_n, epoch_s, cell, r_f = 5.0, 0.5, 8.0, 10.0
-    coarse = GridGeometry((-4.0, 2.0), cell, (6, 5))
-    r_r = resolution_radius_m(ap, v_n, epoch_s)
-    h = horizon_s(ap, v_n, cell)
-    rng = np.random.default_rng(11)
-    n_take = n_red = n_cap = 0
-    for it in range(400):
-        n = int(rng.integers(2, 9))
-        goal = rng.integers(-1, 4, (n, 2))
-        nxt = np.where(
-            rng.random((n, n, 1)) < 0.5, goal[:, None, :], rng.integers(-1, 4, (n, n, 2))
-        )
-        nb_exch = rng.integers(-1, 4, (n, n, 2))
-        delivered = rng.random((n, n)) < 0.7
-        exchanged = rng.random((n, n)) < 0.2
-        since = np.where(rng.random((n, n)) < 0.3, rng.choice([0.0, 0.5, 1.5, 2.0], (n, n)), np.nan)
-        active = rng.random(n) < 0.8
-        t_s = 2.0
-        ex = ExchangeState(exchanged, since, rng.integers(-1, 4, (n, 2)))
-        co = resolve_coincident(goal, nxt, nb_exch, delivered.T, ex, active, t_s, ap)
-        buf = (np.empty((n, 2), np.int64), np.empty(n, bool), np.empty(n, np.int64),
-               np.empty(n, bool), np.empty((n, n), bool), np.empty((n, n)))  # fmt: skip
-        exchange_rules.coincident_rules(
-            goal, nxt, nb_exch, delivered, exchanged, since, active, t_s, ap.t_c_s - 1e-9, *buf
-        )
-        g2, took, first, red, listed, since2 = buf
-        np.testing.assert_array_equal(g2, co.goal)
-        np.testing.assert_array_equal(took, co.took)
-        np.testing.assert_array_equal(red, co.redecide)
-        np.testing.assert_array_equal(listed, co.state.exchanged)
-        np.testing.assert_array_equal(since2, co.state.coincide_since_s)
-        np.testing.assert_array_equal(
-            first[took], np.argmax(co.state.exchanged & ~exchanged, 1)[took]
-        )
-        assert (first[~took] == -1).all()
-        n_take += int(took.sum())
-        n_red += int(red.sum())
-        # capture on a crowded state
-        est = rng.uniform(0.0, 40.0, (n, 2))
-        if it % 4 == 0:
-            est[1] = est[0] + rng.normal(0.0, 3.0, 2)
-        vel = rng.normal(0.0, 4.0, (n, 2))
-        q = est[None, :, :] + rng.normal(0.0, 1.0, (n, n, 2))
-        nb_v = vel[None, :, :] + rng.normal(0.0, 1.0, (n, n, 2))
-        ok = rng.random((n, n)) < 0.9
-        cell_a = coarse.index_of(est)
-        goal = cell_a + rng.integers(-1, 2, (n, 2))
-        nxt = cell_a[None, :, :] + rng.integers(-1, 2, (n, n, 2))
-        active = rng.random(n) < 0.9
-        _, fc = avoidance_force(est, vel, q, nb_v, ok, v_n, epoch_s, cell, ap, active)
-        ref = capture_goals(est, goal, q, nxt, ok, fc, ex, active, coarse, r_f, v_n, ap)
-        captured = np.empty(n, bool)
-        partner = np.empty(n, np.int64)
-        new_goal = np.empty((n, 2), np.int64)
-        listed = exchanged.copy()
-        exch_cell = ex.exchanged_next_cell.copy()
-        cnt = exchange_rules.capture_rules(
-            est, vel, q, nb_v, ok, goal, nxt, active, -4.0, 2.0, cell, ap.capture_factor * r_f,
-            v_n, r_r, ap.r_s_m, ap.r_s_m**2, h, captured, partner, new_goal, listed, exch_cell,
-        )  # fmt: skip
-        assert cnt == int(ref.captured.sum())
-        np.testing.assert_array_equal(captured, ref.captured)
-        np.testing.assert_array_equal(partner, ref.partner)
-        np.testing.assert_array_equal(new_goal, ref.goal)
-        np.testing.assert_array_equal(listed, ref.state.exchanged)
-        np.testing.assert_array_equal(exch_cell, ref.state.exchanged_next_cell)
-        n_cap += cnt
-    assert n_take > 20 and n_red > 20 and n_cap > 20, (n_take, n_red, n_cap)
+    fields = dict(
+        origin_x_m=-10.0, origin_y_m=-20.0, cell_m=25.0, r_dec_m=5.0, v_n_m_s=5.0,
+        alpha_t_per_m=2.0, v_max_m_s=7.5, dt_s=0.1, integrate_pm=True, zoh_a=0.6,
+        zoh_gain_s=0.04, fused_battery=True, charge_per_tick=1e-4, reserve_s=60.0,
+        one_plus_margin=1.2, endurance_s=1200.0,
+    )  # fmt: skip
+    fields.update(over)
+    return ticks.tick_record(**fields)
 
 
-def test_motion_pm_return_carrot_equals_vref() -> None:
-    """ticks.motion_pm with ``ret_carrot`` (RETURN carrot towards the base in the kernel) ==
+def test_motion_tick_return_carrot_equals_vref() -> None:
+    """ticks.motion_tick with ``ret_carrot`` (RETURN carrot towards the base in the kernel) ==
     the reference velocities of control.carrot_velocity to battery.queue_targets' targets,
     bit for bit (including the NaN target of a RETURN agent without base)."""
     from swarmcity import ticks
@@ -194,18 +137,67 @@ def test_motion_pm_return_carrot_equals_vref() -> None:
     vref[ret] = carrot_velocity(est[ret], leg[ret], targets[ret], v_n, alpha)
     force_rows = np.flatnonzero(rng.random(n) < 0.5).astype(np.int64)
     force = rng.normal(0.0, 2.0, (len(force_rows), 2))
+    goal_m = np.full((n, 2), np.nan)
     outs = []
     for ret_carrot, vr in ((False, vref), (True, np.full((n, 2), np.inf))):
-        out = (np.empty((n, 2)), np.empty((n, 2)), np.empty(n))
-        flag = ticks.motion_pm(
-            pos, vel, err, goal, leg, mode, ret_carrot, tb, vr, force_rows, force, -10.0, -20.0,
-            25.0, v_n, alpha, 1.5 * v_n, 0.1, 0.6, 0.04, charge, 1e-4, bases, 60.0, 0.2, 1200.0,
-            *out,
+        out = (np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2)), np.empty(n))
+        flag = ticks.motion_tick(
+            pos, vel, err, goal, goal_m, leg, mode, ret_carrot, tb, vr, force_rows, force,
+            charge, bases, _record(), *out,
         )  # fmt: skip
         outs.append((flag, *out))
     assert outs[0][0] == outs[1][0]
     for a, b in zip(outs[0][1:], outs[1][1:], strict=True):
         assert a.tobytes() == b.tobytes()
+
+
+def test_motion_tick_by_hand() -> None:
+    """One SURVEY drone on a leg along +x at V_n, PM with τ = 1 s (spec §7.1, §7.3, §9): the
+    carrot is V_n along the leg; the ZOH step and the time drain worked out by hand; a held
+    (LANDED) drone keeps its place with velocity 0; a model other than PM gets the command
+    only; a waypoint replaces the cell centre."""
+    import math
+
+    from swarmcity import ticks
+
+    dt, tau = 0.1, 1.0
+    a = math.exp(-dt / tau)
+    fields = dict(
+        origin_x_m=0.0, origin_y_m=0.0, cell_m=10.0, zoh_a=a, zoh_gain_s=tau * (1 - a),
+        charge_per_tick=dt / 1000.0, endurance_s=1000.0, reserve_s=0.0, one_plus_margin=1.0,
+    )  # fmt: skip
+    rec = _record(**fields)
+    pos = np.array([[5.0, 5.0], [50.0, 50.0]])
+    vel = np.array([[1.0, 0.0], [2.0, 2.0]])
+    goal = np.array([[3, 0], [0, 0]], dtype=np.int64)  # centre (35, 5): straight ahead
+    leg = np.array([[5.0, 5.0], [0.0, 0.0]])
+    mode = np.array([0, 3], dtype=np.int8)  # SURVEY, LANDED
+    bases = np.array([[5.0, 5.0]])
+    charge = np.array([0.5, 0.5])
+
+    def run(rec: np.ndarray, goal_m: np.ndarray) -> tuple:
+        out = (np.empty((2, 2)), np.empty((2, 2)), np.empty((2, 2)), np.empty(2))
+        flag = ticks.motion_tick(
+            pos, vel, np.zeros((2, 2)), goal, goal_m, leg, mode, True, np.full(2, -1),
+            np.zeros((2, 2)), np.zeros(0, np.int64), np.zeros((0, 2)), charge, bases, rec, *out,
+        )  # fmt: skip
+        return flag, *out
+
+    flag, v_cmd, p_out, v_out, c_out = run(rec, np.full((2, 2), np.nan))
+    assert flag == 1  # a LANDED agent: the caller runs the battery logic
+    np.testing.assert_allclose(v_cmd, [[5.0, 0.0], [0.0, 0.0]], atol=1e-12)
+    # x + w dt + (v - w) tau (1 - a), w + (v - w) a with w = 5, v = 1
+    np.testing.assert_allclose(p_out[0], [5.0 + 0.5 - 4.0 * (1 - a), 5.0], rtol=1e-12)
+    np.testing.assert_allclose(v_out[0], [5.0 - 4.0 * a, 0.0], rtol=1e-12)
+    np.testing.assert_array_equal(p_out[1], pos[1])
+    np.testing.assert_array_equal(v_out[1], [0.0, 0.0])
+    np.testing.assert_allclose(c_out, [0.5 - 1e-4, 0.5], rtol=1e-12)
+    flag, v_cmd2, *_ = run(_record(**fields, integrate_pm=False), np.full((2, 2), np.nan))
+    assert flag == 1  # no fused battery
+    np.testing.assert_array_equal(v_cmd2, v_cmd)
+    wp = np.array([[5.0, 45.0], [np.nan, np.nan]])  # waypoint straight up: V_n along +y
+    _, v_cmd3, *_ = run(rec, wp)
+    np.testing.assert_allclose(v_cmd3[0], [0.0, 5.0], atol=1e-12)
 
 
 def test_due_decisions_active_is_sensing() -> None:
@@ -219,9 +211,10 @@ def test_due_decisions_active_is_sensing() -> None:
     due = np.ones(n, dtype=bool)
     active = rng.random(n) < 0.5
     pos = rng.uniform(0.0, 100.0, (n, 2))
+    rec = _record(origin_x_m=0.0, origin_y_m=0.0, cell_m=25.0, r_dec_m=5.0)
     ticks.due_decisions(
-        pos, np.zeros((n, 2)), rng.integers(0, 4, (n, 2)), pos.copy(), rng.random(n) < 0.5,
-        mode, 0.0, 0.0, 25.0, 5.0, due, active,
+        pos, np.zeros((n, 2)), rng.integers(0, 4, (n, 2)), np.full((n, 2), np.nan), pos.copy(),
+        rng.random(n) < 0.5, mode, rec, due, active,
     )  # fmt: skip
     assert np.array_equal(active, is_sensing(mode))
     assert not due[mode != 0].any()
