@@ -12,7 +12,6 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 __all__ = [
     "METRICS",
@@ -56,6 +55,8 @@ def t_interval(values: Sequence[float], level: float = 0.95) -> tuple[float, flo
     if len(v) < 2:
         return m, math.nan, m, m
     sd = float(v.std(ddof=1))
+    from scipy import stats  # here, not at the top: every `swarmcity` command imports this module
+
     h = float(stats.t.ppf(0.5 + level / 2, len(v) - 1)) * sd / math.sqrt(len(v))
     return m, sd, m - h, m + h
 
