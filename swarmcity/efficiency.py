@@ -1,6 +1,6 @@
 """Window efficiency η_k (spec metrics.md §2): the one implementation, used live and offline.
 
-The co-simulation (:mod:`bridge.sim`) updates a :class:`WindowEfficiency` at every sensing
+The co-simulation (:mod:`bridge.cosim.sim`) updates a :class:`WindowEfficiency` at every sensing
 instant and logs the finished windows to ``/metrics``; the offline analysis
 (:func:`analysis.metrics.window_efficiency`) recomputes all windows at once from the log. Both
 count with :func:`window_counts`, so the online values equal the offline recomputation.

@@ -126,6 +126,8 @@ def test_no_import_cycles_between_packages() -> None:
     assert cycles(units) == []
     assert units["swarmcity"] <= set(), units["swarmcity"]  # the swarm stands on its own
     assert units["city"] <= {"swarmcity"}
+    # the co-simulation computes its live metrics with the swarm's own formulas, not analysis'
+    assert "analysis" not in units["bridge.cosim"] and "analysis" not in units["bridge.log"]
 
 
 def test_the_cycle_finder_finds_a_cycle() -> None:
