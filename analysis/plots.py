@@ -21,6 +21,7 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
+from swarmcity.files import replace_when_done
 from swarmcity.grid import GridGeometry
 
 FloatArray = NDArray[np.float64]
@@ -86,14 +87,8 @@ def _save(fig: Figure, out: str | Path | None) -> Figure:
         p = Path(out)
         p.parent.mkdir(parents=True, exist_ok=True)
         fmt = p.suffix.lower().lstrip(".") or "png"
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".{fmt}", dir=p.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fig.savefig(fh, format=fmt)
-            os.replace(tmp, p)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with replace_when_done(p) as fh:
+            fig.savefig(fh, format=fmt)
     return fig
 
 

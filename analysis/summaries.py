@@ -16,12 +16,13 @@ import hashlib
 import json
 import os
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from swarmcity.files import replace_when_done
 
 __all__ = ["Summary", "cache_dir", "log_summaries"]
 
@@ -128,14 +129,8 @@ def _read_cache(f: Path) -> dict[str, Any] | None:
 def _write_cache(f: Path, content: dict[str, Any]) -> None:
     try:
         f.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{f.name}.", suffix=".tmp", dir=f.parent)
-        try:
-            with os.fdopen(fd, "w") as fh:
-                json.dump(content, fh)
-            os.replace(tmp, f)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with replace_when_done(f, "w") as fh:
+            json.dump(content, fh)
     except OSError as exc:  # a read-only cache is no reason to fail the comparison
         print(f"swarmcity: warning: cannot write the analysis cache {f}: {exc}", file=sys.stderr)
 

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from swarmcity.files import replace_when_done
+
 _COLOURS = {
     "centre": "#f4c7a1", "residential_north": "#fff2b3", "residential_south": "#fff2b3",
     "industrial": "#c9c3d9", "park": "#b8e0a8", "station": "#d5e8f5", "airport": "#e0e0e0",
@@ -54,9 +56,6 @@ def plot_city(city: Any, out: Path, dpi: int = 150) -> Path:
     names the network, and district labels sit on a light box above the roads. The image is
     written beside ``out`` and renamed.
     """
-    import os
-    import tempfile
-
     import matplotlib
 
     matplotlib.use("Agg")
@@ -100,14 +99,9 @@ def plot_city(city: Any, out: Path, dpi: int = 150) -> Path:
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     out = Path(out)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".png", dir=out.parent)
     try:
-        with os.fdopen(fd, "wb") as fh:
+        with replace_when_done(out) as fh:
             fig.savefig(fh, dpi=dpi, format="png")
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     finally:
         plt.close(fig)
     return out
