@@ -82,6 +82,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     m.add_argument("log", metavar="LOG")
     m.add_argument("--out", required=True, type=Path, help="output image (png, svg, pdf, ...)")
     m.add_argument("--kind", choices=MAP_KINDS, default=None, help="map kind (default: by task)")
+    m.add_argument(
+        "--lonlat",
+        action="store_true",
+        help="add longitude/latitude ticks (top and right axes) from the log's geographic "
+        "projection: a network converted from OpenStreetMap, or [city] origin_lat_lon",
+    )
     m.set_defaults(func=_map)
 
     c = sub.add_parser(
@@ -188,7 +194,7 @@ def _map(args: argparse.Namespace) -> int:
     check_output(args.out, "--out")
     d = _load(args.log)
     kind = args.kind or DEFAULT_MAP.get(d.run.task, "traffic")
-    title = maps.draw_map(d, kind, args.out, log_name=str(args.log))
+    title = maps.draw_map(d, kind, args.out, log_name=str(args.log), lonlat=args.lonlat)
     print(f"wrote {args.out} ({title})")
     return 0
 

@@ -17,14 +17,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
 from analysis import plots
 from analysis.logdata import LogData
 from analysis.report import FIELD_UNITS, age_series, field_maps, heat_maps
 from bridge.log import topics as T
+from bridge.log.geo import GeoFrame
 from swarmcity.errors import InputError
 
-__all__ = ["draw_map", "pheromone_map"]
+__all__ = ["draw_map", "geo_frame", "pheromone_map"]
 
 
 def _who(d: LogData) -> str:
@@ -50,8 +52,36 @@ def pheromone_map(d: LogData, log_path: str) -> T.GridSnapshot | None:
     return d.cache["pheromone"]
 
 
-def draw_map(d: LogData, kind: str, out: str | Path, log_name: str = "") -> str:
-    """Draw the ``kind`` map of the log ``d`` to ``out``; returns the figure's title."""
+def draw_map(
+    d: LogData, kind: str, out: str | Path, log_name: str = "", *, lonlat: bool = False
+) -> str:
+    """Draw the ``kind`` map of the log ``d`` to ``out``; returns the figure's title.
+
+    With ``lonlat``, the panels also get longitude/latitude ticks from the log's geographic
+    projection (:func:`analysis.plots.add_geo_axes`); a log without one is an InputError.
+    """
+    frame = geo_frame(d, log_name) if lonlat else None
+    fig, title = _figure(d, kind, log_name)
+    if frame is not None:
+        plots.add_geo_axes(fig, frame.lonlat)
+    plots.save(fig, out)
+    return title
+
+
+def geo_frame(d: LogData, log_name: str = "") -> GeoFrame:
+    """The log's projection (world metres -> WGS84), from its ``city`` metadata."""
+    frame = GeoFrame.from_mapping(d.city.geo)
+    if frame is None:
+        raise InputError(
+            f"{log_name or d.path}: this log has no geographic projection (its network has "
+            "none and the scenario set no [city] origin_lat_lon, or the log predates them); "
+            "drop --lonlat"
+        )
+    return frame
+
+
+def _figure(d: LogData, kind: str, log_name: str) -> tuple[Figure, str]:
+    """The figure of the ``kind`` map, unsaved, and its title."""
     road = d.mask("road")
     if kind in ("traffic", "pedestrians"):
         k = d.cars if kind == "traffic" else d.pedestrians
@@ -67,11 +97,11 @@ def draw_map(d: LogData, kind: str, out: str | Path, log_name: str = "") -> str:
         q = heat_score(r, g, comp)
         obj = "vehicles" if kind == "traffic" else "pedestrians"
         title = f"{kind}: truth vs swarm map (Q_heat = {q.q:.2f}, {q.n_cells} cells) — {_who(d)}"
-        plots.plot_maps_side_by_side(
+        fig = plots.plot_maps_side_by_side(
             np.where(comp, g, np.nan),
             np.where(comp, r, np.nan),
             grid.coarse,
-            out,
+            None,
             road=road,
             road_geometry=d.geometry,
             title=title,
@@ -80,7 +110,7 @@ def draw_map(d: LogData, kind: str, out: str | Path, log_name: str = "") -> str:
             same_scale=False,
             cmap="YlOrRd",
         )
-        return title
+        return fig, title
     if kind == "age":
         s = age_series(d)
         if s is None or s.final_age_s is None:
@@ -93,10 +123,10 @@ def draw_map(d: LogData, kind: str, out: str | Path, log_name: str = "") -> str:
         )
         ph = pheromone_map(d, log_name or d.path)
         if ph is None:
-            plots.plot_map(
+            fig = plots.plot_map(
                 ages,
                 grid.fine,
-                out,
+                None,
                 road=road if road.any() else None,
                 road_geometry=d.geometry,
                 title=title,
@@ -104,11 +134,11 @@ def draw_map(d: LogData, kind: str, out: str | Path, log_name: str = "") -> str:
                 cmap="magma",
             )
         else:
-            plots.plot_maps_side_by_side(
+            fig = plots.plot_maps_side_by_side(
                 ages,
                 np.asarray(ph.values, dtype=float),
                 grid.fine,
-                out,
+                None,
                 measured_geometry=ph.geometry,
                 road=road if road.any() else None,
                 road_geometry=d.geometry,
@@ -120,7 +150,7 @@ def draw_map(d: LogData, kind: str, out: str | Path, log_name: str = "") -> str:
                 same_scale=False,
                 cmap="magma",
             )
-        return title
+        return fig, title
     if kind in FIELD_UNITS:
         fm = field_maps(d, kind)
         if fm is None:
@@ -134,16 +164,16 @@ def draw_map(d: LogData, kind: str, out: str | Path, log_name: str = "") -> str:
             f"{kind}: truth at {truth.t_s:.0f} s vs interpolated samples "
             f"(RMSE {sc.rmse:.2f} {unit}, Pearson {sc.pearson:.2f})"
         )
-        plots.plot_maps_side_by_side(
+        fig = plots.plot_maps_side_by_side(
             np.asarray(truth.values, float),
             est,
             truth.geometry,
-            out,
+            None,
             road=road,
             road_geometry=d.geometry,
             title=title,
             unit=unit,
             measured_title="reconstructed from drone samples",
         )
-        return title
+        return fig, title
     raise InputError(f"--kind {kind!r}: not a map kind")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +19,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
+from matplotlib.ticker import ScalarFormatter
 from numpy.typing import NDArray
 
 from swarmcity.files import replace_when_done
@@ -26,8 +27,13 @@ from swarmcity.grid import GridGeometry
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+#: World metres (n, 2) -> (lon, lat) in degrees, each (n,) (:meth:`bridge.log.geo.GeoFrame.lonlat`).
+LonLat = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
+
+_MAP_X_LABEL = "x east (m)"
 
 __all__ = [
+    "add_geo_axes",
     "check_output",
     "image_formats",
     "plot_comparison",
@@ -35,6 +41,7 @@ __all__ = [
     "plot_map",
     "plot_maps_side_by_side",
     "plot_tracks",
+    "save",
 ]
 
 _ROAD_CMAP = ListedColormap([(1, 1, 1, 0), (0.55, 0.55, 0.55, 1.0)])
@@ -82,7 +89,7 @@ def check_output(out: str | Path, flag: str = "--out") -> Path:
     return p
 
 
-def _save(fig: Figure, out: str | Path | None) -> Figure:
+def save(fig: Figure, out: str | Path | None) -> Figure:
     if out is not None:
         p = Path(out)
         p.parent.mkdir(parents=True, exist_ok=True)
@@ -113,9 +120,46 @@ def _map_axes(ax: Axes, geometry: GridGeometry, title: str) -> None:
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
-    ax.set_xlabel("x east (m)")
+    ax.set_xlabel(_MAP_X_LABEL)
     ax.set_ylabel("y north (m)")
     ax.set_title(title)
+
+
+def _smooth_pair(
+    u: FloatArray, v: FloatArray
+) -> tuple[Callable[[FloatArray], FloatArray], Callable[[FloatArray], FloatArray]]:
+    """u -> v and v -> u as cubic fits of the samples (smooth, and extrapolating beyond the
+    panel's edge, where matplotlib places the ticks it then drops)."""
+    from numpy.polynomial import Polynomial
+
+    fwd, inv = Polynomial.fit(u, v, 3), Polynomial.fit(v, u, 3)
+    return (lambda x: fwd(np.asarray(x, float))), (lambda y: inv(np.asarray(y, float)))
+
+
+def add_geo_axes(fig: Figure, lonlat: LonLat) -> Figure:
+    """Longitude ticks on top and latitude ticks on the right of every map panel of ``fig``.
+
+    Basemap-free: the degrees are those of the projection along the panel's centre lines
+    (longitude along the horizontal one, latitude along the vertical one); over a city the
+    meridians' convergence moves a tick by far less than its spacing. ``lonlat`` maps world
+    metres (n, 2) to degrees.
+    """
+    for ax in fig.axes:
+        if ax.get_xlabel() != _MAP_X_LABEL:
+            continue
+        (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+        xs, ys = np.linspace(x0, x1, 65), np.linspace(y0, y1, 65)
+        lon, _ = lonlat(np.column_stack([xs, np.full_like(xs, 0.5 * (y0 + y1))]))
+        _, lat = lonlat(np.column_stack([np.full_like(ys, 0.5 * (x0 + x1)), ys]))
+        top = ax.secondary_xaxis("top", functions=_smooth_pair(xs, lon))
+        right = ax.secondary_yaxis("right", functions=_smooth_pair(ys, lat))
+        top.set_xlabel("longitude (° E)")
+        right.set_ylabel("latitude (° N)")
+        for axis in (top.xaxis, right.yaxis):
+            axis.set_major_formatter(ScalarFormatter(useOffset=False))
+        top.tick_params(axis="x", labelrotation=30, labelsize=7)
+        right.tick_params(axis="y", labelsize=7)
+    return fig
 
 
 def plot_efficiency(
@@ -159,7 +203,7 @@ def plot_efficiency(
     ax.grid(alpha=0.3)
     ax.set_title(title)
     ax.legend(loc="lower right")
-    return _save(fig, out)
+    return save(fig, out)
 
 
 def plot_map(
@@ -178,7 +222,7 @@ def plot_map(
     fig = _new_figure(7, 6)
     ax = fig.add_subplot()
     _map_panel(fig, ax, values, geometry, road, road_geometry, title, unit, cmap, log, None)
-    return _save(fig, out)
+    return save(fig, out)
 
 
 def _map_panel(
@@ -267,7 +311,7 @@ def plot_maps_side_by_side(
     )
     if title:
         fig.suptitle(title)
-    return _save(fig, out)
+    return save(fig, out)
 
 
 def plot_tracks(
@@ -316,7 +360,7 @@ def plot_tracks(
         ax.plot(b[:, 0], b[:, 1], "s", ms=10, color="cyan", mec="k", label="base", zorder=3)
     _map_axes(ax, geometry, f"{title} ({t[0] / 60:.0f}–{t[-1] / 60:.0f} min)" if len(t) else title)
     ax.legend(loc="upper right", fontsize=7, ncols=2, framealpha=0.8)
-    return _save(fig, out)
+    return save(fig, out)
 
 
 def plot_comparison(
@@ -366,4 +410,4 @@ def plot_comparison(
     ax.set_ylabel(metric)
     ax.set_title(title or f"{metric}: mean and 95 % t-interval")
     ax.grid(axis="y", alpha=0.3)
-    return _save(fig, out)
+    return save(fig, out)

@@ -341,6 +341,7 @@ def _set_up(
     a_min = a_min_s(area_m2, r_f, sw.motion.speed_m_s, max(n, 1))
     ages0 = initial_ages(grid, a_min, sw.sensing.e0, streams.ages)
     ext = grid.fine.extent_m
+    geo = geo_frame_for(scenario, city)
     city_info = T.CityInfo(
         name=name,
         bbox_m=(ext[0], ext[2], ext[1], ext[3]),
@@ -349,6 +350,7 @@ def _set_up(
         search_cell_m=grid.cell_m,
         offset_m=offset,  # type: ignore[arg-type]
         net_digest=digest,
+        geo=geo.to_mapping() if geo is not None else {},
     )
     if replay is not None:
         try:
@@ -376,7 +378,7 @@ def _set_up(
         T.scenario_toml(scenario_toml_text(scenario)),
     ]
     writer = log_writer(
-        geo_frame_for(scenario, city),
+        geo,
         output.out,
         scenario.log,
         info,

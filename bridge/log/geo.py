@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -86,6 +87,26 @@ class GeoFrame:
         y = xy[:, 1] + (self.world_offset_m[1] - self.net_offset_m[1])
         lon, lat = self._proj(x, y, inverse=True)  # type: ignore[attr-defined]
         return np.asarray(lon, dtype=np.float64), np.asarray(lat, dtype=np.float64)
+
+    def to_mapping(self) -> dict[str, Any]:
+        """The frame as the log's ``city`` metadata records it (:attr:`CityInfo.geo`)."""
+        return {
+            "proj": self.proj,
+            "net_offset_m": list(self.net_offset_m),
+            "world_offset_m": list(self.world_offset_m),
+            "source": self.source,
+        }
+
+    @classmethod
+    def from_mapping(cls, m: Mapping[str, Any]) -> GeoFrame | None:
+        """Inverse of :meth:`to_mapping`; None for {} (a log of a city with no projection)."""
+        if not m.get("proj"):
+            return None
+        nx, ny = m.get("net_offset_m", (0.0, 0.0))
+        wx, wy = m.get("world_offset_m", (0.0, 0.0))
+        return cls(
+            str(m["proj"]), (float(nx), float(ny)), (float(wx), float(wy)), m.get("source", "")
+        )
 
     @classmethod
     def anchored(cls, lat_deg: float, lon_deg: float) -> GeoFrame:

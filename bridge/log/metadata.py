@@ -87,6 +87,9 @@ class CityInfo:
         offset_m: SUMO network offset: world = sumo + offset, m.
         net_digest: content digest of the SUMO network (its build hash; "" for the plain area
             and for logs written before it was recorded).
+        geo: the run's geographic projection, world metres -> WGS84 (``proj``: PROJ string,
+            ``net_offset_m``, ``world_offset_m``, ``source``: as :class:`bridge.log.geo.GeoFrame`);
+            {} when the city has none (and in logs written before it was recorded).
     """
 
     name: str = ""
@@ -96,6 +99,7 @@ class CityInfo:
     search_cell_m: float = 16.0
     offset_m: tuple[float, float] = (0.0, 0.0)
     net_digest: str = ""
+    geo: Mapping[str, Any] = field(default_factory=dict)
 
     def to_metadata(self) -> dict[str, str]:
         g = self.grid
@@ -109,6 +113,7 @@ class CityInfo:
             "search_cell_m": repr(float(self.search_cell_m)),
             "offset_m": json.dumps([float(v) for v in self.offset_m]),
             "net_digest": self.net_digest,
+            "geo": json.dumps(dict(self.geo)),
         }
 
     @classmethod
@@ -122,6 +127,7 @@ class CityInfo:
             search_cell_m=float(m.get("search_cell_m", "16.0")),
             offset_m=tuple(json.loads(m.get("offset_m", "[0,0]"))),  # type: ignore[arg-type]
             net_digest=m.get("net_digest", ""),
+            geo=json.loads(m.get("geo", "{}")),
         )
 
 

@@ -146,4 +146,3 @@ from bridge.log.truth import (
     frames_equal,
     quantise_frame,
 )
-

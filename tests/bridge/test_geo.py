@@ -30,6 +30,7 @@ from bridge.log.geo import (
     traffic_geojson,
 )
 from bridge.log.writer import LogWriter
+from swarmcity.errors import SwarmCityError
 from swarmcity.grid import GridGeometry
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -213,3 +214,56 @@ def test_braunschweig_run_writes_geo_topics_inside_the_city(tmp_path: Path) -> N
     assert (lo0, la0, lo1, la1) == pytest.approx((10.526, 52.270, 10.549, 52.289), abs=1e-3)
     assert xy[:, 0].min() >= lo0 and xy[:, 0].max() <= lo1
     assert xy[:, 1].min() >= la0 and xy[:, 1].max() <= la1
+    # the log records the projection, and `swarmcity map --lonlat` draws degrees from it
+    from analysis import maps, open_log
+
+    data = open_log(out).data
+    frame = maps.geo_frame(data)
+    ref = net_geo_frame(path, data.city.offset_m)
+    assert ref is not None
+    corners = np.array([[0.0, 0.0], [500.0, 700.0], [1500.0, 2000.0]])
+    np.testing.assert_allclose(np.array(frame.lonlat(corners)), np.array(ref.lonlat(corners)))
+    png = tmp_path / "map.png"
+    proc = subprocess.run(
+        [sys.executable, "-m", "bridge.cli", "map", str(out), "--out", str(png), "--lonlat"],
+        cwd=ROOT, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert png.stat().st_size > 10_000
+
+
+def test_lonlat_axes_give_the_degrees_of_the_projection() -> None:
+    """Top/right ticks of a map over an anchored frame at 52 N 10 E: 1000 m east is
+    0.014561 deg of longitude there (WGS84: pi a cos(phi) / (180 sqrt(1 - e^2 sin^2 phi)) =
+    68,677 m per degree), 1000 m north 0.0089874 deg of latitude (111,267 m per degree)."""
+    from analysis import plots
+
+    frame = GeoFrame.anchored(52.0, 10.0)
+    fig = plots.plot_map(np.ones((10, 10)), GridGeometry((0.0, 0.0), 100.0, (10, 10)))
+    plots.add_geo_axes(fig, frame.lonlat)
+    fig.canvas.draw()  # a secondary axis takes its limits from the parent's when drawn
+    (ax,) = [a for a in fig.axes if a.child_axes]
+    top, right = ax.child_axes
+    x0, x1 = top.get_xlim()
+    y0, y1 = right.get_ylim()
+    assert x0 == pytest.approx(10.0, abs=1e-9)
+    assert x1 - x0 == pytest.approx(1000.0 / 68_677.0, abs=1e-5)
+    # latitude is read along x = 500 m, where the parallel through the origin curves 2e-7 deg
+    # south of the grid line y = 0 (x^2 tan(phi) / (2 rho N))
+    assert y0 == pytest.approx(52.0, abs=1e-6)
+    assert y1 - y0 == pytest.approx(1000.0 / 111_267.0, abs=1e-6)
+    assert top.get_xlabel().startswith("longitude") and right.get_ylabel().startswith("latitude")
+
+
+def test_the_projection_rides_in_the_log_metadata() -> None:
+    from analysis import maps
+
+    frame = GeoFrame.anchored(52.0, 10.0)
+    info = T.CityInfo.from_metadata(T.CityInfo(geo=frame.to_mapping()).to_metadata())
+    back = GeoFrame.from_mapping(info.geo)
+    assert back is not None and back.proj == frame.proj
+    pts = np.array([[0.0, 0.0], [300.0, -200.0]])
+    np.testing.assert_array_equal(np.array(back.lonlat(pts)), np.array(frame.lonlat(pts)))
+    bare = T.CityInfo.from_metadata(T.CityInfo().to_metadata())
+    with pytest.raises(SwarmCityError, match=r"no geographic projection.*drop --lonlat"):
+        maps.geo_frame(SimpleNamespace(city=bare, path="plain.mcap"))  # type: ignore[arg-type]
