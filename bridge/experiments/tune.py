@@ -53,6 +53,7 @@ from bridge.experiments.genes import (
 )
 from bridge.experiments.results import log_status
 from swarmcity.errors import ConfigError, SimulationError
+from swarmcity.files import replace_when_done
 
 #: Tuning seeds are TUNE_SEED_BASE + 1.., held-out seeds HELD_OUT_SEED_BASE + 1.. (results use 1..).
 TUNE_SEED_BASE = 100
@@ -127,6 +128,15 @@ class TuneResult:
     wall_s: float
     fragment: str  # path of the TOML fragment
     settings: dict[str, Any] = field(default_factory=dict)
+    #: whether the fragment holds the tuned values: only when they beat the defaults on the
+    #: held-out seeds (:func:`adopted`); otherwise it holds the defaults' values
+    adopted: bool = True
+
+
+def adopted(test_default: Sequence[float], test_tuned: Sequence[float]) -> bool:
+    """A tune ships its result only if the mean over the held-out seeds is above the
+    defaults' (a tie or a loss ships the defaults: a tune never makes a scenario worse)."""
+    return bool(np.mean(test_tuned) > np.mean(test_default))
 
 
 def _record(
@@ -331,7 +341,8 @@ def tune(
         chosen = selection[k]
         tuning_fit_best = chosen["tuning_fitness"] if not chosen["default"] else fit_default
     say(f"tuning seeds: defaults {fit_default:.4f}, best {tuning_fit_best:.4f}")
-    values = decode(best, genes, sc.swarm, task)
+    adopt = adopted(test_def, test_tuned)
+    values = decode(best if adopt else x0, genes, sc.swarm, task)
     result = TuneResult(
         genes=tuple(g.name for g in genes),
         best_x=tuple(best.tolist()),
@@ -360,9 +371,11 @@ def tune(
             "model": "PM",
             "code": _code_version(),
         },
+        adopted=adopt,
     )
     frag.parent.mkdir(parents=True, exist_ok=True)
-    frag.write_text(fragment_text(result))
+    with replace_when_done(frag, "w") as fh:
+        fh.write(fragment_text(result))
     return result
 
 
@@ -454,6 +467,16 @@ def fragment_text(r: TuneResult) -> str:
         f"#   defaults: {_ci(r.test_default)}",
         f"#   tuned:    {_ci(r.test_tuned)}",
         f"#   tuned - defaults (paired): {_ci(diff)}",
+        *(
+            []
+            if r.adopted
+            else [
+                "# NOT ADOPTED: the tuned parameters are not better than the defaults on the "
+                "held-out seeds,",
+                "# so the tables below hold the DEFAULTS' values (a tune never ships a worse "
+                "configuration).",
+            ]
+        ),
         "# Use: merge these tables into a scenario file, or pass each line as --set swarm.<...>.",
         "# As a sweep variant (see bridge/experiments/plan.py):",
         "#   set = " + json.dumps(as_overrides(r.best_values)),
@@ -503,5 +526,10 @@ def tune_main(args: argparse.Namespace) -> int:
     print(f"held-out seeds {list(r.test_seeds)}: defaults {_ci(r.test_default)}")
     print(f"                      tuned    {_ci(r.test_tuned)}")
     print(f"                      tuned - defaults {_ci(diff)}")
+    if not r.adopted:
+        print(
+            "the tuned parameters are not better than the defaults on the held-out seeds: "
+            "the fragment holds the defaults (nothing to adopt)"
+        )
     print(f"fragment: {r.fragment}")
     return 0

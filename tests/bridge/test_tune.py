@@ -11,7 +11,7 @@ import pytest
 from bridge.cosim.scenario import load_scenario
 from bridge.experiments.executors import LocalExecutor
 from bridge.experiments.genes import GENES, decode, default_vector, genes_for_task
-from bridge.experiments.tune import tune
+from bridge.experiments.tune import TuneResult, adopted, fragment_text, tune
 from swarmcity.errors import ConfigError
 from swarmcity.params import SwarmParams
 
@@ -101,6 +101,8 @@ def test_tiny_tune_end_to_end(tmp_path: Path) -> None:
     text = out.read_text()
     assert "held-out seeds [1001]" in text and "[swarm.behaviours]" in text
     assert "re-scored on seeds [201]" in text
+    assert r.adopted == adopted(r.test_default, r.test_tuned)
+    assert ("NOT ADOPTED" in text) == (not r.adopted)
     sc = load_scenario(out)  # the fragment is a loadable scenario
     assert sc.swarm.behaviours.weights == pytest.approx(r.best_values["behaviours.weights"])
     assert sc.swarm.layers.traffic.kappa == pytest.approx(r.best_values["layers.traffic.kappa"])
@@ -123,3 +125,31 @@ def test_selection_without_seeds_is_a_config_error(tmp_path: Path) -> None:
             work_dir=tmp_path,
             progress=False,
         )
+
+
+def test_a_tune_that_does_not_beat_the_defaults_ships_the_defaults(tmp_path: Path) -> None:
+    """Held-out means 0.30 (defaults) against 0.29 or 0.30 (tuned): not adopted; 0.31: adopted.
+    A fragment that is not adopted says so and holds the defaults' values."""
+    assert not adopted([0.2, 0.4], [0.28, 0.30])
+    assert not adopted([0.2, 0.4], [0.3, 0.3])  # a tie is not an improvement
+    assert adopted([0.2, 0.4], [0.3, 0.32])
+    sc = load_scenario(REPO / "scenarios" / "traffic.toml")
+    genes = genes_for_task("traffic", ["w1", "kappa"])
+    defaults = decode(default_vector(genes, sc.swarm, "traffic"), genes, sc.swarm, "traffic")
+    r = TuneResult(
+        genes=("w1", "kappa"), best_x=(0.9, 0.9), best_values=defaults,
+        tuning_fitness_best=0.5, tuning_fitness_default=0.4, test_seeds=(1001, 1002),
+        test_default=(0.2, 0.4), test_tuned=(0.28, 0.30), evaluations=10, wall_s=1.0,
+        fragment=str(tmp_path / "f.toml"),
+        settings={"scenario": "traffic.toml", "task": "traffic", "drones": 10,
+                  "duration_s": 600.0, "tuning_seeds": [101], "maxiter": 1, "popsize": 1,
+                  "de_seed": 1, "model": "PM"},
+        adopted=False,
+    )  # fmt: skip
+    text = fragment_text(r)
+    assert "NOT ADOPTED" in text and "DEFAULTS' values" in text
+    f = tmp_path / "f.toml"
+    f.write_text(text)
+    back = load_scenario(f)
+    assert back.swarm.layers.traffic.kappa == pytest.approx(sc.swarm.layers.traffic.kappa)
+    assert back.swarm.behaviours.weights == pytest.approx(sc.swarm.behaviours.weights)
