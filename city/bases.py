@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
+from scipy.spatial.distance import cdist
 
 from swarmcity.errors import CityBuildError
 from swarmcity.grid import GridGeometry
@@ -35,6 +36,49 @@ def open_ground(
     else:
         dist_m = np.full(road.shape, np.inf)
     return area & ~streets & ~blocked & (dist_m >= clearance_m) & (dist_m <= reach_m)
+
+
+def road_medoids(road: BoolArray, geom: GridGeometry, n: int, max_points: int = 2000) -> FloatArray:
+    """(n, 2) world metres: the k-medoids of the road cells of ``road`` (nx, ny) on ``geom``,
+    by Euclidean road-cell distance.
+
+    The road cells are thinned to at most ``max_points`` on a regular stride (deterministic);
+    the start is the farthest-point traversal from the road cell nearest the roads' centroid,
+    then Voronoi assignment and per-cluster medoid update (the member with the least summed
+    distance to its cluster) alternate until the medoids stop moving (at most 50 rounds).
+    Raises :class:`CityBuildError` when there is no road cell.
+    """
+    ii, jj = np.nonzero(np.asarray(road, dtype=bool))
+    if len(ii) == 0:
+        raise CityBuildError("the network has no road cell to place the bases on; give city.bases")
+    xs, ys = geom.centres()
+    pts = np.column_stack([xs[ii], ys[jj]])
+    stride = max(1, int(np.ceil(len(pts) / max_points)))
+    pts = pts[::stride]
+    n = int(min(n, len(pts)))
+    # farthest-point start: deterministic, spreads the seeds over the whole road network
+    first = int(np.argmin(np.sum((pts - pts.mean(axis=0)) ** 2, axis=1)))
+    med = [first]
+    d_near = cdist(pts, pts[first : first + 1])[:, 0]
+    while len(med) < n:
+        nxt = int(np.argmax(d_near))
+        med.append(nxt)
+        d_near = np.minimum(d_near, cdist(pts, pts[nxt : nxt + 1])[:, 0])
+    medoids = np.asarray(med, dtype=np.int64)
+    for _ in range(50):
+        lab = np.argmin(cdist(pts, pts[medoids]), axis=1)  # (P,) nearest medoid
+        new = medoids.copy()
+        for c in range(n):
+            members = np.flatnonzero(lab == c)
+            if len(members) == 0:
+                continue
+            q = pts[members]
+            cost = cdist(q, q).sum(axis=1)
+            new[c] = members[int(np.argmin(cost))]
+        if np.array_equal(new, medoids):
+            break
+        medoids = new
+    return pts[medoids].copy()
 
 
 def place_bases(

@@ -48,8 +48,8 @@ class CityConfig(Config):
     )
     bases: tuple[tuple[float, float], ...] = param(
         (),
-        doc="charging bases (x, y) in world metres; empty = spec defaults scaled to the box, "
-        "nudged to open ground",
+        doc="charging bases (x, y) in world metres; empty = spec defaults (own nets: the "
+        "k-medoids of the road cells), nudged to open ground",
     )
     n_bases: int = param(
         5, lo=1, hi=50, doc="number of bases placed automatically if 'bases' empty"

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from city.bases import open_ground, place_bases
+from city.bases import open_ground, place_bases, road_medoids
 from city.build import BuildResult, build_layout_net, import_net
 from city.config import CitySettings
 from city.demand import Clock, DemandModel, parse_route_file, route_file_weights, write_vtypes
@@ -212,8 +212,10 @@ def load_city(settings: CitySettings, force_build: bool = False) -> City:
         nominal = np.asarray(cc.bases, dtype=np.float64)
     elif layout is not None and cc.n_bases == 5:
         nominal = layout.default_bases
-    else:
+    elif layout is not None:
         nominal = spec_bases(bbox[0], bbox[1], cc.n_bases)
+    else:  # a user's network: spread the bases over its roads
+        nominal = road_medoids(rasters.road.data, geom, cc.n_bases)
     if cc.bases:
         check_given_bases(nominal, rasters.area.data, geom, src=cc.net)
     bases = place_bases(nominal, ok, geom, keep_given=bool(cc.bases))

@@ -215,7 +215,8 @@ class SwarmDecisions:
                 "prev": prev_l[r] if hp_l[r] else None,
                 "goal": goal_l[r],
                 "candidates": cr if full else [c for c, v in zip(cr, vr, strict=True) if v],
-                "chosen": idx_l[r],
+                # an index into the recorded (valid) candidates, as the record states
+                "chosen": idx_l[r] if full or idx_l[r] < 0 else sum(vr[: idx_l[r]]),
                 "tie": bool(tie_l[r]),
                 "reason": reason,
             }
