@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from analysis import fields as F
+from analysis import health as HL
 from analysis import heatmap as H
 from analysis import metrics as M
 from analysis import operations as O
@@ -22,7 +23,14 @@ from swarmcity.ages import a_min_s, initial_ages
 from swarmcity.errors import InputError
 from swarmcity.modes import Mode
 
-__all__ = ["age_series", "compute_report", "field_maps", "format_report", "heat_maps"]
+__all__ = [
+    "age_series",
+    "compute_report",
+    "field_maps",
+    "format_report",
+    "health_of",
+    "heat_maps",
+]
 
 _FIELD_TOPICS = {"temperature": "°C", "humidity": "%RH", "pollution": "µg/m³"}
 
@@ -277,6 +285,43 @@ def _ops_part(d: LogData, p: dict[str, float]) -> dict[str, Any]:
     }
 
 
+def health_of(d: LogData) -> HL.RunHealth | None:
+    """The figures of the run's warnings (:mod:`analysis.health`) from the log: its instants
+    through the same :class:`~analysis.health.HealthTracker` as the run; None without drones."""
+    if d.n_drones == 0 or len(d.t_s) == 0:
+        return None
+    p = _params(d)
+    grid = d.grid()
+    road = _pad(d.mask("road"), grid.fine.shape) & grid.area
+    tr = HL.HealthTracker(road, grid.dl_m, d.n_drones, p["footprint_radius_m"], p["speed_m_s"])
+    seen = d.seen(p["footprint_radius_m"])
+    mode = d.mode
+    airborne = (mode >= 0) & (mode != Mode.LANDED) & (mode != Mode.LOST)
+    dt = d.epoch_s
+    xy = d.drone_xy_m
+    for i in range(len(d.t_s)):
+        tr.observe(xy[i], d.sensing[i], airborne[i], seen.row(i), dt)
+    tele = [e.data.get("teleports") for e in d.events if e.kind == "traffic_summary"]
+    teleports = int(tele[-1]) if tele and tele[-1] is not None else None
+    return tr.health(d.t_end_s - float(d.t_s[0]), teleports)
+
+
+def _health_part(d: LogData) -> dict[str, Any]:
+    h = health_of(d)
+    if h is None:
+        return {}
+    return {
+        "road_observed_fraction": _f(h.road_observed_fraction),
+        "coverable_fraction": _f(h.coverable_fraction),
+        "drone_spread_m": [_f(v) for v in h.drone_spread_m],
+        "drone_sensing_s": [_f(v) for v in h.drone_sensing_s],
+        "min_separation_m": _f(h.min_separation_m),
+        "pairs_under_1m": h.pairs_under_1m,
+        "teleports": h.teleports,
+        "warnings": HL.run_warnings(h),
+    }
+
+
 def _self_reported(d: LogData, eta_series: dict[str, Any], key: str) -> dict[str, Any] | None:
     vals = [(m.t_start_s, m.values.get(key)) for m in d.metrics if key in m.values]
     if not vals:
@@ -328,6 +373,8 @@ def compute_report(d: LogData, window_s: float = 30.0, age: bool = True) -> dict
         rep["age"] = _age_part(d, p, None)
     rep["fields"] = _field_part(d)
     rep["operations"] = _ops_part(d, p)
+    rep["health"] = _health_part(d)
+    rep["warnings"] = rep["warnings"] + rep["health"].get("warnings", [])
     rep["self_reported"] = {
         "eta_cars": _self_reported(d, rep["cars"]["series"], "eta_cars"),
         "eta_pedestrians": _self_reported(d, rep["pedestrians"]["series"], "eta_pedestrians"),
@@ -439,6 +486,14 @@ def format_report(rep: dict[str, Any]) -> str:
         f"  min separation {_fmt(o['min_separation_m'], 2)} m  violations (< R_s) "
         f"{o['violations']}  collisions (< 1 m) {o['collisions']}",
     ]
+    hl = rep.get("health") or {}
+    if hl:
+        spread = " ".join(_fmt(v, 0) for v in hl["drone_spread_m"])
+        lines += [
+            f"  road area observed {_fmt(hl['road_observed_fraction'])} (coverable "
+            f"{_fmt(hl['coverable_fraction'])})  teleports {_fmt(hl['teleports'])}",
+            f"  each drone's spread (RMS from its mean position), m: {spread}",
+        ]
     if kinds:
         lines.append(f"  detections per drone (cars) {c['detections_per_drone']}")
     sr = rep.get("self_reported", {}).get("eta_cars")

@@ -197,6 +197,17 @@ def summary_text(result: Any, scenario: Any) -> str:
         left_out.append(f"{s.traffic_object_errors} objects that vanished during a step")
     if left_out:
         lines.append("left out of the traffic truth and the detections: " + "; ".join(left_out))
+    health = getattr(s, "health", None)
+    if health is not None:
+        from analysis.health import run_warnings
+
+        h = health
+        lines.append(
+            f"road area observed: {100 * h.road_observed_fraction:.1f} % (the footprints could "
+            f"have swept {100 * h.coverable_fraction:.0f} %); closest approach "
+            f"{h.min_separation_m:.2f} m"
+        )
+        lines.extend(f"warning: {w}" for w in run_warnings(h))
     lines.append(f"log: {result.out} ({result.size_bytes / 1e6:.1f} MB)")
     lines.append(f"next: swarmcity report {result.out}")
     lines.append(f"      swarmcity map {result.out} --out map.png")

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from analysis.health import HealthTracker, RunHealth
 from bridge.cosim.clock import Clock
 from bridge.cosim.sensors import KIND_CAR, KIND_PEDESTRIAN, camera_hits
 from bridge.log import topics as T
@@ -83,6 +84,8 @@ class RunStats:
     #: object-frames left out of the truth because SUMO gave no valid position (teleporting)
     traffic_invalid_positions: int = 0
     efficiency: dict[str, float] = field(default_factory=dict)
+    #: the figures of the run's warnings (analysis.health), filled at the end (None: no swarm)
+    health: RunHealth | None = None
 
 
 @dataclass
@@ -136,6 +139,15 @@ class CoSimulation:
         # its first step to insert the cars); frames are re-stamped with mission time, so a
         # replay of this log is indexed by mission time.
         self._traffic_t0_s = float(getattr(self.traffic, "time_s", 0.0) or 0.0)
+        sw = self.swarm
+        self._health = (
+            None
+            if sw is None
+            else HealthTracker(
+                self.world.road, self.world.grid.dl_m, sw.n_drones, self.footprint_radius_m,
+                sw.params.motion.speed_m_s,
+            )
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ the loop
     def run(self, on_epoch: Callable[[int, float], None] | None = None) -> RunStats:
@@ -225,6 +237,10 @@ class CoSimulation:
         # swarm's footprint union (sorted unique flat indices)
         cells = footprint_union(self.world.grid.fine, xy, self.footprint_radius_m, sensing)
         self._ages.observe(t_s, cells, sorted_unique=True)
+        if self._health is not None and self.swarm is not None:
+            mode = self.swarm.mode
+            airborne = (mode != Mode.LANDED) & (mode != Mode.LOST)
+            self._health.observe(xy, sensing, airborne, cells, self.clock.epoch_s)
         mean_age = self._ages.mean_age(t_s)
         self._win_age_sum += mean_age
         self._win_age_n += 1
@@ -421,6 +437,13 @@ class CoSimulation:
         end_age = self._ages.mean_age(t_end_s)
         eff["E_end"] = self.a_min_s / end_age if end_age > 0 else nan
         eff["a_min_s"] = self.a_min_s
+        if self._health is not None:
+            teleports = self.stats.teleports if self.traffic is not None else None
+            self.stats.health = self._health.health(t_end_s, teleports)
+        if self.traffic is not None:  # for the report's teleport warning (analysis.health)
+            self.log.write_event(
+                T.Event(t_end_s, "traffic_summary", -1, {"teleports": int(self.stats.teleports)})
+            )
 
 
 def _empty_state(t_s: float) -> T.SwarmState:
