@@ -6,9 +6,10 @@ fills the figures as it goes (``bridge.cosim.sim``), the report from the log
 
 - **drones stay local**: the swarm observed less than :data:`LOCAL_FRACTION` of the road area it
   could have observed (``min(1, N 2 R_f V_n T_sensing / A_road)``, the area its footprints
-  could sweep in the time they were sensing, against the road area), or a drone sensing for at
-  least :data:`SPREAD_MIN_S` stayed within :data:`SPREAD_M` (RMS distance of its positions from
-  their mean) of one spot: it circled one patch;
+  could sweep in the time they were sensing, against the road area), or a drone that flew at
+  least :data:`SPREAD_MIN_PATH_M` while sensing (V_n times its sensing time) stayed within
+  :data:`SPREAD_M` (RMS distance of its positions from their mean) of one spot: it circled one
+  patch;
 - **near collisions**: a pair of airborne drones came under 1 m at a sampled instant;
 - **teleports**: SUMO teleported more than :data:`TELEPORTS_PER_H` vehicles per hour (at least
   that many in a shorter run): the demand jams (too many cars for the network, or a route file
@@ -26,7 +27,7 @@ from numpy.typing import NDArray
 __all__ = [
     "LOCAL_FRACTION",
     "SPREAD_M",
-    "SPREAD_MIN_S",
+    "SPREAD_MIN_PATH_M",
     "TELEPORTS_PER_H",
     "HealthTracker",
     "RunHealth",
@@ -36,11 +37,11 @@ __all__ = [
 
 #: A swarm that observed less than this fraction of the road area it could cover stayed local.
 LOCAL_FRACTION = 0.25
-#: A drone whose positions stay within this RMS distance of their mean, m, circled one patch
-#: (three search cells of 16 m; a drone sensing for 5 min at 5 m/s flies 1.5 km).
+#: A drone whose positions stay within this RMS distance of their mean, m (three search cells
+#: of 16 m), circled one patch ...
 SPREAD_M = 48.0
-#: ... when it was sensing for at least this long, s.
-SPREAD_MIN_S = 300.0
+#: ... when it flew at least this far while sensing, m (5 min at 5 m/s).
+SPREAD_MIN_PATH_M = 1500.0
 #: More teleports per hour than this say the demand jams.
 TELEPORTS_PER_H = 5.0
 
@@ -57,6 +58,7 @@ class RunHealth:
         drone_spread_m: (N,) per drone, RMS distance of its sensing positions from their mean, m
             (NaN for a drone that never sensed).
         drone_sensing_s: (N,) per drone, time spent sensing, s.
+        speed_m_s: nominal speed V_n, m/s.
         min_separation_m: closest approach of two airborne drones at a sampled instant, m.
         pairs_under_1m: pair-instants (sampled) with two airborne drones under 1 m.
         teleports: vehicles SUMO teleported, or None when unknown (an older log).
@@ -67,6 +69,7 @@ class RunHealth:
     coverable_fraction: float
     drone_spread_m: tuple[float, ...]
     drone_sensing_s: tuple[float, ...]
+    speed_m_s: float
     min_separation_m: float
     pairs_under_1m: int
     teleports: int | None
@@ -95,13 +98,13 @@ def run_warnings(h: RunHealth) -> list[str]:
     stuck = [
         (i, s)
         for i, (s, t) in enumerate(zip(h.drone_spread_m, h.drone_sensing_s, strict=True))
-        if t >= SPREAD_MIN_S and math.isfinite(s) and s < SPREAD_M
+        if t * h.speed_m_s >= SPREAD_MIN_PATH_M and math.isfinite(s) and s < SPREAD_M
     ]
     if stuck:
         which = ", ".join(f"{i} ({s:.0f} m)" for i, s in stuck)
         out.append(
             f"{len(stuck)} drone(s) circled one patch (RMS distance from their mean position "
-            f"under {SPREAD_M:.0f} m while sensing >= {SPREAD_MIN_S:.0f} s): {which}"
+            f"under {SPREAD_M:.0f} m after flying >= {SPREAD_MIN_PATH_M:.0f} m): {which}"
         )
     if h.pairs_under_1m > 0:
         out.append(
@@ -193,6 +196,7 @@ class HealthTracker:
             coverable_fraction=cov,
             drone_spread_m=tuple(float(v) for v in spread),
             drone_sensing_s=tuple(float(v) for v in self._sensing_s),
+            speed_m_s=self._v,
             min_separation_m=self.min_separation_m,
             pairs_under_1m=self.pairs_under_1m,
             teleports=teleports,
