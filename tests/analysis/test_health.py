@@ -1,4 +1,4 @@
-"""The warnings of a run that went wrong (analysis/health.py): rules, figures, and where they show."""
+"""The warnings of a run that went wrong (analysis/health.py): rules, figures, where they show."""
 
 from __future__ import annotations
 
