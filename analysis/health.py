@@ -5,7 +5,7 @@ fills the figures as it goes (``bridge.cosim.sim``), the report from the log
 (:func:`analysis.report.compute_report`). The rules:
 
 - **drones stay local**: the swarm observed less than :data:`LOCAL_FRACTION` of the road area it
-  could have observed (``min(1, N 2 R_f V_n T_sensing / A_road)``, the area its footprints
+  could have observed (once its drones flew :data:`SPREAD_MIN_PATH_M` on average while sensing) (``min(1, N 2 R_f V_n T_sensing / A_road)``, the area its footprints
   could sweep in the time they were sensing, against the road area), or a drone that flew at
   least :data:`SPREAD_MIN_PATH_M` while sensing (V_n times its sensing time) stayed within
   :data:`SPREAD_M` (RMS distance of its positions from their mean) of one spot: it circled one
@@ -35,8 +35,10 @@ __all__ = [
     "run_warnings",
 ]
 
-#: A swarm that observed less than this fraction of the road area it could cover stayed local.
-LOCAL_FRACTION = 0.25
+#: A swarm that observed less than this fraction of the road area it could cover stayed local
+#: (issue 16's target: half of the road area in an hour, when the footprints could sweep it all;
+#: the default swarm observes 0.93 of SwarmCity's roads in 600 s, a random walk 0.32).
+LOCAL_FRACTION = 0.5
 #: A drone whose positions stay within this RMS distance of their mean, m (three search cells
 #: of 16 m), circled one patch ...
 SPREAD_M = 48.0
@@ -89,7 +91,9 @@ def run_warnings(h: RunHealth) -> list[str]:
     """The warnings of a run (module docstring), each one line of plain text; [] if all is well."""
     out: list[str] = []
     obs, cov = h.road_observed_fraction, h.coverable_fraction
-    if math.isfinite(obs) and math.isfinite(cov) and cov > 0 and obs < LOCAL_FRACTION * cov:
+    flown_m = h.speed_m_s * float(np.mean(h.drone_sensing_s)) if h.drone_sensing_s else 0.0
+    long_enough = flown_m >= SPREAD_MIN_PATH_M
+    if long_enough and math.isfinite(obs) and math.isfinite(cov) and obs < LOCAL_FRACTION * cov:
         out.append(
             f"drones stayed local: {100 * obs:.1f} % of the road area was ever observed, where "
             f"the swarm's footprints could have swept {100 * cov:.0f} % of it (check the bases' "

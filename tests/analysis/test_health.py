@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from analysis.health import (
     LOCAL_FRACTION,
@@ -15,10 +18,14 @@ from analysis.health import (
     coverable_fraction,
     run_warnings,
 )
+from analysis.loader import load_log
+from analysis.report import compute_report
 from bridge.cli.run import summary_text
 from bridge.cosim.runner import RunResult
 from bridge.cosim.scenario import load_scenario
 from bridge.cosim.sim import RunStats
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _health(**kw: object) -> RunHealth:
@@ -44,10 +51,14 @@ def test_a_healthy_run_has_no_warning() -> None:
 def test_each_rule_fires_alone() -> None:
     local = run_warnings(_health(road_observed_fraction=0.078))
     assert len(local) == 1 and "stayed local: 7.8 %" in local[0]
-    # a short run could sweep only 20 % of the roads: 6 % observed is then fine ...
-    assert run_warnings(_health(road_observed_fraction=0.06, coverable_fraction=0.2)) == []
-    # ... but not under a quarter of it
-    assert run_warnings(_health(road_observed_fraction=0.04, coverable_fraction=0.2))
+    assert run_warnings(_health(road_observed_fraction=0.45))
+    # footprints that could sweep only 20 % of the roads: 11 % observed is then fine ...
+    assert run_warnings(_health(road_observed_fraction=0.11, coverable_fraction=0.2)) == []
+    # ... but not under half of it
+    assert run_warnings(_health(road_observed_fraction=0.09, coverable_fraction=0.2))
+    # the rule waits until the drones flew 1.5 km on average (take-off, the first legs)
+    short = {"drone_sensing_s": (250.0, 250.0), "duration_s": 300.0}
+    assert run_warnings(_health(road_observed_fraction=0.1, **short)) == []
     patch = run_warnings(_health(drone_spread_m=(200.0, 30.0)))
     assert len(patch) == 1 and "1 (30 m)" in patch[0]
     # a drone that flew less than 1.5 km while sensing may stay close (a short or slow run)
@@ -103,3 +114,26 @@ def test_the_run_summary_prints_the_warnings() -> None:
     good = text(_health())
     assert "road area observed: 80.0 %" in good and "warning" not in good
     assert "road area observed" not in text(None)  # no swarm: no figures
+
+
+@pytest.mark.sumo
+def test_a_swarm_confined_by_a_tiny_far_field_is_warned_about(tmp_path: Path) -> None:
+    # all the weight on the far field, whose radius holds no cell: every candidate scores 0.5,
+    # the drones random-walk around their bases (SwarmCity, 600 s)
+    out = tmp_path / "local.mcap"
+    proc = subprocess.run(
+        [sys.executable, "-m", "bridge.cli", "run", "--duration", "600", "--out", str(out),
+         "--no-progress", "--set", "swarm.behaviours.weights=[0, 0, 0, 0, 1, 0]",
+         "--set", "swarm.behaviours.r_ff_m=0", "--set", "log.decisions=false",
+         "--set", "log.maps_period_s=600", "--set", "log.scene_period_s=10"],
+        capture_output=True, text=True, cwd=ROOT, timeout=900,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "warning: drones stayed local" in proc.stdout
+    rep = compute_report(load_log(out), age=False)
+    h = rep["health"]
+    assert h["road_observed_fraction"] < LOCAL_FRACTION * h["coverable_fraction"]
+    assert any("drones stayed local" in w for w in rep["warnings"])
+    # the summary and the report saw the same figures
+    line = next(x for x in proc.stdout.splitlines() if x.startswith("road area observed"))
+    assert f"{100 * h['road_observed_fraction']:.1f} %" in line
