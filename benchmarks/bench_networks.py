@@ -119,7 +119,7 @@ def main() -> None:
         only = {s.strip() for s in args.only.split(",") if s.strip()}
         rows = []
         for label, net, routes in networks(work):
-            if only and label not in only and label.split("+")[0] not in only:
+            if only and label not in only and label.split()[0].split("+")[0] not in only:
                 continue
             out = work / f"{label.split()[0].replace('+', '_')}.mcap"
             wall = fly(net, routes, out, args.duration, args.seed)
