@@ -13,12 +13,12 @@ from typing import Any
 import numpy as np
 
 from analysis import fields as F
-from analysis import health as HL
 from analysis import heatmap as H
 from analysis import metrics as M
 from analysis import operations as O
 from analysis.logdata import KindData, LogData
 from bridge.log import topics as T
+from swarmcity import health as HL
 from swarmcity.ages import a_min_s, initial_ages
 from swarmcity.errors import InputError
 from swarmcity.modes import Mode
@@ -286,8 +286,8 @@ def _ops_part(d: LogData, p: dict[str, float]) -> dict[str, Any]:
 
 
 def health_of(d: LogData) -> HL.RunHealth | None:
-    """The figures of the run's warnings (:mod:`analysis.health`) from the log: its instants
-    through the same :class:`~analysis.health.HealthTracker` as the run; None without drones."""
+    """The figures of the run's warnings (:mod:`swarmcity.health`) from the log: its instants
+    through the same :class:`~swarmcity.health.HealthTracker` as the run; None without drones."""
     if d.n_drones == 0 or len(d.t_s) == 0:
         return None
     p = _params(d)

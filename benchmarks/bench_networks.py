@@ -12,7 +12,7 @@ shipped with the eclipse-sumo wheel, each with and without its own route file wh
 Per network it prints the window efficiency (after 300 s) against its bound eta_max, the
 traffic-map Spearman Q_heat, the road area ever observed, each drone's spread (RMS distance
 from its mean position), the closest approach of two airborne drones and SUMO's teleports, and
-the run's warnings (analysis/health.py). The targets of issue 16: Spearman >= 0.5,
+the run's warnings (swarmcity/health.py). The targets of issue 16: Spearman >= 0.5,
 eta >= eta_max / 4, road observed >= 0.5, no pair under 1 m.
 
 Each run is a separate ``swarmcity run`` process (libsumo: one SUMO per process); the figures

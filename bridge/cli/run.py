@@ -199,7 +199,7 @@ def summary_text(result: Any, scenario: Any) -> str:
         lines.append("left out of the traffic truth and the detections: " + "; ".join(left_out))
     health = getattr(s, "health", None)
     if health is not None:
-        from analysis.health import run_warnings
+        from swarmcity.health import run_warnings
 
         h = health
         lines.append(

@@ -33,7 +33,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.health import HealthTracker, RunHealth
 from bridge.cosim.clock import Clock
 from bridge.cosim.sensors import KIND_CAR, KIND_PEDESTRIAN, camera_hits
 from bridge.log import topics as T
@@ -41,6 +40,7 @@ from bridge.log.writer import LogWriter
 from bridge.traffic.protocol import TrafficFrame, TrafficSource
 from swarmcity.ages import AgeTracker
 from swarmcity.efficiency import WindowEfficiency
+from swarmcity.health import HealthTracker, RunHealth
 from swarmcity.modes import Mode
 from swarmcity.swarm import Detections, Swarm, World, footprint_union
 
@@ -84,7 +84,7 @@ class RunStats:
     #: object-frames left out of the truth because SUMO gave no valid position (teleporting)
     traffic_invalid_positions: int = 0
     efficiency: dict[str, float] = field(default_factory=dict)
-    #: the figures of the run's warnings (analysis.health), filled at the end (None: no swarm)
+    #: the figures of the run's warnings (swarmcity.health), filled at the end (None: no swarm)
     health: RunHealth | None = None
 
 
@@ -440,7 +440,7 @@ class CoSimulation:
         if self._health is not None:
             teleports = self.stats.teleports if self.traffic is not None else None
             self.stats.health = self._health.health(t_end_s, teleports)
-        if self.traffic is not None:  # for the report's teleport warning (analysis.health)
+        if self.traffic is not None:  # for the report's teleport warning (swarmcity.health)
             self.log.write_event(
                 T.Event(t_end_s, "traffic_summary", -1, {"teleports": int(self.stats.teleports)})
             )

@@ -1,4 +1,4 @@
-"""The warnings of a run that went wrong (analysis/health.py): rules, figures, where they show."""
+"""The warnings of a run that went wrong (swarmcity/health.py): rules, figures, where they show."""
 
 from __future__ import annotations
 
@@ -10,7 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis.health import (
+from analysis.loader import load_log
+from analysis.report import compute_report
+from bridge.cli.run import summary_text
+from bridge.cosim.runner import RunResult
+from bridge.cosim.scenario import load_scenario
+from bridge.cosim.sim import RunStats
+from swarmcity.health import (
     LOCAL_FRACTION,
     SPREAD_M,
     HealthTracker,
@@ -18,12 +24,6 @@ from analysis.health import (
     coverable_fraction,
     run_warnings,
 )
-from analysis.loader import load_log
-from analysis.report import compute_report
-from bridge.cli.run import summary_text
-from bridge.cosim.runner import RunResult
-from bridge.cosim.scenario import load_scenario
-from bridge.cosim.sim import RunStats
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -190,7 +190,7 @@ def test_report_and_map_commands_on_the_real_log(hour_log: Path, tmp_path: Path)
     last = [v for v in eta[-20:] if v is not None]
     assert rep["cars"]["eta_final"] == pytest.approx(sum(last) / len(last))
     assert outs[1].startswith(f"wrote {png} (traffic: truth vs swarm map")  # default: the task
-    # the default run spreads, keeps apart and does not jam: no health warning (analysis/health.py)
+    # the default run spreads, keeps apart and does not jam: no health warning (swarmcity/health.py)
     h = rep["health"]
     assert h["warnings"] == [], h["warnings"]
     assert h["road_observed_fraction"] > 0.5 and h["pairs_under_1m"] == 0

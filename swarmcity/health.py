@@ -5,8 +5,9 @@ fills the figures as it goes (``bridge.cosim.sim``), the report from the log
 (:func:`analysis.report.compute_report`). The rules:
 
 - **drones stay local**: the swarm observed less than :data:`LOCAL_FRACTION` of the road area it
-  could have observed (once its drones flew :data:`SPREAD_MIN_PATH_M` on average while sensing) (``min(1, N 2 R_f V_n T_sensing / A_road)``, the area its footprints
-  could sweep in the time they were sensing, against the road area), or a drone that flew at
+  could have observed (``min(1, N 2 R_f V_n T_sensing / A_road)``, the area its footprints
+  could sweep in the time they were sensing, against the road area; judged once its drones
+  flew :data:`SPREAD_MIN_PATH_M` on average while sensing), or a drone that flew at
   least :data:`SPREAD_MIN_PATH_M` while sensing (V_n times its sensing time) stayed within
   :data:`SPREAD_M` (RMS distance of its positions from their mean) of one spot: it circled one
   patch;
