@@ -24,12 +24,14 @@ Public API (N drones, B bases; arrays float64 unless stated):
     known (from broadcasts) to be heading to / queued at / landed on each base.
 ``queue_targets(mode, state, positions_m, bases_m, params) -> (targets (N, 2), to_pad (N,) bool)``:
     where each RETURN / QUEUED agent must fly: the pad (base centre) for RETURN agents and the
-    head of a free pad's queue, else its hover slot on the ring (slots 60° apart, heading
-    convention (sin θ, cos θ), 6 per ring, further rings at k·ring radius). NaN for others.
+    head of a free pad's queue once the landing zone (inside the ring) is clear, else its hover
+    slot on the ring (slots 60° apart, heading convention (sin θ, cos θ), 6 per ring, further
+    rings at k·ring radius), reached round the approach circle (the roundabout). NaN for others.
+``approach_radius_m(params, ring) -> (..)``: the approach circle outside a ring, ring·(1.5 + i).
 ``battery_step(mode, state, positions_m, speed_m_s, dpsi_rad, t_s, dt_s, bases_m,
     v_nominal_m_s, params, base_load=None) -> BatteryUpdate``: one control tick of the whole mode
     logic of §9 at once: drain; depletion (e ≤ 0 airborne) -> LOST; SURVEY -> RETURN on the
-    trigger (base chosen); RETURN -> QUEUED within the ring; queue head on a free pad within
+    trigger (base chosen); RETURN -> QUEUED within the approach circle (1.5 × ring); queue head on a free pad within
     ``land_radius_m`` -> LANDED (exchange_s timer); LANDED timer over -> charge 1 and TAKEOFF
     (takeoff_s timer) or SURVEY at once if takeoff_s = 0; TAKEOFF timer over -> SURVEY.
 ``BatteryUpdate``: ``mode`` (N,) int8, ``state``, and event masks (N,) bool ``started_return``,
@@ -52,6 +54,7 @@ from numpy.typing import NDArray
 from swarmcity import energy as _en
 from swarmcity.config import Config, param
 from swarmcity.modes import LANDED as _LANDED
+from swarmcity.modes import LOST as _LOST
 from swarmcity.modes import QUEUED as _QUEUED
 from swarmcity.modes import RETURN as _RETURN
 from swarmcity.modes import TAKEOFF as _TAKEOFF
@@ -249,6 +252,35 @@ def _queue_rank(mode: NDArray[np.int8], state: BatteryState, n_bases: int) -> In
     return rank
 
 
+def approach_radius_m(params: BatteryParams, ring: IntArray | int) -> NDArray[np.float64]:
+    """Radius of the approach circle outside hover ring ``ring`` (0-based), m: halfway to the
+    next ring, ring·(1.5 + ring index) (design choice, spec §9). RETURN agents join the queue
+    on reaching the first one (1.5 × the ring radius: 22.5 m at the defaults)."""
+    return params.queue_ring_m * (1.5 + np.asarray(ring, dtype=np.float64))
+
+
+def _zone_clear(
+    mode: NDArray[np.int8],
+    target: IntArray,
+    positions_m: FloatArray,
+    bases_m: FloatArray,
+    head: int,
+    ring_m: float,
+) -> bool:
+    """Whether queue head ``head`` may leave its slot for the pad of its base (the landing
+    sequence of spec §9, design choice): it is already within half the ring of the pad, or no
+    other airborne agent (not LANDED / LOST) except the QUEUED agents of this base is inside
+    the ring (the landing zone, where a drone that has just taken off is still climbing out)."""
+    j = target[head]
+    p = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)
+    d = np.hypot(p[:, 0] - bases_m[j, 0], p[:, 1] - bases_m[j, 1])
+    if d[head] < 0.5 * ring_m:
+        return True
+    other = (mode != _LANDED) & (mode != _LOST) & ~((mode == _QUEUED) & (target == j))
+    other[head] = False
+    return not bool((other & (d < ring_m)).any())
+
+
 def queue_targets(
     mode: NDArray[np.int8],
     state: BatteryState,
@@ -258,10 +290,17 @@ def queue_targets(
 ) -> tuple[FloatArray, BoolArray]:
     """Where RETURN / QUEUED agents fly: (targets (N, 2) m, NaN for others; to_pad (N,) bool).
 
-    RETURN agents fly to their base's centre (they join the queue on reaching the ring). QUEUED
-    agents: the head (rank 0) of a free pad's queue flies to the pad; the others hover at ring
-    slot k = rank (rank − 1 when the head is heading for the pad), angle (k mod s)·spacing,
-    radius ring·(1 + k div s), s = 360°/spacing slots per ring.
+    RETURN agents fly to their base's centre (they join the queue on reaching the approach
+    circle, :func:`approach_radius_m`). QUEUED agents: the head (rank 0) of a free pad's queue
+    flies to the pad once the landing zone is clear (:func:`_zone_clear`: the drone that took
+    off last has left the ring); the others hover at ring slot k = rank (rank − 1 when the head
+    is heading for the pad), angle (k mod s)·spacing, radius ring·(1 + k div s), s =
+    360°/spacing slots per ring. A drone whose bearing from the base is more than one slot
+    spacing past its slot (or half a spacing short of it) goes round: it flies to the point of
+    the approach circle of its ring half a spacing further on, towards decreasing bearings (a
+    roundabout: no drone crosses the landing zone or meets another head on).
+    ``positions_m`` (N, 2) are the estimates p̂ of every agent (the base's landing controller
+    hears them all).
     """
     mode = np.asarray(mode)
     b = np.asarray(bases_m, dtype=np.float64)
@@ -277,13 +316,32 @@ def queue_targets(
     if q.any():
         busy = _pad_busy(mode, tb, len(b))
         free = ~busy[tb[q]]
+        for r in np.flatnonzero(free & (rank[q] == 0)).tolist():  # the heads of free pads
+            h = int(np.flatnonzero(q)[r])
+            if not _zone_clear(mode, tb, positions_m, b, h, params.queue_ring_m):
+                same = tb[q] == tb[h]  # the pad is free, the zone is not: all hold their slots
+                free[same] = False
         head = free & (rank[q] == 0)
         k = rank[q] - free.astype(np.int64)
         per_ring = max(1, round(360.0 / params.slot_spacing_deg))
-        theta = np.deg2rad(params.slot_spacing_deg) * (k % per_ring)
+        spacing = np.deg2rad(params.slot_spacing_deg)
+        theta = spacing * (k % per_ring)
         radius = params.queue_ring_m * (1 + k // per_ring)
-        slot = b[tb[q]] + radius[:, None] * np.stack([np.sin(theta), np.cos(theta)], axis=1)
-        slot[head] = b[tb[q]][head]
+        bq = b[tb[q]]
+        slot = bq + radius[:, None] * np.stack([np.sin(theta), np.cos(theta)], axis=1)
+        # the roundabout: a drone more than one slot from its slot's bearing (or 1/2 slot the
+        # wrong way) travels round the approach circle of its ring, towards decreasing bearings
+        rel = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)[q] - bq
+        bearing = np.arctan2(rel[:, 0], rel[:, 1])
+        ahead = np.mod(bearing - theta + np.pi, 2.0 * np.pi) - np.pi  # > 0: slot at lower bearing
+        transit = ~head & ((ahead > 1.05 * spacing) | (ahead < -0.5 * spacing))
+        if transit.any():
+            t_b = bearing[transit] - 0.5 * spacing
+            r_a = approach_radius_m(params, k[transit] // per_ring)
+            slot[transit] = bq[transit] + r_a[:, None] * np.stack(
+                [np.sin(t_b), np.cos(t_b)], axis=1
+            )
+        slot[head] = bq[head]
         targets[q] = slot
         to_pad[np.flatnonzero(q)[head]] = True
     return targets, to_pad
@@ -371,7 +429,7 @@ def battery_step(
         reserve_s=params.reserve_s,
         one_plus_margin=1.0 + params.margin,
         exchange_s=params.exchange_s,
-        ring_m=params.queue_ring_m,
+        join_m=float(approach_radius_m(params, 0)),
         land_radius_m=params.land_radius_m,
         takeoff_s=params.takeoff_s,
         t_s=t_s,

@@ -13,9 +13,9 @@ below, the fused PM tick of :mod:`swarmcity.ticks`, the vectorised helpers of
 - :func:`base_choice`: the base of a return, nearest or least ETA.
 - :func:`return_due`: the trigger e·T_end ≤ t_res + (1 + m)·d_b/V_n.
 
-``battery_tick`` runs drain -> depletion -> return trigger -> base choice -> ring arrival ->
-landing check -> exchange -> take-off for all agents in three loops (the landing check needs
-the modes of every agent after the arrivals; the other stages are per agent):
+``battery_tick`` runs drain -> depletion -> return trigger -> base choice -> arrival on the
+approach circle -> landing check -> exchange -> take-off for all agents in three loops (the
+landing check needs the modes of every agent after the arrivals; the other stages are per agent):
 
 - landing: the candidate's pad is free (no LANDED / TAKEOFF agent targets it) and the candidate
   is first of its base's QUEUED agents in the order (queue time, index) (NaN last).
@@ -69,7 +69,7 @@ BATTERY_RECORD = np.dtype(
         ("reserve_s", np.float64),  # t_res
         ("one_plus_margin", np.float64),  # 1 + m
         ("exchange_s", np.float64),  # battery exchange time
-        ("ring_m", np.float64),  # queue ring radius
+        ("join_m", np.float64),  # RETURN -> QUEUED radius: the approach circle, 1.5 x the ring
         ("land_radius_m", np.float64),
         ("takeoff_s", np.float64),
         ("t_s", np.float64),  # time at the end of the tick
@@ -250,7 +250,7 @@ def battery_tick(
     reserve = k.reserve_s
     one_m = k.one_plus_margin
     exchange_s = k.exchange_s
-    ring = k.ring_m
+    join = k.join_m
     land_r = k.land_radius_m
     takeoff_s = k.takeoff_s
     t_s = k.t_s
@@ -287,7 +287,7 @@ def battery_tick(
         if tb >= 0:
             di = _dist(pos, i, bases, tb)
         dist[i] = di
-        arrive = m == _RETURN and not (lost or start) and di <= ring
+        arrive = m == _RETURN and not (lost or start) and di <= join
         if arrive:
             m = _QUEUED
             qt = t_s
