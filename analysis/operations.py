@@ -19,9 +19,11 @@ BoolArray = NDArray[np.bool_]
 
 __all__ = [
     "SeparationStats",
+    "airborne_drones",
     "battery_swaps",
     "detections_per_drone",
     "mode_durations_s",
+    "log_separation",
     "queue_waits_s",
     "separation",
 ]
@@ -72,12 +74,19 @@ class SeparationStats:
         violations: pair-instants closer than R_s.
         collisions: pair-instants closer than 1 m.
         min_distance_series_m: (n,) minimum distance at each instant (inf with < 2 airborne).
+        instants_under_safety: sampled instants with some pair closer than R_s.
+        instants_under_collision: sampled instants with some pair closer than 1 m.
+        time_under_safety_s: time with some pair closer than R_s, s: instants_under_safety
+            times the sampling interval (NaN when it was not given).
     """
 
     min_distance_m: float
     violations: int
     collisions: int
     min_distance_series_m: FloatArray
+    instants_under_safety: int = 0
+    instants_under_collision: int = 0
+    time_under_safety_s: float = float("nan")
 
 
 def separation(
@@ -86,8 +95,10 @@ def separation(
     safety_radius_m: float,
     collision_m: float = 1.0,
     chunk: int = 4096,
+    sample_s: float | None = None,
 ) -> SeparationStats:
-    """Separation statistics from (n, N, 2 or 3) true positions and (n, N) airborne flags."""
+    """Separation statistics from (n, N, 2 or 3) true positions and (n, N) airborne flags,
+    sampled every ``sample_s`` seconds (for the time under R_s; None: NaN)."""
     pos = np.asarray(positions_m, dtype=np.float64)
     air = np.asarray(airborne, dtype=bool)
     n, nd = air.shape
@@ -103,4 +114,28 @@ def separation(
             series[a : a + chunk] = d.min(axis=1)
         viol += int((d < safety_radius_m).sum())
         coll += int((d < collision_m).sum())
-    return SeparationStats(float(series.min(initial=np.inf)), viol, coll, series)
+    under_s = int((series < safety_radius_m).sum())
+    under_c = int((series < collision_m).sum())
+    t_under = float("nan") if sample_s is None else under_s * float(sample_s)
+    return SeparationStats(
+        float(series.min(initial=np.inf)), viol, coll, series, under_s, under_c, t_under
+    )
+
+
+def airborne_drones(mode: NDArray[np.int8], positions_m: FloatArray) -> BoolArray:
+    """(n, N) drones airborne at each sampled instant (metrics.md §4): a known mode other
+    than LANDED and LOST, and a finite logged position; (n,) modes, (n, N, 2|3) positions."""
+    m = np.asarray(mode)
+    xy = np.asarray(positions_m, dtype=np.float64)
+    return (m >= 0) & (m != Mode.LANDED) & (m != Mode.LOST) & np.isfinite(xy).all(-1)
+
+
+def log_separation(
+    mode: NDArray[np.int8], positions_m: FloatArray, safety_radius_m: float, sample_s: float
+) -> SeparationStats:
+    """:func:`separation` of a log's (n, N) modes and (n, N, 2|3) true positions sampled every
+    ``sample_s`` s (the sensing instants), airborne as :func:`airborne_drones` (non-finite
+    positions of drones not airborne are never compared)."""
+    air = airborne_drones(mode, positions_m)
+    xy = np.where(np.isfinite(positions_m), positions_m, -1e9)
+    return separation(xy, air, safety_radius_m, sample_s=sample_s)

@@ -9,6 +9,7 @@ which come from the logs the sweeps wrote.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,8 @@ VARIANT_LABELS = {
     "pos10m-tau60": "position error σ = 10 m, correlated (τ = 60 s)",
     "fail25": "25 % of drones fail at 30 min",
     "fail50": "50 % of drones fail at 30 min",
+    "loss80-prox": "80 % of messages lost, onboard proximity sense (10 m)",
+    "loss95-prox": "95 % of messages lost, onboard proximity sense (10 m)",
 }
 
 
@@ -221,12 +224,40 @@ def scale_table(bench: Mapping[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _separation_cells(
+    variant: str, group: Mapping[str, Any], rows: Sequence[Mapping[str, Any]] | None
+) -> str:
+    """The separation cells of one robustness row: the closest approach (lowest of the runs,
+    or the mean of the group without rows), the sampled instants with a pair under 1 m (total
+    over the runs) and the time with a pair under R_s (mean per run), "–" where unknown."""
+
+    def fin(v: Any) -> float | None:
+        return float(v) if v not in (None, "") and math.isfinite(float(v)) else None
+
+    if rows:
+        ok = [r for r in rows if r.get("variant") == variant and r.get("status") == "ok"]
+        closest = [v for v in (fin(r.get("min_separation_m")) for r in ok) if v is not None]
+        under1 = [v for v in (fin(r.get("instants_under_1m")) for r in ok) if v is not None]
+        t_rs = [v for v in (fin(r.get("time_under_r_s_s")) for r in ok) if v is not None]
+        cells = (
+            f"{min(closest):.2f}" if closest else "–",
+            f"{int(sum(under1))}" if under1 else "–",
+            f"{sum(t_rs) / len(t_rs):.1f}" if t_rs else "–",
+        )
+    else:
+        c = (group.get("min_separation_m") or {}).get("mean")
+        t = (group.get("time_under_r_s_s") or {}).get("mean")
+        cells = (f"{c:.2f} (mean)" if c is not None else "–", "–", f"{t:.1f}" if t else "–")
+    return " | ".join(cells)
+
+
 def robustness_table(
     groups: Sequence[Mapping[str, Any]],
     metric: str = "E_mean",
     rows: Sequence[Mapping[str, Any]] | None = None,
 ) -> str:
-    """Markdown table of the robustness sweep: E per condition and its fraction of fault-free.
+    """Markdown table of the robustness sweep: E per condition and its fraction of fault-free,
+    and the separation of the drones (:func:`_separation_cells`).
 
     With the per-run ``rows``, the fraction is paired per seed (mean [95 % CI] of the ratios);
     without, it is the ratio of the group means.
@@ -236,8 +267,9 @@ def robustness_table(
     fractions = paired_fractions(rows, metric) if rows else {}
     lines = [
         "| condition | runs | E, mean [95 % CI] | fraction of fault-free"
-        + (", paired per seed [95 % CI] |" if fractions else " |"),
-        "|---|---|---|---|",
+        + (", paired per seed [95 % CI]" if fractions else "")
+        + " | closest approach, m | instants with a pair < 1 m | time with a pair < R_s, s/run |",
+        "|---|---|---|---|---|---|---|",
     ]
     for key in VARIANT_LABELS:
         g = next((x for x in groups if x["variant"] == key), None)
@@ -248,7 +280,10 @@ def robustness_table(
             frac = _cell(fractions[key], 2)
         else:
             frac = f"{m / base:.2f}" if base and m is not None else "–"
-        lines.append(f"| {VARIANT_LABELS[key]} | {g['n_runs']} | {_cell(g.get(metric))} | {frac} |")
+        lines.append(
+            f"| {VARIANT_LABELS[key]} | {g['n_runs']} | {_cell(g.get(metric))} | {frac} | "
+            f"{_separation_cells(key, g, rows)} |"
+        )
     return "\n".join(lines)
 
 

@@ -15,8 +15,10 @@ agent knows the same). The diagonal is always ignored. Cells are (I, J) search-c
 
 Public API:
 
-``AvoidanceParams``: enabled, R_s = 4 m, α_c = 1, μ_c = 2, ρ̃0 = 2, T_c = 1 s, k_r = 5 (spec: 2.5),
-    capture factor 0.75 (× R_f), horizon_s (0: l_s/V_n).
+``AvoidanceParams``: enabled, R_s = 4 m, α_c = 3 (ours; the spec's 1 let pairs come to 0.65 m), μ_c = 2, ρ̃0 = 2, T_c = 1 s, k_r = 5 (spec: 2.5),
+    capture factor 0.75 (× R_f), horizon_s (0: l_s/V_n), proximity_m (onboard proximity sense
+    range, 0 = off: the forecast and the force of the tick then take the neighbours within it
+    from the sense, ``forces.sensed``, instead of the neighbour table).
 ``resolution_radius_m(params, v_nominal_m_s, epoch_s) -> float``: R_r = k_r·V_n·T_b + R_s
     (Eq. 12.30 read as a distance; 16.5 m at the defaults, 10.25 m with the spec's k_r = 2.5).
 ``horizon_s(params, v_nominal_m_s, search_cell_m) -> float``: t_h = l_s/V_n unless set.
@@ -69,7 +71,12 @@ class AvoidanceParams(Config):
 
     enabled: bool = param(True, doc="forecast, force and goal exchange on")
     r_s_m: float = param(4.0, lo=0.0, lo_open=True, hi=50.0, doc="safety radius R_s, m")
-    alpha_c: float = param(1.0, lo=0.0, doc="force factor α_c (Eq. 12.36)")
+    # Design choice (spec §8.2 leaves α_c to us): α_c = 3. With α_c = 1 the force at R_s is
+    # V_n/4, so a drone whose carrot points at a neighbour (a hovering one at a base, or one that
+    # has no goal to exchange: RETURN, QUEUED) is pushed back only below ~0.3·ρ0 and pairs came
+    # to 0.65-1.3 m in nominal hours; with α_c = 3 the carrot and the force balance at
+    # |r| ≈ 0.42·ρ0 = 3.4 m (tests/swarmcity/test_separation.py).
+    alpha_c: float = param(3.0, lo=0.0, doc="force factor α_c (Eq. 12.36); 3, see the comment")
     mu_c: float = param(2.0, lo=0.0, lo_open=True, doc="force exponent μ_c (Eq. 12.36)")
     rho0_factor: float = param(2.0, lo=0.0, lo_open=True, doc="ρ̃0: ρ0 = ρ̃0·R_s (Eq. 12.37)")
     t_c_s: float = param(1.0, lo=0.0, doc="coincident-goal timer T_c, s")
@@ -82,6 +89,12 @@ class AvoidanceParams(Config):
     capture_factor: float = param(0.75, lo=0.0, doc="capture only if |p̂ − c(g)| > this·R_f")
     horizon_s: float = param(0.0, lo=0.0, doc="forecast horizon t_h, s (0: l_s/V_n)")
     exchange: bool = param(True, doc="goal-cell exchange on (capture and coincident rules)")
+    # Design choice (spec §8 is silent): an onboard proximity sense (ranging radio, camera,
+    # ...) that measures the neighbours within this range directly, whatever the radio does;
+    # off by default, so that avoidance uses the neighbour table alone as the source's does.
+    proximity_m: float = param(
+        0.0, lo=0.0, hi=50.0, doc="onboard proximity sense range, m (0: off; forces only)"
+    )
 
 
 def resolution_radius_m(params: AvoidanceParams, v_nominal_m_s: float, epoch_s: float) -> float:
@@ -125,6 +138,7 @@ def pair_record(
         origin_x_m=float(origin_m[0]),
         origin_y_m=float(origin_m[1]),
         cell_m=float(search_cell_m),
+        proximity_m=float(params.proximity_m),
     )
 
 

@@ -259,26 +259,24 @@ def approach_radius_m(params: BatteryParams, ring: IntArray | int) -> NDArray[np
     return params.queue_ring_m * (1.5 + np.asarray(ring, dtype=np.float64))
 
 
-def _zone_clear(
+def _zone_busy(
     mode: NDArray[np.int8],
     target: IntArray,
     positions_m: FloatArray,
     bases_m: FloatArray,
-    head: int,
-    ring_m: float,
-) -> bool:
-    """Whether queue head ``head`` may leave its slot for the pad of its base (the landing
-    sequence of spec §9, design choice): it is already within half the ring of the pad, or no
-    other airborne agent (not LANDED / LOST) except the QUEUED agents of this base is inside
-    the ring (the landing zone, where a drone that has just taken off is still climbing out)."""
-    j = target[head]
+    radius_m: float,
+) -> BoolArray:
+    """(B,) bases whose landing zone is busy (the landing sequence of spec §9, design choice):
+    an airborne agent (not LANDED / LOST) other than the base's own QUEUED agents is inside
+    its approach circle (``radius_m``), such as the drone that has just taken off."""
     p = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)
-    d = np.hypot(p[:, 0] - bases_m[j, 0], p[:, 1] - bases_m[j, 1])
-    if d[head] < 0.5 * ring_m:
-        return True
-    other = (mode != _LANDED) & (mode != _LOST) & ~((mode == _QUEUED) & (target == j))
-    other[head] = False
-    return not bool((other & (d < ring_m)).any())
+    air = (mode != _LANDED) & (mode != _LOST)
+    busy = np.zeros(len(bases_m), dtype=bool)
+    for j in range(len(bases_m)):
+        d = np.hypot(p[:, 0] - bases_m[j, 0], p[:, 1] - bases_m[j, 1])
+        other = air & ~((mode == _QUEUED) & (target == j))
+        busy[j] = bool((other & (d < radius_m)).any())
+    return busy
 
 
 def queue_targets(
@@ -292,13 +290,15 @@ def queue_targets(
 
     RETURN agents fly to their base's centre (they join the queue on reaching the approach
     circle, :func:`approach_radius_m`). QUEUED agents: the head (rank 0) of a free pad's queue
-    flies to the pad once the landing zone is clear (:func:`_zone_clear`: the drone that took
-    off last has left the ring); the others hover at ring slot k = rank (rank − 1 when the head
-    is heading for the pad), angle (k mod s)·spacing, radius ring·(1 + k div s), s =
-    360°/spacing slots per ring. A drone whose bearing from the base is more than one slot
-    spacing past its slot (or half a spacing short of it) goes round: it flies to the point of
-    the approach circle of its ring half a spacing further on, towards decreasing bearings (a
-    roundabout: no drone crosses the landing zone or meets another head on).
+    flies to the pad once the landing zone is clear (:func:`_zone_busy`: the drone that took
+    off last has left the approach circle), or goes on if it is within half the ring of the
+    pad; the others hover at ring slot k = rank (rank − 1 when the head is heading for the
+    pad), angle (k mod s)·spacing, radius ring·(1 + k div s), s = 360°/spacing slots per ring.
+    A drone whose bearing from the base is more than one slot spacing past its slot (or half a
+    spacing short of it) goes round: it flies to the point of the approach circle of its ring
+    half a spacing further on, towards decreasing bearings (a roundabout: no drone crosses the
+    landing zone or meets another head on). While the zone is busy, a drone away from its slot
+    (by more than 1 m) holds where it is, so that the drone leaving meets only still ones.
     ``positions_m`` (N, 2) are the estimates p̂ of every agent (the base's landing controller
     hears them all).
     """
@@ -314,25 +314,32 @@ def queue_targets(
     rank = _queue_rank(mode, state, len(b))
     q = rank >= 0
     if q.any():
-        busy = _pad_busy(mode, tb, len(b))
-        free = ~busy[tb[q]]
-        for r in np.flatnonzero(free & (rank[q] == 0)).tolist():  # the heads of free pads
-            h = int(np.flatnonzero(q)[r])
-            if not _zone_clear(mode, tb, positions_m, b, h, params.queue_ring_m):
-                same = tb[q] == tb[h]  # the pad is free, the zone is not: all hold their slots
-                free[same] = False
-        head = free & (rank[q] == 0)
+        pos_q = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)[q]
+        bq = b[tb[q]]
+        rel = pos_q - bq
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        r_app = float(approach_radius_m(params, 0))
+        zone = _zone_busy(mode, tb, positions_m, b, r_app)[tb[q]]
+        # the head of a free pad goes once the zone is clear, or if it is already on its way in
+        # (within half the ring); while the zone is busy the others hold where they are
+        free = ~_pad_busy(mode, tb, len(b))[tb[q]]
+        first = rank[q] == 0
+        committed = free & first & (dist < 0.5 * params.queue_ring_m)
+        go = free & ~zone
+        go_base = np.zeros(len(b), dtype=bool)
+        go_base[tb[q][committed | (go & first)]] = True
+        free = go_base[tb[q]]
+        head = free & first
         k = rank[q] - free.astype(np.int64)
         per_ring = max(1, round(360.0 / params.slot_spacing_deg))
         spacing = np.deg2rad(params.slot_spacing_deg)
         theta = spacing * (k % per_ring)
         radius = params.queue_ring_m * (1 + k // per_ring)
-        bq = b[tb[q]]
         slot = bq + radius[:, None] * np.stack([np.sin(theta), np.cos(theta)], axis=1)
         # the roundabout: a drone more than one slot from its slot's bearing (or 1/2 slot the
         # wrong way) travels round the approach circle of its ring, towards decreasing bearings
-        rel = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)[q] - bq
         bearing = np.arctan2(rel[:, 0], rel[:, 1])
+        at_slot = slot.copy()
         ahead = np.mod(bearing - theta + np.pi, 2.0 * np.pi) - np.pi  # > 0: slot at lower bearing
         transit = ~head & ((ahead > 1.05 * spacing) | (ahead < -0.5 * spacing))
         if transit.any():
@@ -341,6 +348,10 @@ def queue_targets(
             slot[transit] = bq[transit] + r_a[:, None] * np.stack(
                 [np.sin(t_b), np.cos(t_b)], axis=1
             )
+        # while the zone is busy, a drone that is not at its slot waits where it is
+        off_slot = np.hypot(at_slot[:, 0] - pos_q[:, 0], at_slot[:, 1] - pos_q[:, 1]) > 1.0
+        hold = zone & ~head & (transit | off_slot)
+        slot[hold] = pos_q[hold]
         slot[head] = bq[head]
         targets[q] = slot
         to_pad[np.flatnonzero(q)[head]] = True

@@ -7,7 +7,9 @@
 - ``pair_forces``: per pair of a set of agents, the conflict and the force; the caller sums
   the pairs (Eq. 12.39).
 - ``rows_forces``: the neighbour tables of the rows, then ``pair_forces``.
-- ``avoid_gate``: the agents that can be within R_r of a usable neighbour before the next epoch.
+- ``sensed``: the onboard proximity sense of one pair (off by default).
+- ``avoid_gate``: the agents that can be within R_r of a usable neighbour (or within the
+  proximity range of any airborne drone) before the next epoch.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ __all__ = [
     "pair_force",
     "pair_forces",
     "rows_forces",
+    "sensed",
 ]
 
 #: The scalars of the forecast, the force and the capture rule, fixed for a run
@@ -56,6 +59,7 @@ PAIR_RECORD = np.dtype(
         ("origin_x_m", np.float64),  # search grid origin and cell l_s
         ("origin_y_m", np.float64),
         ("cell_m", np.float64),
+        ("proximity_m", np.float64),  # range of the onboard proximity sense (0: off)
     ],
     align=True,
 )
@@ -200,6 +204,20 @@ def pair_forces(
             )
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def sensed(
+    pos: FloatArray, mode: NDArray[np.int8], a: int, b: int, proximity_m: float
+) -> bool:
+    """Whether agent a senses agent b with its onboard proximity sense (design choice, spec
+    §8): b ≠ a airborne (not LANDED / LOST) within ``proximity_m`` of a's TRUE position
+    (a relative measurement: no radio, no position error); never when proximity_m ≤ 0."""
+    if proximity_m <= 0.0 or a == b or mode[b] == _LANDED or mode[b] == _LOST:
+        return False
+    dx = pos[b, 0] - pos[a, 0]
+    dy = pos[b, 1] - pos[a, 1]
+    return np.sqrt(dx * dx + dy * dy) <= proximity_m
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def rows_forces(
     rows: IntArray,
@@ -214,16 +232,23 @@ def rows_forces(
     consts: NDArray[np.void],
     f_out: FloatArray,
     conflict: BoolArray,
+    pos: FloatArray,
+    mode: NDArray[np.int8],
 ) -> int:
     """:func:`pair_forces` among the agents ``rows`` (R,), reading the neighbour tables
     (N, N[, 2]) as ``Knowledge.neighbours`` does (q = x + v min(t - t_k, extrap), non-finite
     -> 0; usable: fresh, airborne, not self); est, vel (N, 2), active (N,); ``consts`` a
     ``PAIR_RECORD``.
 
+    With the proximity sense on (``proximity_m`` > 0), a neighbour b that a senses
+    (:func:`sensed`, from the true positions ``pos`` (N, 2) and the modes ``mode`` (N,)) is
+    taken from the sense instead of the table: q = p̂_a + (p_b − p_a), its velocity v_b, usable.
+
     Returns the number of True entries of ``conflict`` (R, R)."""
     k = consts[0]
     t_stale = k.t_stale_s
     extrap = k.extrapolate_max_s
+    prox = k.proximity_m
     nr = rows.shape[0]
     p = np.empty((nr, 2))
     v = np.empty((nr, 2))
@@ -240,6 +265,13 @@ def rows_forces(
         act[ia] = active[a]
         for ib in range(nr):
             b = rows[ib]
+            if sensed(pos, mode, a, b, prox):
+                q[ia, ib, 0] = est[a, 0] + (pos[b, 0] - pos[a, 0])
+                q[ia, ib, 1] = est[a, 1] + (pos[b, 1] - pos[a, 1])
+                vb[ia, ib, 0] = vel[b, 0]
+                vb[ia, ib, 1] = vel[b, 1]
+                known[ia, ib] = True
+                continue
             q[ia, ib, 0], q[ia, ib, 1] = neighbour_position(nb_xy, nb_v, nb_t, a, b, t_s, extrap)
             vb[ia, ib, 0] = nb_v[a, b, 0]
             vb[ia, ib, 1] = nb_v[a, b, 1]
@@ -264,17 +296,26 @@ def avoid_gate(
     consts: NDArray[np.void],
     move: float,
     rows: BoolArray,
+    pos: FloatArray,
+    mode: NDArray[np.int8],
 ) -> None:
     """The agents of ``Swarm._avoid_gate`` into ``rows`` (N,): a or b of a usable pair
     (fresh, b not LANDED/LOST, b != a) with |x_b - p̂_a| <= R_r + ext |v_b| + move + 1
-    (``consts`` a ``PAIR_RECORD``: T_stale, R_r, ext = the extrapolation cap)."""
+    (``consts`` a ``PAIR_RECORD``: T_stale, R_r, ext = the extrapolation cap); with the
+    proximity sense on, also a and b of a pair that can come within ``proximity_m`` before the
+    next epoch: b airborne and |p_b − p_a| <= proximity_m + 2 move + 1 (true positions pos
+    (N, 2), modes (N,))."""
     k = consts[0]
-    t_stale, r_r, ext = k.t_stale_s, k.r_r_m, k.extrapolate_max_s
+    t_stale, r_r, ext, prox = k.t_stale_s, k.r_r_m, k.extrapolate_max_s, k.proximity_m
     n = est.shape[0]
     for a in range(n):
         rows[a] = False
     for a in range(n):
         for b in range(n):
+            if prox > 0.0 and sensed(pos, mode, a, b, prox + 2.0 * move + 1.0):
+                rows[a] = True
+                rows[b] = True
+                continue
             if not neighbour_usable(nb_t, nb_mode, a, b, t_s, t_stale):
                 continue
             dx = nb_xy[a, b, 0] - est[a, 0]

@@ -95,6 +95,7 @@ class SwarmEpoch:
             kn.nb_xy, kn.nb_v, kn.nb_t, kn.nb_mode, np.ascontiguousarray(est, dtype=np.float64),
             float(self.t_s), self._pair_rec,
             float(2.0 * p.control.speed_cap * v_n * self.epoch_s), rows_mask,
+            np.ascontiguousarray(self.true_xy_m, dtype=np.float64), self.mode,
         )  # fmt: skip
         self._avoid_rows = np.flatnonzero(rows_mask)
 

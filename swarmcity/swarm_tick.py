@@ -295,5 +295,7 @@ class SwarmTick:
             self._pair_rec,
             f,
             conflict,
+            np.ascontiguousarray(self._vs.pos_m, dtype=np.float64),
+            self.mode,
         )
         return f.sum(axis=1), conflict, n_conf  # Eq. 12.39, numpy's summation as the reference

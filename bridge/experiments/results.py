@@ -39,8 +39,12 @@ METRIC_PATHS: dict[str, tuple[str, ...]] = {
     "q_heat_obs_cars": ("cars", "heat", "q_heat_obs"),
     "q_heat_obs_ped": ("pedestrians", "heat", "q_heat_obs"),
 }
-#: Extra columns: means over *all* windows / instants (defined for runs shorter than the burn-in).
-EXTRA_METRICS = ("eta_cars_all", "eta_ped_all", "E_all")
+#: Extra columns: means over *all* windows / instants (defined for runs shorter than the burn-in),
+#: and the separation of the drones beyond the report's closest approach
+#: (``analysis.operations.log_separation``): sampled instants with a pair under 1 m, time with a
+#: pair under R_s.
+SEPARATION_METRICS = ("instants_under_1m", "time_under_r_s_s")
+EXTRA_METRICS = ("eta_cars_all", "eta_ped_all", "E_all", *SEPARATION_METRICS)
 METRIC_COLUMNS: tuple[str, ...] = (*METRIC_PATHS, *EXTRA_METRICS)
 ROW_COLUMNS: tuple[str, ...] = (
     "run_id",
@@ -102,7 +106,21 @@ def key_metrics(rep: Mapping[str, Any]) -> dict[str, Any]:
     out["eta_cars_all"] = _mean(_get(rep, ("cars", "series", "eta")))
     out["eta_ped_all"] = _mean(_get(rep, ("pedestrians", "series", "eta")))
     out["E_all"] = _mean(_get(rep, ("age", "series", "E")))
+    for k in SEPARATION_METRICS:
+        out[k] = None
     return out
+
+
+def separation_metrics(d: Any, safety_radius_m: float) -> dict[str, Any]:
+    """The ``SEPARATION_METRICS`` of a loaded log (``analysis.logdata.LogData``)."""
+    from analysis.operations import log_separation
+
+    sep = log_separation(d.mode, d.drone_xy_m, safety_radius_m, d.epoch_s)
+    t = sep.time_under_safety_s
+    return {
+        "instants_under_1m": sep.instants_under_collision,
+        "time_under_r_s_s": t if math.isfinite(t) else None,
+    }
 
 
 def log_metrics(path: str | Path) -> dict[str, Any]:
@@ -117,9 +135,14 @@ def log_metrics(path: str | Path) -> dict[str, Any]:
     if cache.is_file():
         with contextlib.suppress(ValueError, OSError):
             data = json.loads(cache.read_text())
-            if data.get("stamp") == stamp:
+            if data.get("stamp") == stamp and set(METRIC_COLUMNS) <= set(data["metrics"]):
                 return dict(data["metrics"])
-    metrics = key_metrics(compute_report(load_log(p)))
+    d = load_log(p)
+    rep = compute_report(d)
+    metrics = key_metrics(rep)
+    r_s = _get(rep, ("operations", "safety_radius_m"))
+    if r_s is not None:
+        metrics.update(separation_metrics(d, float(r_s)))
     tmp = cache.with_name(cache.name + ".tmp")
     tmp.write_text(json.dumps({"stamp": stamp, "metrics": metrics}))
     tmp.replace(cache)

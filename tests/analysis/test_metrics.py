@@ -209,3 +209,29 @@ def test_separation() -> None:
     assert s.violations == 2
     assert s.min_distance_series_m.tolist() == [0.5, 3.0]
     assert math.isinf(separation(pos[:, :1], air[:, :1], 5.0).min_distance_m)
+    # per instant: both instants have a pair under R_s (0.5 m, 3 m), one under 1 m
+    assert (s.instants_under_safety, s.instants_under_collision) == (2, 1)
+    assert math.isnan(s.time_under_safety_s)  # no sampling interval given
+    assert separation(pos, air, 5.0, sample_s=0.5).time_under_safety_s == 1.0
+
+
+def test_log_separation_ignores_landed_lost_and_unknown() -> None:
+    """A log's separation: LANDED, LOST, unknown modes (-1) and NaN positions never count."""
+    from analysis.operations import log_separation
+
+    S, L, X = Mode.SURVEY, Mode.LANDED, Mode.LOST
+    pos = np.array(
+        [
+            [[0, 0], [0.2, 0], [50, 0]],  # 0 and 1 under 1 m, both SURVEY
+            [[0, 0], [0.2, 0], [2, 0]],  # 1 LANDED, 2 at 2 m (under R_s)
+            [[0, 0], [0.1, 0], [np.nan, np.nan]],  # 1 LOST, 2 not logged
+            [[0, 0], [0.1, 0], [0.3, 0]],  # mode -1 (not yet known) for 1 and 2
+        ],
+        dtype=float,
+    )
+    modes = np.array([[S, S, S], [S, L, S], [S, X, S], [S, -1, -1]], dtype=np.int8)
+    s = log_separation(modes, pos, 4.0, 0.5)
+    assert s.min_distance_m == pytest.approx(0.2)
+    assert (s.instants_under_collision, s.instants_under_safety) == (1, 2)
+    assert s.time_under_safety_s == 1.0
+    assert math.isinf(s.min_distance_series_m[2]) and math.isinf(s.min_distance_series_m[3])

@@ -118,10 +118,11 @@ def test_queue_fifo_one_pad_slots_on_ring() -> None:
     t, land_order, slot_checked = 0.0, [], False
     for _ in range(int(400 / DT)):
         targets, _ = queue_targets(mode, st, vs.pos_m, BASES, p)
-        active = ~np.isnan(targets[:, 0])
-        cmd = np.where(
-            active[:, None], approach_velocity(vs.pos_m, np.nan_to_num(targets), V_N, 5.0), 0.0
-        )
+        # after the exchange a drone flies off (it leaves the landing zone, and the next one
+        # may leave its slot for the pad only then)
+        away = mode == Mode.SURVEY
+        targets[away] = BASES[4] + np.array([200.0, 200.0])
+        cmd = approach_velocity(vs.pos_m, targets, V_N, 5.0)
         vs = hold(model.step(vs, cmd, DT), mode == Mode.LANDED)
         t += DT
         up = battery_step(mode, st, vs.pos_m, np.zeros(n), np.zeros(n), t, DT, BASES, V_N, p)
