@@ -22,8 +22,8 @@ __all__ = [
     "airborne_drones",
     "battery_swaps",
     "detections_per_drone",
-    "mode_durations_s",
     "log_separation",
+    "mode_durations_s",
     "queue_waits_s",
     "separation",
 ]

@@ -15,10 +15,11 @@ agent knows the same). The diagonal is always ignored. Cells are (I, J) search-c
 
 Public API:
 
-``AvoidanceParams``: enabled, R_s = 4 m, α_c = 3 (ours; the spec's 1 let pairs come to 0.65 m), μ_c = 2, ρ̃0 = 2, T_c = 1 s, k_r = 5 (spec: 2.5),
-    capture factor 0.75 (× R_f), horizon_s (0: l_s/V_n), proximity_m (onboard proximity sense
-    range, 0 = off: the forecast and the force of the tick then take the neighbours within it
-    from the sense, ``forces.sensed``, instead of the neighbour table).
+``AvoidanceParams``: enabled, R_s = 4 m, α_c = 3 (ours; with α_c = 1 pairs came to 0.65 m),
+    μ_c = 2, ρ̃0 = 2, T_c = 1 s, k_r = 5 (spec: 2.5), capture factor 0.75 (× R_f), horizon_s
+    (0: l_s/V_n), proximity_m (onboard proximity sense range, 0 = off: the forecast and the
+    force of the tick then take the neighbours within it from the sense, ``forces.sensed``,
+    instead of the neighbour table).
 ``resolution_radius_m(params, v_nominal_m_s, epoch_s) -> float``: R_r = k_r·V_n·T_b + R_s
     (Eq. 12.30 read as a distance; 16.5 m at the defaults, 10.25 m with the spec's k_r = 2.5).
 ``horizon_s(params, v_nominal_m_s, search_cell_m) -> float``: t_h = l_s/V_n unless set.

@@ -31,9 +31,10 @@ Public API (N drones, B bases; arrays float64 unless stated):
 ``battery_step(mode, state, positions_m, speed_m_s, dpsi_rad, t_s, dt_s, bases_m,
     v_nominal_m_s, params, base_load=None) -> BatteryUpdate``: one control tick of the whole mode
     logic of §9 at once: drain; depletion (e ≤ 0 airborne) -> LOST; SURVEY -> RETURN on the
-    trigger (base chosen); RETURN -> QUEUED within the approach circle (1.5 × ring); queue head on a free pad within
-    ``land_radius_m`` -> LANDED (exchange_s timer); LANDED timer over -> charge 1 and TAKEOFF
-    (takeoff_s timer) or SURVEY at once if takeoff_s = 0; TAKEOFF timer over -> SURVEY.
+    trigger (base chosen); RETURN -> QUEUED within the approach circle (1.5 × ring); queue
+    head on a free pad within ``land_radius_m`` -> LANDED (exchange_s timer); LANDED timer
+    over -> charge 1 and TAKEOFF (takeoff_s timer) or SURVEY at once if takeoff_s = 0;
+    TAKEOFF timer over -> SURVEY.
 ``BatteryUpdate``: ``mode`` (N,) int8, ``state``, and event masks (N,) bool ``started_return``,
     ``queued``, ``landed``, ``resumed`` (entered SURVEY after an exchange: the swarm sets
     g = the base's search cell, no g⁻), ``lost``; ``resumed_base`` (N,) int, the base an agent

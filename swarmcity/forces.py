@@ -205,9 +205,7 @@ def pair_forces(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def sensed(
-    pos: FloatArray, mode: NDArray[np.int8], a: int, b: int, proximity_m: float
-) -> bool:
+def sensed(pos: FloatArray, mode: NDArray[np.int8], a: int, b: int, proximity_m: float) -> bool:
     """Whether agent a senses agent b with its onboard proximity sense (design choice, spec
     §8): b ≠ a airborne (not LANDED / LOST) within ``proximity_m`` of a's TRUE position
     (a relative measurement: no radio, no position error); never when proximity_m ≤ 0."""
