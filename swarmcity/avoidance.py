@@ -72,11 +72,11 @@ class AvoidanceParams(Config):
 
     enabled: bool = param(True, doc="forecast, force and goal exchange on")
     r_s_m: float = param(4.0, lo=0.0, lo_open=True, hi=50.0, doc="safety radius R_s, m")
-    # Design choice (spec §8.2 leaves α_c to us): α_c = 3. With α_c = 1 the force at R_s is
-    # V_n/4, so a drone whose carrot points at a neighbour (a hovering one at a base, or one that
-    # has no goal to exchange: RETURN, QUEUED) is pushed back only below ~0.3·ρ0 and pairs came
-    # to 0.65-1.3 m in nominal hours; with α_c = 3 the carrot and the force balance at
-    # |r| ≈ 0.42·ρ0 = 3.4 m (tests/swarmcity/test_separation.py).
+    # Design choice (spec §8.2 leaves α_c to us): α_c = 3. With α_c = 1 the push-back
+    # V_n·α_c·(1 − |r|/ρ0)² reaches V_n only at |r| = 0, so a drone whose carrot points at a
+    # neighbour (a hovering one at a base, or one with no goal to exchange: RETURN, QUEUED) is
+    # never stopped, and pairs came to 0.65-1.3 m in nominal hours; with α_c = 3 the carrot and
+    # the force balance at |r| = ρ0(1 − 1/√3) = 3.4 m (tests/swarmcity/test_separation.py).
     alpha_c: float = param(3.0, lo=0.0, doc="force factor α_c (Eq. 12.36); 3, see the comment")
     mu_c: float = param(2.0, lo=0.0, lo_open=True, doc="force exponent μ_c (Eq. 12.36)")
     rho0_factor: float = param(2.0, lo=0.0, lo_open=True, doc="ρ̃0: ρ0 = ρ̃0·R_s (Eq. 12.37)")
