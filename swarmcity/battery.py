@@ -260,24 +260,25 @@ def approach_radius_m(params: BatteryParams, ring: IntArray | int) -> NDArray[np
     return params.queue_ring_m * (1.5 + np.asarray(ring, dtype=np.float64))
 
 
-def _zone_busy(
+def _others_near(
     mode: NDArray[np.int8],
     target: IntArray,
     positions_m: FloatArray,
-    bases_m: FloatArray,
+    points_m: FloatArray,
+    base: IntArray,
     radius_m: float,
 ) -> BoolArray:
-    """(B,) bases whose landing zone is busy (the landing sequence of spec §9, design choice):
-    an airborne agent (not LANDED / LOST) other than the base's own QUEUED agents is inside
-    its approach circle (``radius_m``), such as the drone that has just taken off."""
+    """(K,) whether an airborne agent (not LANDED / LOST) other than the QUEUED agents of base
+    ``base[k]`` is within ``radius_m`` of point k (K, 2) (the landing sequence of spec §9,
+    design choice: a drone that has just taken off, or one passing by)."""
     p = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)
     air = (mode != _LANDED) & (mode != _LOST)
-    busy = np.zeros(len(bases_m), dtype=bool)
-    for j in range(len(bases_m)):
-        d = np.hypot(p[:, 0] - bases_m[j, 0], p[:, 1] - bases_m[j, 1])
-        other = air & ~((mode == _QUEUED) & (target == j))
-        busy[j] = bool((other & (d < radius_m)).any())
-    return busy
+    out = np.zeros(len(points_m), dtype=bool)
+    for k in range(len(points_m)):
+        d = np.hypot(p[:, 0] - points_m[k, 0], p[:, 1] - points_m[k, 1])
+        other = air & ~((mode == _QUEUED) & (target == base[k]))
+        out[k] = bool((other & (d < radius_m)).any())
+    return out
 
 
 def queue_targets(
@@ -291,15 +292,17 @@ def queue_targets(
 
     RETURN agents fly to their base's centre (they join the queue on reaching the approach
     circle, :func:`approach_radius_m`). QUEUED agents: the head (rank 0) of a free pad's queue
-    flies to the pad once the landing zone is clear (:func:`_zone_busy`: the drone that took
-    off last has left the approach circle), or goes on if it is within half the ring of the
-    pad; the others hover at ring slot k = rank (rank − 1 when the head is heading for the
-    pad), angle (k mod s)·spacing, radius ring·(1 + k div s), s = 360°/spacing slots per ring.
-    A drone whose bearing from the base is more than one slot spacing past its slot (or half a
-    spacing short of it) goes round: it flies to the point of the approach circle of its ring
-    half a spacing further on, towards decreasing bearings (a roundabout: no drone crosses the
-    landing zone or meets another head on). While the zone is busy, a drone away from its slot
-    (by more than 1 m) holds where it is, so that the drone leaving meets only still ones.
+    flies to the pad once the landing zone is clear (:func:`_others_near`: no airborne drone
+    but the queue's own inside the ring, such as the one that took off last), or goes on if it
+    is within half the ring of the pad; the others hover at ring slot k = rank (rank − 1 when
+    the head is heading for the pad), angle (k mod s)·spacing, radius ring·(1 + k div s), s =
+    360°/spacing slots per ring. A drone whose bearing from the base is more than one slot
+    spacing past its slot (or half a spacing short of it) goes round: it flies to the point of
+    the approach circle of its ring half a spacing further on, towards decreasing bearings (a
+    roundabout: no drone crosses the landing zone or meets another head on). A queued drone
+    on the move (off its slot by more than 1 m, or the head before it is within half the ring)
+    gives way: it holds where it is while another airborne drone (not of its queue) is within
+    the ring's radius of it, so that drones leaving or passing meet only still ones.
     ``positions_m`` (N, 2) are the estimates p̂ of every agent (the base's landing controller
     hears them all).
     """
@@ -316,21 +319,24 @@ def queue_targets(
     q = rank >= 0
     if q.any():
         pos_q = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)[q]
-        bq = b[tb[q]]
+        tb_q = tb[q]
+        bq = b[tb_q]
         rel = pos_q - bq
         dist = np.hypot(rel[:, 0], rel[:, 1])
-        r_app = float(approach_radius_m(params, 0))
-        zone = _zone_busy(mode, tb, positions_m, b, r_app)[tb[q]]
-        # the head of a free pad goes once the zone is clear, or if it is already on its way in
-        # (within half the ring); while the zone is busy the others hold where they are
-        free = ~_pad_busy(mode, tb, len(b))[tb[q]]
+        ring = params.queue_ring_m
+        # the head of a free pad goes once nobody else is inside the ring (the drone that took
+        # off last has left), or if it is already on its way in (within half the ring)
+        free = ~_pad_busy(mode, tb, len(b))[tb_q]
         first = rank[q] == 0
-        committed = free & first & (dist < 0.5 * params.queue_ring_m)
-        go = free & ~zone
+        committed = free & first & (dist < 0.5 * ring)
+        zone = _others_near(mode, tb, positions_m, b, np.arange(len(b)), ring)[tb_q]
         go_base = np.zeros(len(b), dtype=bool)
-        go_base[tb[q][committed | (go & first)]] = True
-        free = go_base[tb[q]]
+        go_base[tb_q[committed | (free & first & ~zone)]] = True
+        free = go_base[tb_q]
         head = free & first
+        # a queued drone on the move gives way: it holds where it is while another airborne
+        # drone (not of its queue) is within the ring's radius of it
+        near = _others_near(mode, tb, positions_m, pos_q, tb_q, ring)
         k = rank[q] - free.astype(np.int64)
         per_ring = max(1, round(360.0 / params.slot_spacing_deg))
         spacing = np.deg2rad(params.slot_spacing_deg)
@@ -349,11 +355,10 @@ def queue_targets(
             slot[transit] = bq[transit] + r_a[:, None] * np.stack(
                 [np.sin(t_b), np.cos(t_b)], axis=1
             )
-        # while the zone is busy, a drone that is not at its slot waits where it is
         off_slot = np.hypot(at_slot[:, 0] - pos_q[:, 0], at_slot[:, 1] - pos_q[:, 1]) > 1.0
-        hold = zone & ~head & (transit | off_slot)
-        slot[hold] = pos_q[hold]
+        hold = near & ~committed & (transit | off_slot | head)
         slot[head] = bq[head]
+        slot[hold] = pos_q[hold]
         targets[q] = slot
         to_pad[np.flatnonzero(q)[head]] = True
     return targets, to_pad
@@ -442,6 +447,7 @@ def battery_step(
         one_plus_margin=1.0 + params.margin,
         exchange_s=params.exchange_s,
         join_m=float(approach_radius_m(params, 0)),
+        ring_m=params.queue_ring_m,
         land_radius_m=params.land_radius_m,
         takeoff_s=params.takeoff_s,
         t_s=t_s,

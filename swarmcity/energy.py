@@ -19,6 +19,8 @@ landing check needs the modes of every agent after the arrivals; the other stage
 
 - landing: the candidate's pad is free (no LANDED / TAKEOFF agent targets it) and the candidate
   is first of its base's QUEUED agents in the order (queue time, index) (NaN last).
+- take-off: when the exchange is over, a LANDED agent waits on the pad while another airborne
+  agent (not one of its base's QUEUED ones) is within the ring of the pad (:func:`_pad_clear`).
 
 Shapes: N agents, B bases; arrays C-contiguous; float64 unless stated; mode int8, target int64.
 The caller (``battery.battery_step``) allocates the outputs.
@@ -70,6 +72,7 @@ BATTERY_RECORD = np.dtype(
         ("one_plus_margin", np.float64),  # 1 + m
         ("exchange_s", np.float64),  # battery exchange time
         ("join_m", np.float64),  # RETURN -> QUEUED radius: the approach circle, 1.5 x the ring
+        ("ring_m", np.float64),  # hover ring radius: a take-off waits while another is inside
         ("land_radius_m", np.float64),
         ("takeoff_s", np.float64),
         ("t_s", np.float64),  # time at the end of the tick
@@ -207,6 +210,24 @@ def _queued_before(qj: float, j: int, qi: float, i: int) -> bool:
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pad_clear(
+    i: int, mode: NDArray[np.int8], target: IntArray, pos: FloatArray, bases: FloatArray,
+    ring_m: float,
+) -> bool:  # fmt: skip
+    """Whether LANDED agent i may take off (design choice, spec §9): no other airborne agent
+    (not LANDED / LOST) except the QUEUED agents of its base is within the hover ring of its
+    pad (a drone passing over the pad); otherwise it waits on the pad, charged."""
+    j = target[i]
+    for a in range(mode.shape[0]):
+        m = mode[a]
+        if a == i or m == _LANDED or m == _LOST or (m == _QUEUED and target[a] == j):
+            continue
+        if _dist(pos, a, bases, j) < ring_m:
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def battery_tick(
     mode_in: NDArray[np.int8],
     charge_in: FloatArray,
@@ -333,7 +354,7 @@ def battery_tick(
         exchanged = False
         if m == _LANDED and not done:
             fout[2, i] = fout[2, i] - dt_s
-            exchanged = fout[2, i] <= 1e-9
+            exchanged = fout[2, i] <= 1e-9 and _pad_clear(i, mode, iout[0], pos, bases, k.ring_m)
             if exchanged:
                 fout[0, i] = 1.0
         resumed = exchanged
