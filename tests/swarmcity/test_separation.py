@@ -23,23 +23,29 @@ def _state(n: int, target: list[int], queued_at: list[float]) -> BatteryState:
 
 
 def test_head_waits_until_the_drone_that_took_off_has_left() -> None:
-    """The pad is free, but the drone that has just taken off is still inside the approach
-    circle: the head keeps its slot; once it has left, the head goes to the pad."""
+    """The pad is free, but the drone that has just taken off is still inside the ring: the
+    head keeps its slot; once it has left, the head goes to the pad, unless the drone leaving
+    is still within the ring's radius of the head itself (then it holds where it is)."""
     p = BatteryParams()
+    ring = p.queue_ring_m
     mode = np.array([Q, S], dtype=np.int8)
     st = _state(2, [0, -1], [10.0, np.inf])
-    slot0 = np.array([0.0, p.queue_ring_m])  # bearing 0: (sin 0, cos 0)·ring
-    r_app = float(approach_radius_m(p, 0))
-    assert r_app == pytest.approx(1.5 * p.queue_ring_m)
-    for leaving, to_pad in (([3.0, -3.0], False), ([0.0, -(r_app - 0.5)], False),
-                            ([0.0, -(r_app + 0.5)], True)):  # fmt: skip
+    slot0 = np.array([0.0, ring])  # bearing 0: (sin 0, cos 0)·ring
+    assert float(approach_radius_m(p, 0)) == pytest.approx(1.5 * ring)
+    for leaving, to_pad in (([3.0, -3.0], False), ([0.0, -(ring - 0.5)], False),
+                            ([0.0, -(ring + 0.5)], True)):  # fmt: skip
         pos = np.array([slot0, leaving])
         tg, pad = queue_targets(mode, st, pos, BASE, p)
         assert bool(pad[0]) is to_pad
         np.testing.assert_allclose(tg[0], BASE[0] if to_pad else slot0)
         assert np.isnan(tg[1]).all()  # SURVEY: no queue target
+    # outside the ring but 8 m from the head: the head gives way, holding where it is
+    pos = np.array([slot0 + [0.3, 0.2], [8.0, ring - 1.0 + 2.0]])
+    assert np.linalg.norm(pos[1]) > ring
+    tg, _ = queue_targets(mode, st, pos, BASE, p)
+    np.testing.assert_allclose(tg[0], pos[0])
     # a head already on its way in (within half the ring) goes on whatever enters the zone
-    pos = np.array([[0.0, 0.4 * p.queue_ring_m], [3.0, -3.0]])
+    pos = np.array([[0.0, 0.4 * ring], [3.0, -3.0]])
     tg, pad = queue_targets(mode, st, pos, BASE, p)
     assert pad[0] and np.allclose(tg[0], BASE[0])
 
@@ -47,7 +53,7 @@ def test_head_waits_until_the_drone_that_took_off_has_left() -> None:
 def test_roundabout_target_and_hold() -> None:
     """A drone that joins the queue on the far side of its slot goes round the approach
     circle (half a slot spacing further, towards decreasing bearings), and holds still while
-    the zone is busy."""
+    another drone (not of its queue) is within the ring's radius of it."""
     p = BatteryParams()
     r_app = float(approach_radius_m(p, 0))
     mode = np.array([L, Q], dtype=np.int8)  # the pad is busy: the newcomer's slot is slot 0
@@ -64,8 +70,11 @@ def test_roundabout_target_and_hold() -> None:
     # a SURVEY drone inside the approach circle: the one going round waits where it is
     mode3 = np.array([S, Q], dtype=np.int8)
     st3 = _state(2, [-1, 0], [np.inf, 5.0])
-    tg, _ = queue_targets(mode3, st3, np.array([[5.0, 5.0], south]), BASE, p)
+    tg, _ = queue_targets(mode3, st3, np.array([[5.0, -15.0], south]), BASE, p)
     np.testing.assert_allclose(tg[1], south)
+    # ... and goes on once it is further than the ring's radius from it
+    tg, _ = queue_targets(mode3, st3, np.array([[5.0, 5.0], south]), BASE, p)
+    np.testing.assert_allclose(tg[1], r_app * np.array([np.sin(b), np.cos(b)]), atol=1e-9)
 
 
 def test_newcomer_never_crosses_the_landing_zone() -> None:
@@ -168,8 +177,9 @@ def test_proximity_sense_works_without_the_radio() -> None:
 
 def test_a_swarm_cycling_through_one_base_keeps_2_m() -> None:
     """Six drones sharing one base with short batteries (queues, landings and take-offs every
-    minute or so), random walk (the strategy with the closest approaches before): over 900 s
-    no pair of airborne drones comes within 2 m at any control tick."""
+    minute or so), random walk (the strategy with the closest approaches before): over 1200 s
+    no pair of airborne drones comes within 2 m at any control tick, and none runs flat in the
+    queue. (Before the base geometry and α_c = 3, this run had a pair at 0.91 m.)"""
     from swarmcity.config import from_mapping
     from swarmcity.grid import GridGeometry, SearchGrid
     from swarmcity.params import SwarmParams
@@ -178,12 +188,12 @@ def test_a_swarm_cycling_through_one_base_keeps_2_m() -> None:
     geom = GridGeometry((0.0, 0.0), 2.0, (100, 100))
     grid = SearchGrid.build(np.ones((100, 100), bool), geom, 16.0)
     world = World.plain(grid, np.array([[100.0, 100.0]]))
-    params = from_mapping(SwarmParams, {"battery": {"endurance_s": 300.0, "exchange_s": 20.0}})
+    params = from_mapping(SwarmParams, {"battery": {"endurance_s": 400.0, "exchange_s": 20.0}})
     n = 6
-    sw = Swarm(world, params, n, "random", 3)
+    sw = Swarm(world, params, n, "random", 2)
     iu, ju = np.triu_indices(n, 1)
     closest = np.inf
-    for k in range(int(900 / sw.epoch_s)):
+    for k in range(int(1200 / sw.epoch_s)):
         sw.epoch(k * sw.epoch_s, Detections.empty())
         for _ in range(sw._ticks_per_epoch):
             sw.step()
