@@ -40,7 +40,7 @@ def test_head_waits_until_the_drone_that_took_off_has_left() -> None:
         np.testing.assert_allclose(tg[0], BASE[0] if to_pad else slot0)
         assert np.isnan(tg[1]).all()  # SURVEY: no queue target
     # outside the ring but 8 m from the head: the head gives way, holding where it is
-    pos = np.array([slot0 + [0.3, 0.2], [8.0, ring - 1.0 + 2.0]])
+    pos = np.array([np.add(slot0, [0.3, 0.2]), [8.0, ring + 1.0]])
     assert np.linalg.norm(pos[1]) > ring
     tg, _ = queue_targets(mode, st, pos, BASE, p)
     np.testing.assert_allclose(tg[0], pos[0])
