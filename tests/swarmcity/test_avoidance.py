@@ -75,7 +75,7 @@ def test_force_antisymmetric_and_sideways() -> None:
     fa, conflict = avoidance_force(pos, vel, pos, vel, None, V_N, T_B, L_S, p)
     assert conflict[0, 1] and conflict[1, 0]
     assert np.allclose(fa[0], -fa[1])  # F_B = −F_A
-    mag = V_N * (1 - 6 / 8) ** 2
+    mag = V_N * p.alpha_c * (1 - 6 / 8) ** 2  # Eq. 12.36 with ρ0 = 8 m
     assert np.allclose(fa[0], mag * np.array([-1.0, 1.0]))  # back and to the left (sign(0)=+1)
     off, _ = avoidance_force(pos, vel, pos, vel, None, V_N, T_B, L_S, AvoidanceParams(False))
     assert not off.any()
