@@ -24,14 +24,17 @@ Public API (N drones, B bases; arrays float64 unless stated):
     known (from broadcasts) to be heading to / queued at / landed on each base.
 ``queue_targets(mode, state, positions_m, bases_m, params) -> (targets (N, 2), to_pad (N,) bool)``:
     where each RETURN / QUEUED agent must fly: the pad (base centre) for RETURN agents and the
-    head of a free pad's queue, else its hover slot on the ring (slots 60° apart, heading
-    convention (sin θ, cos θ), 6 per ring, further rings at k·ring radius). NaN for others.
+    head of a free pad's queue once the landing zone (inside the ring) is clear, else its hover
+    slot on the ring (slots 60° apart, heading convention (sin θ, cos θ), 6 per ring, further
+    rings at k·ring radius), reached round the approach circle (the roundabout). NaN for others.
+``approach_radius_m(params, ring) -> (..)``: the approach circle outside a ring, ring·(1.5 + i).
 ``battery_step(mode, state, positions_m, speed_m_s, dpsi_rad, t_s, dt_s, bases_m,
     v_nominal_m_s, params, base_load=None) -> BatteryUpdate``: one control tick of the whole mode
     logic of §9 at once: drain; depletion (e ≤ 0 airborne) -> LOST; SURVEY -> RETURN on the
-    trigger (base chosen); RETURN -> QUEUED within the ring; queue head on a free pad within
-    ``land_radius_m`` -> LANDED (exchange_s timer); LANDED timer over -> charge 1 and TAKEOFF
-    (takeoff_s timer) or SURVEY at once if takeoff_s = 0; TAKEOFF timer over -> SURVEY.
+    trigger (base chosen); RETURN -> QUEUED within the approach circle (1.5 × ring); queue
+    head on a free pad within ``land_radius_m`` -> LANDED (exchange_s timer); LANDED timer
+    over -> charge 1 and TAKEOFF (takeoff_s timer) or SURVEY at once if takeoff_s = 0;
+    TAKEOFF timer over -> SURVEY.
 ``BatteryUpdate``: ``mode`` (N,) int8, ``state``, and event masks (N,) bool ``started_return``,
     ``queued``, ``landed``, ``resumed`` (entered SURVEY after an exchange: the swarm sets
     g = the base's search cell, no g⁻), ``lost``; ``resumed_base`` (N,) int, the base an agent
@@ -52,6 +55,7 @@ from numpy.typing import NDArray
 from swarmcity import energy as _en
 from swarmcity.config import Config, param
 from swarmcity.modes import LANDED as _LANDED
+from swarmcity.modes import LOST as _LOST
 from swarmcity.modes import QUEUED as _QUEUED
 from swarmcity.modes import RETURN as _RETURN
 from swarmcity.modes import TAKEOFF as _TAKEOFF
@@ -249,6 +253,34 @@ def _queue_rank(mode: NDArray[np.int8], state: BatteryState, n_bases: int) -> In
     return rank
 
 
+def approach_radius_m(params: BatteryParams, ring: IntArray | int) -> NDArray[np.float64]:
+    """Radius of the approach circle outside hover ring ``ring`` (0-based), m: halfway to the
+    next ring, ring·(1.5 + ring index) (design choice, spec §9). RETURN agents join the queue
+    on reaching the first one (1.5 × the ring radius: 22.5 m at the defaults)."""
+    return params.queue_ring_m * (1.5 + np.asarray(ring, dtype=np.float64))
+
+
+def _others_near(
+    mode: NDArray[np.int8],
+    target: IntArray,
+    positions_m: FloatArray,
+    points_m: FloatArray,
+    base: IntArray,
+    radius_m: float,
+) -> BoolArray:
+    """(K,) whether an airborne agent (not LANDED / LOST) other than the QUEUED agents of base
+    ``base[k]`` is within ``radius_m`` of point k (K, 2) (the landing sequence of spec §9,
+    design choice: a drone that has just taken off, or one passing by)."""
+    p = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)
+    air = (mode != _LANDED) & (mode != _LOST)
+    out = np.zeros(len(points_m), dtype=bool)
+    for k in range(len(points_m)):
+        d = np.hypot(p[:, 0] - points_m[k, 0], p[:, 1] - points_m[k, 1])
+        other = air & ~((mode == _QUEUED) & (target == base[k]))
+        out[k] = bool((other & (d < radius_m)).any())
+    return out
+
+
 def queue_targets(
     mode: NDArray[np.int8],
     state: BatteryState,
@@ -258,10 +290,21 @@ def queue_targets(
 ) -> tuple[FloatArray, BoolArray]:
     """Where RETURN / QUEUED agents fly: (targets (N, 2) m, NaN for others; to_pad (N,) bool).
 
-    RETURN agents fly to their base's centre (they join the queue on reaching the ring). QUEUED
-    agents: the head (rank 0) of a free pad's queue flies to the pad; the others hover at ring
-    slot k = rank (rank − 1 when the head is heading for the pad), angle (k mod s)·spacing,
-    radius ring·(1 + k div s), s = 360°/spacing slots per ring.
+    RETURN agents fly to their base's centre (they join the queue on reaching the approach
+    circle, :func:`approach_radius_m`). QUEUED agents: the head (rank 0) of a free pad's queue
+    flies to the pad once the landing zone is clear (:func:`_others_near`: no airborne drone
+    but the queue's own inside the ring, such as the one that took off last), or goes on if it
+    is within half the ring of the pad; the others hover at ring slot k = rank (rank − 1 when
+    the head is heading for the pad), angle (k mod s)·spacing, radius ring·(1 + k div s), s =
+    360°/spacing slots per ring. A drone whose bearing from the base is more than one slot
+    spacing past its slot (or half a spacing short of it) goes round: it flies to the point of
+    the approach circle of its ring half a spacing further on, towards decreasing bearings (a
+    roundabout: no drone crosses the landing zone or meets another head on). A queued drone
+    on the move (off its slot by more than 1 m, or the head before it is within half the ring)
+    gives way: it holds where it is while another airborne drone (not of its queue) is within
+    the ring's radius of it, so that drones leaving or passing meet only still ones.
+    ``positions_m`` (N, 2) are the estimates p̂ of every agent (the base's landing controller
+    hears them all).
     """
     mode = np.asarray(mode)
     b = np.asarray(bases_m, dtype=np.float64)
@@ -275,15 +318,47 @@ def queue_targets(
     rank = _queue_rank(mode, state, len(b))
     q = rank >= 0
     if q.any():
-        busy = _pad_busy(mode, tb, len(b))
-        free = ~busy[tb[q]]
-        head = free & (rank[q] == 0)
+        pos_q = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)[q]
+        tb_q = tb[q]
+        bq = b[tb_q]
+        rel = pos_q - bq
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        ring = params.queue_ring_m
+        # the head of a free pad goes once nobody else is inside the ring (the drone that took
+        # off last has left), or if it is already on its way in (within half the ring)
+        free = ~_pad_busy(mode, tb, len(b))[tb_q]
+        first = rank[q] == 0
+        committed = free & first & (dist < 0.5 * ring)
+        zone = _others_near(mode, tb, positions_m, b, np.arange(len(b)), ring)[tb_q]
+        go_base = np.zeros(len(b), dtype=bool)
+        go_base[tb_q[committed | (free & first & ~zone)]] = True
+        free = go_base[tb_q]
+        head = free & first
+        # a queued drone on the move gives way: it holds where it is while another airborne
+        # drone (not of its queue) is within the ring's radius of it
+        near = _others_near(mode, tb, positions_m, pos_q, tb_q, ring)
         k = rank[q] - free.astype(np.int64)
         per_ring = max(1, round(360.0 / params.slot_spacing_deg))
-        theta = np.deg2rad(params.slot_spacing_deg) * (k % per_ring)
+        spacing = np.deg2rad(params.slot_spacing_deg)
+        theta = spacing * (k % per_ring)
         radius = params.queue_ring_m * (1 + k // per_ring)
-        slot = b[tb[q]] + radius[:, None] * np.stack([np.sin(theta), np.cos(theta)], axis=1)
-        slot[head] = b[tb[q]][head]
+        slot = bq + radius[:, None] * np.stack([np.sin(theta), np.cos(theta)], axis=1)
+        # the roundabout: a drone more than one slot from its slot's bearing (or 1/2 slot the
+        # wrong way) travels round the approach circle of its ring, towards decreasing bearings
+        bearing = np.arctan2(rel[:, 0], rel[:, 1])
+        at_slot = slot.copy()
+        ahead = np.mod(bearing - theta + np.pi, 2.0 * np.pi) - np.pi  # > 0: slot at lower bearing
+        transit = ~head & ((ahead > 1.05 * spacing) | (ahead < -0.5 * spacing))
+        if transit.any():
+            t_b = bearing[transit] - 0.5 * spacing
+            r_a = approach_radius_m(params, k[transit] // per_ring)
+            slot[transit] = bq[transit] + r_a[:, None] * np.stack(
+                [np.sin(t_b), np.cos(t_b)], axis=1
+            )
+        off_slot = np.hypot(at_slot[:, 0] - pos_q[:, 0], at_slot[:, 1] - pos_q[:, 1]) > 1.0
+        hold = near & ~committed & (transit | off_slot | head)
+        slot[head] = bq[head]
+        slot[hold] = pos_q[hold]
         targets[q] = slot
         to_pad[np.flatnonzero(q)[head]] = True
     return targets, to_pad
@@ -371,6 +446,7 @@ def battery_step(
         reserve_s=params.reserve_s,
         one_plus_margin=1.0 + params.margin,
         exchange_s=params.exchange_s,
+        join_m=float(approach_radius_m(params, 0)),
         ring_m=params.queue_ring_m,
         land_radius_m=params.land_radius_m,
         takeoff_s=params.takeoff_s,

@@ -13,12 +13,14 @@ below, the fused PM tick of :mod:`swarmcity.ticks`, the vectorised helpers of
 - :func:`base_choice`: the base of a return, nearest or least ETA.
 - :func:`return_due`: the trigger e·T_end ≤ t_res + (1 + m)·d_b/V_n.
 
-``battery_tick`` runs drain -> depletion -> return trigger -> base choice -> ring arrival ->
-landing check -> exchange -> take-off for all agents in three loops (the landing check needs
-the modes of every agent after the arrivals; the other stages are per agent):
+``battery_tick`` runs drain -> depletion -> return trigger -> base choice -> arrival on the
+approach circle -> landing check -> exchange -> take-off for all agents in three loops (the
+landing check needs the modes of every agent after the arrivals; the other stages are per agent):
 
 - landing: the candidate's pad is free (no LANDED / TAKEOFF agent targets it) and the candidate
   is first of its base's QUEUED agents in the order (queue time, index) (NaN last).
+- take-off: when the exchange is over, a LANDED agent waits on the pad while another airborne
+  agent (not one of its base's QUEUED ones) is within the ring of the pad (:func:`_pad_clear`).
 
 Shapes: N agents, B bases; arrays C-contiguous; float64 unless stated; mode int8, target int64.
 The caller (``battery.battery_step``) allocates the outputs.
@@ -69,7 +71,8 @@ BATTERY_RECORD = np.dtype(
         ("reserve_s", np.float64),  # t_res
         ("one_plus_margin", np.float64),  # 1 + m
         ("exchange_s", np.float64),  # battery exchange time
-        ("ring_m", np.float64),  # queue ring radius
+        ("join_m", np.float64),  # RETURN -> QUEUED radius: the approach circle, 1.5 x the ring
+        ("ring_m", np.float64),  # hover ring radius: a take-off waits while another is inside
         ("land_radius_m", np.float64),
         ("takeoff_s", np.float64),
         ("t_s", np.float64),  # time at the end of the tick
@@ -207,6 +210,24 @@ def _queued_before(qj: float, j: int, qi: float, i: int) -> bool:
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pad_clear(
+    i: int, mode: NDArray[np.int8], target: IntArray, pos: FloatArray, bases: FloatArray,
+    ring_m: float,
+) -> bool:  # fmt: skip
+    """Whether LANDED agent i may take off (design choice, spec §9): no other airborne agent
+    (not LANDED / LOST) except the QUEUED agents of its base is within the hover ring of its
+    pad (a drone passing over the pad); otherwise it waits on the pad, charged."""
+    j = target[i]
+    for a in range(mode.shape[0]):
+        m = mode[a]
+        if a == i or m == _LANDED or m == _LOST or (m == _QUEUED and target[a] == j):
+            continue
+        if _dist(pos, a, bases, j) < ring_m:
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def battery_tick(
     mode_in: NDArray[np.int8],
     charge_in: FloatArray,
@@ -250,7 +271,7 @@ def battery_tick(
     reserve = k.reserve_s
     one_m = k.one_plus_margin
     exchange_s = k.exchange_s
-    ring = k.ring_m
+    join = k.join_m
     land_r = k.land_radius_m
     takeoff_s = k.takeoff_s
     t_s = k.t_s
@@ -287,7 +308,7 @@ def battery_tick(
         if tb >= 0:
             di = _dist(pos, i, bases, tb)
         dist[i] = di
-        arrive = m == _RETURN and not (lost or start) and di <= ring
+        arrive = m == _RETURN and not (lost or start) and di <= join
         if arrive:
             m = _QUEUED
             qt = t_s
@@ -333,7 +354,7 @@ def battery_tick(
         exchanged = False
         if m == _LANDED and not done:
             fout[2, i] = fout[2, i] - dt_s
-            exchanged = fout[2, i] <= 1e-9
+            exchanged = fout[2, i] <= 1e-9 and _pad_clear(i, mode, iout[0], pos, bases, k.ring_m)
             if exchanged:
                 fout[0, i] = 1.0
         resumed = exchanged
