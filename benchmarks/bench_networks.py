@@ -109,7 +109,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=3600.0, help="simulated seconds")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--only", default="", help="comma-separated labels (default: all)")
+    ap.add_argument(
+        "--only", default="", help="comma-separated labels, e.g. drt,bs+routes (default: all)"
+    )
     ap.add_argument("--markdown", action="store_true", help="also print a docs/results.md table")
     ap.add_argument("--keep", metavar="DIR", help="keep the logs in DIR")
     args = ap.parse_args()
@@ -119,7 +121,7 @@ def main() -> None:
         only = {s.strip() for s in args.only.split(",") if s.strip()}
         rows = []
         for label, net, routes in networks(work):
-            if only and label not in only and label.split()[0].split("+")[0] not in only:
+            if only and label not in only and label.split()[0] not in only:
                 continue
             out = work / f"{label.split()[0].replace('+', '_')}.mcap"
             wall = fly(net, routes, out, args.duration, args.seed)
