@@ -83,9 +83,12 @@ def figures(log: Path) -> dict[str, object]:
     """The benchmark's figures of one log."""
     from analysis.loader import load_log
     from analysis.report import compute_report
+    from bridge.experiments.results import separation_metrics
 
-    rep = compute_report(load_log(log), age=False)
+    d = load_log(log)
+    rep = compute_report(d, age=False)
     c, h = rep["cars"], rep["health"]
+    sep = separation_metrics(d, rep["operations"]["safety_radius_m"])
     eta, bound = c["eta_mean"], c["eta_max"]
     return {
         "eta": eta,
@@ -96,6 +99,8 @@ def figures(log: Path) -> dict[str, object]:
         "spread_m": h.get("drone_spread_m", []),
         "min_sep_m": h.get("min_separation_m"),
         "under_1m": h.get("pairs_under_1m"),
+        "under_rs_s": sep["time_under_r_s_s"],
+        "t_end_s": float(d.t_s[-1]) if len(d.t_s) else None,
         "teleports": h.get("teleports"),
         "warnings": h.get("warnings", []),
     }
@@ -132,7 +137,8 @@ def main() -> None:
                 f"{label:18s} eta {_f(f['eta'])} / bound {_f(f['eta_max'])} "
                 f"(ratio {_f(f['eta_ratio'], 2)})  Spearman {_f(f['spearman'], 2)}  "
                 f"road observed {_f(f['road_observed'], 2)}  closest {_f(f['min_sep_m'], 2)} m "
-                f"(under 1 m: {f['under_1m']})  teleports {f['teleports']}  wall {wall:.0f} s",
+                f"(under 1 m: {f['under_1m']}; under R_s {_f(f['under_rs_s'], 1)} s)  "
+                f"teleports {f['teleports']}  wall {wall:.0f} s",
                 flush=True,
             )
             print(f"{'':18s} spread per drone, m: {spread}")
@@ -141,15 +147,16 @@ def main() -> None:
     if args.markdown:
         print()
         print("| network | η | η_max | η/η_max | Spearman | road observed | drone spread, m "
-              "(min–max) | closest, m | pairs < 1 m | teleports |")  # fmt: skip
-        print("|---|---|---|---|---|---|---|---|---|---|")
+              "(min–max) | closest, m | instants < 1 m | time < R_s, s | teleports |")  # fmt: skip
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
         for label, f in rows:
             sp = [v for v in f["spread_m"] if v is not None]  # type: ignore[attr-defined]
             rng = f"{min(sp):.0f}–{max(sp):.0f}" if sp else "–"
             print(
                 f"| {label} | {_f(f['eta'])} | {_f(f['eta_max'])} | {_f(f['eta_ratio'], 2)} | "
                 f"{_f(f['spearman'], 2)} | {_f(f['road_observed'], 2)} | {rng} | "
-                f"{_f(f['min_sep_m'], 2)} | {f['under_1m']} | {f['teleports']} |"
+                f"{_f(f['min_sep_m'], 2)} | {f['under_1m']} | {_f(f['under_rs_s'], 1)} | "
+                f"{f['teleports']} |"
             )
 
 

@@ -42,9 +42,7 @@ __all__ = [
     "behaviour",
     "decision_arrays",
     "far_field_offsets",
-    "far_field_table",
     "kappa_by_task",
-    "look_ahead_radius_m",
     "minmax_row",
     "register_behaviour",
     "score",
@@ -209,17 +207,6 @@ def _inside(ci: int, cj: int, valid_cells: BoolArray) -> bool:
     return ci >= 0 and ci < ni and cj >= 0 and cj < nj and valid_cells[ci, cj]
 
 
-#: Flags of the far-field table's third column (:func:`far_field_table`): the row is in B5's
-#: far-field disc (R_ff), in B1's look-ahead disc (R_L).
-FF_B5, FF_LOOK = 1, 2
-
-
-@_jit
-def _is_ff(k: Any, m: int) -> bool:
-    """Whether row m of the far-field table is in B5's disc (a (K, 2) table: every row)."""
-    return k.ff.shape[1] < 3 or (k.ff[m, 2] & FF_B5) != 0
-
-
 @_jit
 def _road_maps(k: Any, tk: int) -> tuple[FloatArray, FloatArray]:
     """(Phi_L1, Phi_L2) maps (M, NI, NJ) of road task ``tk`` (1 traffic, 2 pedestrians)."""
@@ -246,15 +233,7 @@ def _unit_to_candidates(k: Any, d: int) -> tuple[FloatArray, FloatArray]:
 @_jit
 def b1_surveillance(k: Any, d: int, out: FloatArray) -> None:
     """B1 task behaviour (spec §4): b1 = mm(Phi_P) for the environment; for traffic and
-    pedestrians b1 = (1 - kappa) mm(X_L1) + kappa mm(Phi_L2); 0 for another task code.
-
-    X_L1 is Phi_L1 seen ahead (design choice, docs/spec-proposals.md P1): candidate j's value is
-    the largest of Phi_L1(j) and sqrt(r_j/r_m) Phi_L1(m) over the look-ahead cells m of its
-    sector (the far-field table rows flagged ``FF_LOOK``: valid cells within the look-ahead
-    radius R_L of c_g outside {g} + N8, m in sector j when e_j is the candidate direction
-    closest to c_m - c_g, first of equal ones), r the centre distances from c_g. Without
-    look-ahead rows (R_L < 2 l_s) X_L1 = Phi_L1. It lets a drone see the unvisited road beyond
-    the off-road cells around a road patch it has just consumed (issue 16)."""
+    pedestrians b1 = (1 - kappa) mm(Phi_L1) + kappa mm(Phi_L2); 0 for another task code."""
     o = k.owner[d]
     tk = k.task[d]
     ni, nj = k.valid_cells.shape
@@ -268,8 +247,6 @@ def b1_surveillance(k: Any, d: int, out: FloatArray) -> None:
         else:
             x1[j] = f_l1[o, ci, cj]
             x2[j] = f_l2[o, ci, cj]
-    if tk == TASK_TRAFFIC or tk == TASK_PED:
-        _look_ahead(k, d, f_l1, x1)
     minmax_row(x1, k.valid[d], m1)
     if tk == TASK_ENV:
         out[:] = m1
@@ -279,41 +256,6 @@ def b1_surveillance(k: Any, d: int, out: FloatArray) -> None:
             out[j] = (1.0 - k.kappa[tk]) * m1[j] + k.kappa[tk] * m2[j]
     else:
         out[:] = 0.0
-
-
-@_jit
-def _look_ahead(k: Any, d: int, f_l1: FloatArray, x1: FloatArray) -> None:
-    """x1[j] <- max(x1[j], sqrt(r_j/r_m) Phi_L1(m)) over the look-ahead cells m of sector j
-    (see :func:`b1_surveillance`); candidate directions in cell units."""
-    o = k.owner[d]
-    gi = k.goal[d, 0]
-    gj = k.goal[d, 1]
-    for m in range(k.ff.shape[0]):
-        if (k.ff[m, 2] & FF_LOOK) == 0:
-            continue
-        ci = gi + k.ff[m, 0]
-        cj = gj + k.ff[m, 1]
-        if not _inside(ci, cj, k.valid_cells):
-            continue
-        ox = float(k.ff[m, 0])
-        oy = float(k.ff[m, 1])
-        r_m = math.sqrt(ox * ox + oy * oy)
-        best = -1
-        best_dot = -math.inf
-        r_best = 1.0
-        for j in range(8):
-            ex = float(k.cand[d, j, 0] - gi)
-            ey = float(k.cand[d, j, 1] - gj)
-            r_j = max(math.sqrt(ex * ex + ey * ey), 1e-12)
-            dot = (ex * ox + ey * oy) / r_j
-            if dot > best_dot:
-                best_dot = dot
-                best = j
-                r_best = r_j
-        if best >= 0 and k.valid[d, best]:
-            v = f_l1[o, ci, cj] * math.sqrt(r_best / r_m)
-            if v > x1[best]:
-                x1[best] = v
 
 
 @_jit
@@ -379,7 +321,7 @@ def task_field(k: Any, d: int, tf: FloatArray) -> None:
     """B5's task field T (spec §3.2) at the far-field cells g + ff (K,) of row d into ``tf``;
     -inf outside the area. T = Phi_P for the environment; for road tasks
     T = (1 - kappa) Phi_L1/max Phi_L1 + kappa Phi_L2/max Phi_L2, maxima over the disc, a term
-    dropped when its maximum is 0. Look-ahead-only rows of the table (not ``FF_B5``) get -inf."""
+    dropped when its maximum is 0."""
     o = k.owner[d]
     tk = k.task[d]
     ni, nj = k.valid_cells.shape
@@ -389,7 +331,7 @@ def task_field(k: Any, d: int, tf: FloatArray) -> None:
     for m in range(k.ff.shape[0]):
         ci = k.goal[d, 0] + k.ff[m, 0]
         cj = k.goal[d, 1] + k.ff[m, 1]
-        inside = _inside(ci, cj, k.valid_cells) and _is_ff(k, m)
+        inside = _inside(ci, cj, k.valid_cells)
         cci = _clip(ci, ni - 1)
         ccj = _clip(cj, nj - 1)
         if tk == TASK_ENV:
@@ -406,7 +348,7 @@ def task_field(k: Any, d: int, tf: FloatArray) -> None:
     for m in range(k.ff.shape[0]):
         ci = k.goal[d, 0] + k.ff[m, 0]
         cj = k.goal[d, 1] + k.ff[m, 1]
-        if not (_inside(ci, cj, k.valid_cells) and _is_ff(k, m)):
+        if not _inside(ci, cj, k.valid_cells):
             tf[m] = -math.inf
             continue
         cci = _clip(ci, ni - 1)
@@ -421,7 +363,7 @@ def b5_far_field(k: Any, d: int, out: FloatArray) -> None:
     """B5: (1 + e_j . unit(x* - c_g))/2, x* the cell of highest task field T within R_ff of
     c_g outside {g} + N8(g) (first of equal maxima); 0.5 if T is constant there or no cell."""
     n_ff = k.ff.shape[0]
-    if n_ff == 0:  # (rows beyond R_ff, B1's look-ahead, are -inf in T: 0.5 when only they)
+    if n_ff == 0:
         out[:] = 0.5
         return
     tf = k.w_ff  # (K,) T at the far-field cells
@@ -476,25 +418,3 @@ def far_field_offsets(r_ff_m: float, cell_m: float) -> IntArray:
         np.maximum(np.abs(di), np.abs(dj)) > 1
     )
     return np.stack([di[keep], dj[keep]], axis=1).astype(np.int64)
-
-
-def far_field_table(r_ff_m: float, r_look_m: float, cell_m: float) -> IntArray:
-    """(K, 3) rows (di, dj, flags) of the cell offsets within max(R_ff, R_L) of a cell,
-    excluding {0} and N8: flags ``FF_B5`` within R_ff (B5, in the order of
-    :func:`far_field_offsets`), ``FF_LOOK`` within the look-ahead radius R_L (B1)."""
-    r_m = max(r_ff_m, r_look_m)
-    off = far_field_offsets(r_m, cell_m)
-    dist2 = (off[:, 0] * cell_m) ** 2 + (off[:, 1] * cell_m) ** 2
-    flags = np.where(dist2 <= r_ff_m**2 + 1e-9, FF_B5, 0) | np.where(
-        dist2 <= r_look_m**2 + 1e-9, FF_LOOK, 0
-    )
-    return np.column_stack([off, flags]).astype(np.int64)
-
-
-def look_ahead_radius_m(valid_cells: BoolArray, cell_m: float, n_drones: int) -> float:
-    """B1's look-ahead radius R_L, m (design choice, docs/spec-proposals.md P1): the radius of
-    one drone's share of the flyable area, sqrt(n_valid l_s^2 / (pi N)), n_valid the valid
-    search cells (NI, NJ) of side l_s = ``cell_m``, N the drones; 0 without drones."""
-    if n_drones <= 0:
-        return 0.0
-    return float(math.sqrt(np.count_nonzero(valid_cells) * cell_m**2 / (math.pi * n_drones)))

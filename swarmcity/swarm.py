@@ -38,7 +38,7 @@ from swarmcity.battery import (
     initial_battery,
     initial_positions,
 )
-from swarmcity.behaviours import far_field_table, look_ahead_radius_m
+from swarmcity.behaviours import far_field_offsets
 from swarmcity.control import (
     PidState,
     pid_init,
@@ -191,9 +191,7 @@ class Swarm(SwarmEpoch, SwarmExchange, SwarmTick, SwarmDecisions):
         )
         fi = np.clip(grid.fine.index_of(centres), 0, np.asarray(grid.fine.shape) - 1)
         self._d_inv_cell = grid.d_inv_m[fi[..., 0], fi[..., 1]]
-        # B5's far-field disc and B1's look-ahead disc (R_L: one drone's share of the area)
-        self.look_ahead_m = look_ahead_radius_m(grid.valid, grid.cell_m, n)
-        self._ff = far_field_table(params.behaviours.r_ff_m, self.look_ahead_m, grid.cell_m)
+        self._ff = far_field_offsets(params.behaviours.r_ff_m, grid.cell_m)
         # waypoint goals in metres (strategies with uses_waypoints, e.g. the sweep); NaN = the
         # centre of goal_cell
         self.goal_m = np.full((n, 2), np.nan)

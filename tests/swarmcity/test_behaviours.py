@@ -16,8 +16,6 @@ import pytest
 
 from swarmcity.behaviours import (
     BEHAVIOURS,
-    FF_B5,
-    FF_LOOK,
     DecisionContext,
     b1_surveillance,
     b2_keep_distance,
@@ -26,9 +24,7 @@ from swarmcity.behaviours import (
     b5_far_field,
     b6_random,
     far_field_offsets,
-    far_field_table,
     kappa_by_task,
-    look_ahead_radius_m,
     minmax_row,
     score,
 )
@@ -236,60 +232,3 @@ def test_pairwise_sum_is_numpy_pairwise() -> None:
     for n in [*range(0, 140), 255, 256, 257, 1000, 1025]:
         a = rng.random(n) * rng.choice([1.0, 1e-8, 1e8], n)
         assert pairwise_sum(a) == np.add.reduce(a)
-
-
-def test_far_field_table_flags() -> None:
-    # 10 m cells, R_ff = 20 m, R_L = 30 m: the offsets within 30 m outside {0} + N8 are the
-    # 4 at distance 20 (both discs), the 8 at sqrt(500) = 22.4 m, the 4 at sqrt(800) =
-    # 28.3 m and the 4 at 30 m (look-ahead only); the B5 rows keep far_field_offsets' order.
-    t = far_field_table(20.0, 30.0, 10.0)
-    rows = {(int(a), int(b)): int(f) for a, b, f in t}
-    assert len(rows) == 20
-    assert all(rows[o] == FF_B5 | FF_LOOK for o in [(-2, 0), (0, -2), (0, 2), (2, 0)])
-    assert rows[(2, 1)] == FF_LOOK and rows[(2, 2)] == FF_LOOK and rows[(0, -3)] == FF_LOOK
-    np.testing.assert_array_equal(t[t[:, 2] & FF_B5 != 0, :2], far_field_offsets(20.0, 10.0))
-    # R_L = 0 (or < 2 cells): the table is B5's disc alone
-    np.testing.assert_array_equal(
-        far_field_table(20.0, 0.0, 10.0)[:, :2], far_field_offsets(20.0, 10.0)
-    )
-
-
-def test_look_ahead_radius_is_a_drones_share_of_the_area() -> None:
-    valid = np.zeros((10, 10), bool)
-    valid[:5] = True  # 50 cells of 16 m: 12 800 m2; 4 drones: 3200 m2 each = pi R^2
-    assert look_ahead_radius_m(valid, 16.0, 4) == pytest.approx(math.sqrt(3200.0 / math.pi))
-    assert look_ahead_radius_m(valid, 16.0, 0) == 0.0
-
-
-def test_b1_look_ahead_sees_the_road_beyond() -> None:
-    # L1 1 on every cell but 2 at N, and 16 at (4, 2), two cells east (sector E, r_m = 2,
-    # r_E = 1): E sees 16 sqrt(1/2) = 11.31 > 2. X_L1: E 11.31, N 2, others 1; kappa = 0,
-    # so b1 = mm(X_L1): E 1, N 1/10.31, others 0.
-    l1 = np.ones((5, 5))
-    l1[2, 3] = 2.0
-    l1[4, 2] = 16.0
-    maps = {"traffic/L1": l1, "traffic/L2": np.zeros((5, 5))}
-    over = {"layers": {"traffic": {"kappa": 0.0}}}
-    ctx = ctx1(maps, task=1, over=over)
-    look = DecisionContext(**{**ctx.__dict__, "ff_offsets": far_field_table(20.0, 20.0, 10.0)})
-    x_e = 16.0 / math.sqrt(2.0)
-    want = np.zeros(8)
-    want[E] = 1.0
-    want[N] = 1.0 / (x_e - 1.0)
-    np.testing.assert_allclose(score(b1_surveillance, look)[0], want, rtol=1e-12)
-    # without look-ahead rows B1 is mm(Phi_L1): N 1, others 0 (E's 1 is not the 16 beyond)
-    plain = np.zeros(8)
-    plain[N] = 1.0
-    np.testing.assert_array_equal(score(b1_surveillance, ctx)[0], plain)
-    # B5 reads the same table and ignores the look-ahead-only rows: the same as without them
-    np.testing.assert_array_equal(
-        score(
-            b5_far_field,
-            DecisionContext(**{**ctx.__dict__, "ff_offsets": far_field_table(20.0, 30.0, 10.0)}),
-        ),
-        score(b5_far_field, ctx),
-    )
-    # the environment's B1 has no look-ahead
-    env = ctx1({"environment/P": l1})
-    env_look = DecisionContext(**{**env.__dict__, "ff_offsets": far_field_table(20.0, 20.0, 10.0)})
-    np.testing.assert_array_equal(score(b1_surveillance, env_look), score(b1_surveillance, env))
