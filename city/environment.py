@@ -36,32 +36,12 @@ def box_blur(a: FloatArray, r: int, passes: int = 3) -> FloatArray:
     """Approximate Gaussian blur (std ~ r * sqrt(passes/3)) of a 2-D array by box passes.
 
     Edges are handled by renormalising with the blurred ones-mask (no darkening at borders).
-    The passes run in :func:`_box_passes_nb`, bit-identical to :func:`box_blur_numpy`.
+    The passes run in :func:`_box_passes_nb` (running sums over the zero-padded lines).
     """
     if r <= 0:
         return a.astype(np.float64, copy=True)
     num = _box_passes_nb(np.ascontiguousarray(a, dtype=np.float64), r, passes)
     return num / _blur_norm(num.shape, r, passes)
-
-
-def box_blur_numpy(a: FloatArray, r: int, passes: int = 3) -> FloatArray:
-    """:func:`box_blur` in numpy (cumulative sums of the zero-padded array; the reference)."""
-    if r <= 0:
-        return a.astype(np.float64, copy=True)
-
-    def box(x: FloatArray, axis: int) -> FloatArray:
-        x = np.moveaxis(x, axis, 0)
-        c = np.cumsum(np.pad(x, ((r + 1, r), (0, 0))), axis=0)
-        out = c[2 * r + 1 :] - c[: -2 * r - 1]
-        return np.moveaxis(out, 0, axis)
-
-    num = a.astype(np.float64)
-    den = np.ones_like(num)
-    for _ in range(passes):
-        for ax in (0, 1):
-            num = box(num, ax)
-            den = box(den, ax)
-    return num / den
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")

@@ -25,27 +25,28 @@ Public API:
 ``horizon_s(params, v_nominal_m_s, search_cell_m) -> float``: t_h = l_s/V_n unless set.
 ``pair_record(params, v_nominal_m_s, epoch_s, search_cell_m, ...) -> forces.PAIR_RECORD``: the
     scalars of the forecast, force and capture kernels for a run.
-``avoidance_force(p_hat_m, vel_m_s, nbr_pos_m, nbr_vel_m_s, known, v_nominal_m_s, epoch_s,
-    search_cell_m, params, active=None) -> (F_A (N, 2), conflict (N, N))``: forecast + force of
-    :func:`swarmcity.forces.pair_forces` (per pair ``closest_conflict`` and ``pair_force``,
-    Eqs. 12.31-12.39), summed over each agent's conflicts; zero when disabled or for inactive
-    agents (LANDED ...); the swarm adds F_A to V_c and caps at 1.5 V_n.
+The forecast and force of a pair are :func:`swarmcity.forces.pair_forces` (per pair
+    ``closest_conflict`` and ``pair_force``, Eqs. 12.31-12.39); the tick calls them through
+    ``forces.rows_forces``, sums F_A over each agent's conflicts, adds it to V_c and caps at
+    1.5 V_n.
 ``ExchangeState``: ``exchanged`` (N, N) bool (b in a's exchanged list), ``coincide_since_s``
     (N, N) float (start of a's T_c timer for b, NaN idle), ``exchanged_next_cell`` (N, 2) int.
 ``exchange_init(n) -> ExchangeState``; ``clear_lists(state, mask) -> ExchangeState``: clear
     the lists, timers and exchanged_next_cell of agents in mask (goal reached or new decision).
-``capture_goals(p_hat_m, vel_m_s, goal, nbr_pos_m, nbr_vel_m_s, nbr_goal, known, state, active,
-    coarse, footprint_radius_m, v_nominal_m_s, epoch_s, params) -> CaptureResult``: the capture
-    rule of §8.3 (:func:`swarmcity.exchange_rules.capture_rules`, with this epoch's forecast);
-    ``CaptureResult``: ``captured`` (N,) bool, ``partner`` (N,) int (-1), ``goal`` (N, 2) new
-    next_cell, ``state`` (exchanged_next_cell ← old goal, partner added to the list). The swarm
-    starts the new leg at p̂ for captured agents.
-``resolve_coincident(goal, nbr_goal, nbr_exch, received, state, active, t_s, params) ->
-    CoincidentResult``: the coincident-goal rules
+``capture_step(est, vel, goal, q, nb_v, nxt, ok, state, active, rec) -> (CaptureResult, n)``:
+    the capture rule of §8.3 (:func:`swarmcity.exchange_rules.capture_rules`, with this
+    epoch's forecast); ``CaptureResult``: ``captured`` (N,) bool, ``partner`` (N,) int (-1),
+    ``goal`` (N, 2) new next_cell, ``state`` (exchanged_next_cell ← old goal, partner added to
+    the list). The swarm starts the new leg at p̂ for captured agents.
+``coincident_step(goal, nxt, nb_exch, delivered, state, active, t_s, params) ->
+    (CoincidentResult, first)``: the coincident-goal rules
     (:func:`swarmcity.exchange_rules.coincident_rules`); ``goal`` (N, 2) new goals, ``took`` (N,)
     bool (took a sender's exchanged_next_cell), ``redecide`` (N,) bool (a lower-id agent has
     shared the goal for ≥ T_c: decide again among N8(cell of p̂) without g, the candidates of
     ``ticks.decide_prep`` with an excluded cell), ``state``.
+
+Array-level forms over all ordered pairs from hand-written arrays live with the tests
+(``tests/swarmcity/_pairs.py``).
 """
 
 from __future__ import annotations
@@ -57,8 +58,7 @@ from numpy.typing import NDArray
 
 from swarmcity.config import Config, param
 from swarmcity.exchange_rules import capture_rules, coincident_rules
-from swarmcity.forces import PAIR_RECORD, pair_forces
-from swarmcity.grid import GridGeometry
+from swarmcity.forces import PAIR_RECORD
 from swarmcity.records import make_record
 
 FloatArray = NDArray[np.float64]
@@ -143,57 +143,6 @@ def pair_record(
     )
 
 
-def _as_pairs(x: FloatArray | IntArray, n: int, dtype: type = np.float64) -> NDArray:
-    """(N, N, 2) C-contiguous pair array of ``dtype`` from (N, N, 2) or a shared (N, 2)."""
-    a = np.asarray(x, dtype=dtype)
-    a = np.broadcast_to(a[None], (n, *a.shape)) if a.ndim == 2 else a
-    return np.ascontiguousarray(a)
-
-
-def _pair_mask(known: BoolArray | None, n: int) -> BoolArray:
-    m = np.ones((n, n), dtype=bool) if known is None else np.asarray(known, dtype=bool).copy()
-    np.fill_diagonal(m, False)
-    return m
-
-
-def _rows(x: FloatArray) -> FloatArray:
-    return np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(-1, 2))
-
-
-def avoidance_force(
-    p_hat_m: FloatArray,
-    vel_m_s: FloatArray,
-    nbr_pos_m: FloatArray,
-    nbr_vel_m_s: FloatArray,
-    known: BoolArray | None,
-    v_nominal_m_s: float,
-    epoch_s: float,
-    search_cell_m: float,
-    params: AvoidanceParams,
-    active: BoolArray | None = None,
-) -> tuple[FloatArray, BoolArray]:
-    """Forecast + virtual force for every agent (spec §8.1-§8.2): (F_A (N, 2) m/s, conflict
-    (N, N) bool).
-
-    Args:
-        p_hat_m: (N, 2) own position estimates; vel_m_s: (N, 2) own velocities.
-        nbr_pos_m, nbr_vel_m_s: (N, N, 2) as known by each agent, or (N, 2) shared.
-        known: (N, N) bool usable pairs, or None for all (the diagonal is ignored).
-        active: (N,) bool agents that avoid (airborne), None for all.
-    """
-    p = _rows(p_hat_m)
-    n = len(p)
-    act = np.ones(n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
-    f = np.empty((n, n, 2))
-    conflict = np.empty((n, n), dtype=bool)
-    pair_forces(
-        p, _rows(vel_m_s), _as_pairs(nbr_pos_m, n), _as_pairs(nbr_vel_m_s, n),
-        _pair_mask(known, n), np.ascontiguousarray(act),
-        pair_record(params, v_nominal_m_s, epoch_s, search_cell_m), f, conflict,
-    )  # fmt: skip
-    return f.sum(axis=1), conflict  # Eq. 12.39
-
-
 # --- goal-cell exchange (spec §8.3) -----------------------------------------------------------
 @dataclass(frozen=True)
 class ExchangeState:
@@ -224,50 +173,12 @@ def clear_lists(state: ExchangeState, mask: BoolArray) -> ExchangeState:
 
 @dataclass(frozen=True)
 class CaptureResult:
-    """Outcome of :func:`capture_goals`."""
+    """Outcome of :func:`capture_step`."""
 
     captured: BoolArray
     partner: IntArray
     goal: IntArray
     state: ExchangeState
-
-
-def capture_goals(
-    p_hat_m: FloatArray,
-    vel_m_s: FloatArray,
-    goal: IntArray,
-    nbr_pos_m: FloatArray,
-    nbr_vel_m_s: FloatArray,
-    nbr_goal: IntArray,
-    known: BoolArray | None,
-    state: ExchangeState,
-    active: BoolArray,
-    coarse: GridGeometry,
-    footprint_radius_m: float,
-    v_nominal_m_s: float,
-    epoch_s: float,
-    params: AvoidanceParams,
-) -> CaptureResult:
-    """Capture rule of spec §8.3 (excerpt §12.4.3) for all agents at once, with this epoch's
-    forecast (:func:`swarmcity.exchange_rules.capture_rules`).
-
-    Args:
-        p_hat_m, vel_m_s: (N, 2); goal: (N, 2) int own next_cell; nbr_pos_m, nbr_vel_m_s
-        (N, N, 2) | (N, 2); nbr_goal: (N, N, 2) | (N, 2) int neighbours' next_cell; known
-        (N, N) usable pairs or None; active: (N,) bool agents allowed to capture (SURVEY);
-        coarse: the search grid.
-    """
-    rec = pair_record(
-        params, v_nominal_m_s, epoch_s, coarse.cell_m,
-        capture_far_m=params.capture_factor * footprint_radius_m,
-        origin_m=(float(coarse.origin_m[0]), float(coarse.origin_m[1])),
-    )  # fmt: skip
-    n = len(np.asarray(goal))
-    return capture_step(
-        _rows(p_hat_m), _rows(vel_m_s), np.ascontiguousarray(goal, dtype=np.int64),
-        _as_pairs(nbr_pos_m, n), _as_pairs(nbr_vel_m_s, n), _as_pairs(nbr_goal, n, np.int64),
-        _pair_mask(known, n), state, np.ascontiguousarray(active, dtype=bool), rec,
-    )[0]  # fmt: skip
 
 
 def capture_step(
@@ -301,46 +212,12 @@ def capture_step(
 
 @dataclass(frozen=True)
 class CoincidentResult:
-    """Outcome of :func:`resolve_coincident`."""
+    """Outcome of :func:`coincident_step`."""
 
     goal: IntArray
     took: BoolArray
     redecide: BoolArray
     state: ExchangeState
-
-
-def resolve_coincident(
-    goal: IntArray,
-    nbr_goal: IntArray,
-    nbr_exch: IntArray,
-    received: BoolArray,
-    state: ExchangeState,
-    active: BoolArray,
-    t_s: float,
-    params: AvoidanceParams,
-) -> CoincidentResult:
-    """Coincident-goal rules of spec §8.3 (excerpt §12.4.3, Fig. 12.10) at epoch t_s
-    (:func:`swarmcity.exchange_rules.coincident_rules`).
-
-    Args:
-        goal: (N, 2) own next_cell; nbr_goal, nbr_exch: (N, N, 2) | (N, 2) the senders'
-            next_cell and exchanged_next_cell from this epoch's messages.
-        received: (N, N) bool ``[a, b]`` a received b's message this epoch
-            (``delivery_mask(...).T``).
-        active: (N,) bool agents running the rules (SURVEY).
-
-    Rule 1: a sender b with g_b = g_a, not in a's list, with a valid exchanged_next_cell: a
-    takes that cell (lowest such b) and adds b to its list. Rule 2: otherwise a lower-id b with
-    g_b = g_a runs a's timer for b; when one has run T_c, ``redecide``. Timers of pairs seen
-    not coinciding are stopped; pairs without a message this epoch keep their timer.
-    """
-    g = np.ascontiguousarray(goal, dtype=np.int64)
-    n = len(g)
-    return coincident_step(
-        g, _as_pairs(nbr_goal, n, np.int64), _as_pairs(nbr_exch, n, np.int64),
-        np.ascontiguousarray(np.asarray(received, dtype=bool).T), state,
-        np.ascontiguousarray(active, dtype=bool), t_s, params,
-    )[0]  # fmt: skip
 
 
 def coincident_step(

@@ -191,20 +191,35 @@ def test_bring_your_own_city(tmp_path: Path) -> None:
     assert np.allclose(kept.bases_m, c.bases_m[2:3])
 
 
-@pytest.mark.parametrize(
-    ("shape", "r"), [((100, 100), 2), ((37, 61), 3), ((5, 9), 1), ((64, 40), 6)]
-)
-def test_box_blur_kernel_equals_numpy_reference(shape: tuple[int, int], r: int) -> None:
-    """The numba box passes give the numpy cumulative-sum blur bit for bit (sparse fields
-    spanning ten orders of magnitude, like the car NOx grid), and keep its properties."""
-    from city.environment import box_blur, box_blur_numpy
+def test_box_blur_by_hand() -> None:
+    """Box passes with zero padding, renormalised by the blurred ones-mask, worked by hand.
 
-    rng = np.random.default_rng(r)
-    for _ in range(4):
-        a = rng.random(shape) * (rng.random(shape) < 0.3) * 10 ** rng.uniform(-5, 5)
-        got, want = box_blur(a, r), box_blur_numpy(a, r)
-        assert got.shape == shape
-        np.testing.assert_array_equal(got, want)
-        assert np.array_equal(np.signbit(got), np.signbit(want))
+    3 x 3 impulse, r = 1, one pass: the 3 x 3 box sum is 1 everywhere; the in-bounds counts are
+    4 (corners), 6 (edges), 9 (centre). 1 x 5 impulse at 0, r = 1, two passes: sums [1, 1, 0,
+    0, 0] then [2, 2, 1, 0, 0]; ones-mask [2, 3, 3, 3, 2] then [5, 8, 9, 8, 5].
+    """
+    from city.environment import box_blur
+
+    imp = np.zeros((3, 3))
+    imp[1, 1] = 1.0
+    want = np.array([[1 / 4, 1 / 6, 1 / 4], [1 / 6, 1 / 9, 1 / 6], [1 / 4, 1 / 6, 1 / 4]])
+    np.testing.assert_allclose(box_blur(imp, 1, passes=1), want, rtol=1e-12)
+    row = np.zeros((1, 5))
+    row[0, 0] = 1.0
+    want_row = np.array([[2 / 5, 2 / 8, 1 / 9, 0.0, 0.0]])
+    np.testing.assert_allclose(box_blur(row, 1, passes=2), want_row, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(box_blur(row.T, 1, passes=2), want_row.T, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(box_blur(imp, 0), imp)  # r = 0 is the identity
+
+
+@pytest.mark.parametrize(("shape", "r"), [((100, 100), 2), ((37, 61), 3), ((64, 40), 6)])
+def test_box_blur_keeps_flat_fields_and_mass_centre(shape: tuple[int, int], r: int) -> None:
+    """A flat field stays flat (renormalised edges); a mirrored field blurs mirrored."""
+    from city.environment import box_blur
+
     flat = np.full(shape, 3.5)
-    np.testing.assert_allclose(box_blur(flat, r), flat, rtol=1e-12)  # renormalised edges
+    np.testing.assert_allclose(box_blur(flat, r), flat, rtol=1e-12)
+    rng = np.random.default_rng(r)
+    a = rng.random(shape) * (rng.random(shape) < 0.3) * 10 ** rng.uniform(-5, 5)
+    got, mirrored = box_blur(a[::-1, ::-1], r), box_blur(a, r)[::-1, ::-1]
+    np.testing.assert_allclose(got, mirrored, rtol=1e-9, atol=1e-12 * a.max())

@@ -6,19 +6,17 @@ import dataclasses
 
 import numpy as np
 import pytest
+from _pairs import avoidance_force, capture_goals, resolve_coincident
 
 from swarmcity import ticks
 from swarmcity.avoidance import (
     AvoidanceParams,
     CaptureResult,
     ExchangeState,
-    avoidance_force,
-    capture_goals,
     clear_lists,
     exchange_init,
     horizon_s,
     resolution_radius_m,
-    resolve_coincident,
 )
 from swarmcity.control import ControlParams, cap_speed, carrot_velocity, drive, pid_init
 from swarmcity.forces import closest_approach

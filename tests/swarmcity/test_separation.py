@@ -6,8 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _pairs import avoidance_force
 
-from swarmcity.avoidance import AvoidanceParams, avoidance_force, pair_record
+from swarmcity.avoidance import AvoidanceParams, pair_record
 from swarmcity.battery import BatteryParams, BatteryState, approach_radius_m, queue_targets
 from swarmcity.forces import avoid_gate, rows_forces
 from swarmcity.modes import Mode
