@@ -91,7 +91,7 @@ def coincident_rules(
     listed: BoolArray,
     since: FloatArray,
 ) -> None:
-    """``avoidance.resolve_coincident`` with received = ``delivered.T`` (spec §8.3), into
+    """The coincident-goal rules (spec §8.3) with delivered ``[sender, receiver]``, into
     buffers: new_goal (N, 2), took (N,), first (N,) the sender taken from (-1 none),
     redecide (N,), listed (N, N) the new exchanged lists, since (N, N) the new T_c timers.
 
@@ -166,8 +166,8 @@ def capture_rules(
     listed: BoolArray,
     exch_cell: IntArray,
 ) -> int:
-    """The forecast conflicts of ``avoidance.avoidance_force`` and the capture rule of
-    ``avoidance.capture_goals`` (spec §8.1, §8.3) in one pass; returns the number captured.
+    """The forecast conflicts (``forces.closest_conflict``) and the capture rule (spec §8.1,
+    §8.3) in one pass; returns the number captured.
 
     est, vel (N, 2) own estimates and velocities; q, nb_v (N, N, 2) the neighbours'
     extrapolated positions and velocities, ok (N, N) usable; goal (N, 2), nxt (N, N, 2)

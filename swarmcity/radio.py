@@ -36,8 +36,8 @@ Delivery and faults (spec §6.4)
     ``position_error_step(error_m: (N, 2), params, epoch_s, rng) -> (N, 2)``: AR(1) Gaussian
     error, per-axis std σ_pos, correlation exp(-T_b/τ_pos) between epochs (τ_pos = 0:
     independent), stationary from the start. p̂ = p + e, e held for one epoch.
-    ``detection_mask(n_objects: int, params: FaultParams, rng) -> (n_objects,) bool``: each
-    object in a footprint is detected with probability p_det.
+    Detection with probability p_det is drawn where detections are made
+    (``bridge.cosim.sensors.camera_hits``).
 """
 
 from __future__ import annotations
@@ -379,7 +379,3 @@ def position_error_step(
         params.sigma_pos_m * w
     )
 
-
-def detection_mask(n_objects: int, params: FaultParams, rng: np.random.Generator) -> BoolArray:
-    """(n_objects,) bool: each object inside a footprint is detected with probability p_det."""
-    return rng.random(n_objects) < params.p_det

@@ -274,8 +274,8 @@ class SwarmTick:
     def _pair_forces(
         self, rows: IntArray, est: FloatArray, active: BoolArray
     ) -> tuple[FloatArray, BoolArray, int]:
-        """``avoidance_force`` among the agents ``rows`` (R,) with the neighbour tables of
-        ``Knowledge.neighbours``, in the fused kernel (bit-identical): (F_A (R, 2), conflict
+        """Forecast and force (``forces.rows_forces``) among the agents ``rows`` (R,) with the
+        neighbour tables of ``Knowledge.neighbours``: (F_A (R, 2), conflict
         (R, R), number of conflicting pairs). est (N, 2) position estimates, active (N,)
         agents that avoid."""
         kn = self.knowledge

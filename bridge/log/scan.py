@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -366,8 +365,3 @@ def scan(b: Any) -> Scan:
             s.bad_other.append(f"record at byte {pos} (opcode {op:#x}): {exc}")
         pos = end
 
-
-def iter_chunk_records(b: Any, ref: ChunkRef) -> Iterator[tuple[int, int, memoryview]]:
-    """Messages of one chunk (raises :class:`ChunkError`)."""
-    _s, _c, msgs = chunk_messages(read_chunk(b, ref.offset))
-    yield from msgs
