@@ -378,4 +378,3 @@ def position_error_step(
     return a * np.asarray(error_m, dtype=np.float64) + math.sqrt(1.0 - a * a) * (
         params.sigma_pos_m * w
     )
-

@@ -364,4 +364,3 @@ def scan(b: Any) -> Scan:
         except (ChunkError, UnicodeDecodeError) as exc:
             s.bad_other.append(f"record at byte {pos} (opcode {op:#x}): {exc}")
         pos = end
-
