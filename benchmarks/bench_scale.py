@@ -5,12 +5,19 @@ replayed from one recording per city so that only the swarm and the log are time
 
 - 10, 30 and 100 drones over the 800 m SwarmCity, shared map;
 - 10 and 30 drones with per-agent maps (``swarm.knowledge.map_mode=per_agent``);
-- 10 drones over generated grid cities of 4x and 16x the area (netgenerate, 1600 m and 3200 m).
+- 10 drones over generated grid cities of 4x and 16x the area (netgenerate, 1600 m and 3200 m);
+- the plain area (``--plain``, no SUMO; R_f 10 m, V_n 5 m/s, search cell 16 m, 5 bases):
+  10 drones over 800 m and 3200 m, 100 drones over 3200 m, 30 drones over 800 m with the shared
+  and with per-agent maps, and the ratios issue 15 sets targets for (3200 m / 800 m at 10
+  drones <= 3; per drone-step, 100 drones over 3200 m / 10 over 800 m <= 0.6; per-agent /
+  shared at 30 drones <= 2).
 
 Prints wall seconds per simulated hour and per drone-step (a drone-step = one drone, one control
-tick), so that growth with the number of drones is visible. Usage:
-``python benchmarks/bench_scale.py [--duration 600] [--skip-large] [--json FILE]``. Start-up is
-timed separately (a short run of each configuration) and removed.
+tick), so that growth with the number of drones is visible, and each configuration's peak
+resident memory (of the longer run's process). Usage:
+``python benchmarks/bench_scale.py [--duration 600] [--skip-large] [--plain | --plain-only]
+[--json FILE]``. Start-up is timed separately (a short run of each configuration) and removed;
+one untimed warm-up run fills the numba cache first.
 """
 
 from __future__ import annotations
@@ -36,14 +43,48 @@ THIN_LOG = [
 ]
 
 
+PLAIN = [
+    "scenarios/surveillance.toml",
+    "--set",
+    "swarm.motion.speed_m_s=5",
+    "--set",
+    "swarm.sensing.footprint_radius_m=10",
+    "--set",
+    "grid.search_cell_m=16",
+    "--set",
+    "swarm.behaviours.d_r_m=32",
+    "--set",
+    "swarm.behaviours.d_b_m=16",
+    "--set",
+    "swarm.behaviours.r_ff_m=128",
+    "--set",
+    "swarm.behaviours.r_dec_m=4.8",
+    "--set",
+    "area.n_bases=5",
+]
+
+#: Peak resident set of the last process :func:`swarmcity` ran, MiB.
+LAST_PEAK_MIB = [0.0]
+
+
 def swarmcity(*args: str) -> float:
+    """Wall seconds of one ``swarmcity`` process (its peak RSS goes to ``LAST_PEAK_MIB``)."""
     t0 = time.perf_counter()
-    proc = subprocess.run(
-        [sys.executable, "-m", "bridge.cli", *args], capture_output=True, text=True, cwd=ROOT
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "bridge.cli", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
     )
+    err = proc.stderr.read() if proc.stderr else ""
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
     if proc.returncode != 0:
-        raise SystemExit(f"failed: swarmcity {' '.join(args)}\n{proc.stderr}")
-    return time.perf_counter() - t0
+        raise SystemExit(f"failed: swarmcity {' '.join(args)}\n{err}")
+    LAST_PEAK_MIB[0] = usage.ru_maxrss / 1024.0  # KiB on Linux
+    return wall
 
 
 def grid_net(path: Path, size_m: float) -> None:
@@ -90,6 +131,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=600.0, help="simulated seconds per run")
     ap.add_argument("--skip-large", action="store_true", help="skip the 16x city")
+    ap.add_argument("--plain", action="store_true", help="also the plain-area configurations")
+    ap.add_argument(
+        "--plain-only", action="store_true", help="only the plain-area configurations (no SUMO)"
+    )
     ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     a = ap.parse_args()
     d_s = a.duration
@@ -98,89 +143,164 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         common = ["--duration", "{D}", "--no-progress", *THIN_LOG]
-        rec = d / "rec.mcap"
+        swarmcity("run", *PLAIN, "--duration", "20", "--no-progress", "--out", str(d / "w.mcap"))
+        if a.plain or a.plain_only:
+            rows += plain_rows(d, common, d_s, short_s)
+        if not a.plain_only:
+            rows += city_rows(d, common, d_s, short_s, a.skip_large)
+    report(rows, d_s, a.json)
+
+
+def plain_rows(d: Path, common: list[str], d_s: float, short_s: float) -> list[dict[str, Any]]:
+    """The plain-area configurations (no SUMO, no traffic)."""
+    rows: list[dict[str, Any]] = []
+    configs = [
+        ("plain 800 m, 10 drones", "plain800x10", 800, 10, []),
+        ("plain 3200 m, 10 drones", "plain3200x10", 3200, 10, []),
+        ("plain 3200 m, 100 drones", "plain3200x100", 3200, 100, []),
+        ("plain 800 m, 30 drones, shared map", "plain800x30", 800, 30, []),
+        (
+            "plain 800 m, 30 drones, per-agent maps",
+            "plain800x30pa",
+            800,
+            30,
+            ["--set", "swarm.knowledge.map_mode=per_agent"],
+        ),
+    ]
+    for label, key, size, n, extra in configs:
+        area = ["--set", f"area.width_m={size}", "--set", f"area.height_m={size}"]
+        args = ["run", *PLAIN, "--out", str(d / "p.mcap"), "--drones", str(n), *common, *area]
+        w, per_s = timed_run([*args, *extra], d_s, short_s)
+        rows.append(row(label, key, n, w, per_s))
+    return rows
+
+
+def row(label: str, key: str, n: int, wall_s: float, per_s: float) -> dict[str, Any]:
+    print(
+        f"  {label}: {wall_s:.1f} s, peak {LAST_PEAK_MIB[0]:.0f} MiB", file=sys.stderr, flush=True
+    )
+    return {
+        "configuration": label,
+        "key": key,
+        "drones": n,
+        "wall_s": wall_s,
+        "per_sim_s": per_s,
+        "peak_rss_mib": LAST_PEAK_MIB[0],
+    }
+
+
+def city_rows(
+    d: Path, common: list[str], d_s: float, short_s: float, skip_large: bool
+) -> list[dict[str, Any]]:
+    """The city configurations (traffic recorded once per city, then replayed)."""
+    rows: list[dict[str, Any]] = []
+    rec = d / "rec.mcap"
+    swarmcity(
+        "run",
+        SCENARIO,
+        "--drones",
+        "0",
+        "--out",
+        str(rec),
+        *[x.replace("{D}", str(d_s)) for x in common],
+    )
+    replay = ["--set", "run.traffic_source=replay", "--set", f"run.replay_log={rec}"]
+    configs: list[tuple[str, int, list[str]]] = []
+    for n in (10, 30, 100):
+        configs.append((f"800 m city, {n} drones, shared map", n, ["--drones", str(n)]))
+    for n in (10, 30):
+        configs.append(
+            (
+                f"800 m city, {n} drones, per-agent maps",
+                n,
+                ["--drones", str(n), "--set", "swarm.knowledge.map_mode=per_agent"],
+            )
+        )
+    for label, n, extra in configs:
+        out = str(d / "run.mcap")
+        w, per_s = timed_run(
+            ["run", SCENARIO, "--out", out, *common, *replay, *extra], d_s, short_s
+        )
+        rows.append(row(label, label, n, w, per_s))
+    for factor, size in ((4, 1600.0), (16, 3200.0)):
+        if factor == 16 and skip_large:
+            continue
+        net = d / f"grid{factor}.net.xml"
+        grid_net(net, size)
+        rec_g = d / f"rec{factor}.mcap"
         swarmcity(
             "run",
             SCENARIO,
+            "--net",
+            str(net),
             "--drones",
             "0",
             "--out",
-            str(rec),
+            str(rec_g),
             *[x.replace("{D}", str(d_s)) for x in common],
         )
-        replay = ["--set", "run.traffic_source=replay", "--set", f"run.replay_log={rec}"]
-        configs: list[tuple[str, int, list[str]]] = []
-        for n in (10, 30, 100):
-            configs.append((f"800 m city, {n} drones, shared map", n, ["--drones", str(n)]))
-        for n in (10, 30):
-            configs.append(
-                (
-                    f"800 m city, {n} drones, per-agent maps",
-                    n,
-                    ["--drones", str(n), "--set", "swarm.knowledge.map_mode=per_agent"],
-                )
-            )
-        for label, n, extra in configs:
-            out = str(d / "run.mcap")
-            w, per_s = timed_run(
-                ["run", SCENARIO, "--out", out, *common, *replay, *extra], d_s, short_s
-            )
-            rows.append({"configuration": label, "drones": n, "wall_s": w, "per_sim_s": per_s})
-            print(f"  {label}: {w:.1f} s", file=sys.stderr, flush=True)
-        for factor, size in ((4, 1600.0), (16, 3200.0)):
-            if factor == 16 and a.skip_large:
-                continue
-            net = d / f"grid{factor}.net.xml"
-            grid_net(net, size)
-            rec_g = d / f"rec{factor}.mcap"
-            swarmcity(
+        label = f"{size:.0f} m grid city ({factor}x area), 10 drones"
+        w, per_s = timed_run(
+            [
                 "run",
                 SCENARIO,
                 "--net",
                 str(net),
                 "--drones",
-                "0",
+                "10",
                 "--out",
-                str(rec_g),
-                *[x.replace("{D}", str(d_s)) for x in common],
-            )
-            label = f"{size:.0f} m grid city ({factor}x area), 10 drones"
-            w, per_s = timed_run(
-                [
-                    "run",
-                    SCENARIO,
-                    "--net",
-                    str(net),
-                    "--drones",
-                    "10",
-                    "--out",
-                    str(d / "g.mcap"),
-                    *common,
-                    "--set",
-                    "run.traffic_source=replay",
-                    "--set",
-                    f"run.replay_log={rec_g}",
-                ],
-                d_s,
-                short_s,
-            )
-            rows.append({"configuration": label, "drones": 10, "wall_s": w, "per_sim_s": per_s})
-            print(f"  {label}: {w:.1f} s", file=sys.stderr, flush=True)
+                str(d / "g.mcap"),
+                *common,
+                "--set",
+                "run.traffic_source=replay",
+                "--set",
+                f"run.replay_log={rec_g}",
+            ],
+            d_s,
+            short_s,
+        )
+        rows.append(row(label, label, 10, w, per_s))
+    return rows
+
+
+#: Issue 15's targets: (label, numerator key, denominator key, per drone-step?, bound).
+TARGETS = [
+    ("3200 m / 800 m, 10 drones, per hour", "plain3200x10", "plain800x10", False, 3.0),
+    (
+        "100 drones 3200 m / 10 drones 800 m, per drone-step",
+        "plain3200x100",
+        "plain800x10",
+        True,
+        0.6,
+    ),
+    ("per-agent / shared maps, 30 drones, per hour", "plain800x30pa", "plain800x30", False, 2.0),
+]
+
+
+def report(rows: list[dict[str, Any]], d_s: float, json_path: Path | None) -> None:
+    """Print the table (and the issue-15 ratios where their rows exist); write the JSON."""
     ticks_per_s = 1 / 0.1
-    print(
-        f"cost of one simulated hour (runs of {d_s:g} s net of start-up, replayed traffic,"
-        " thin log)"
-    )
-    print(f"{'configuration':46s} {'s / sim h':>10s} {'µs / drone-step':>16s}")
+    print(f"cost of one simulated hour (runs of {d_s:g} s net of start-up, thin log)")
+    print(f"{'configuration':46s} {'s / sim h':>10s} {'µs / drone-step':>16s} {'peak MiB':>9s}")
     for r in rows:
         per_s = float(r["per_sim_s"])
         r["s_per_sim_h"] = per_s * 3600.0
         r["us_per_drone_step"] = per_s / (int(r["drones"]) * ticks_per_s) * 1e6
-        print(f"{r['configuration']:46s} {r['s_per_sim_h']:10.1f} {r['us_per_drone_step']:16.1f}")
-    if a.json:
+        print(
+            f"{r['configuration']:46s} {r['s_per_sim_h']:10.1f} {r['us_per_drone_step']:16.1f}"
+            f" {r['peak_rss_mib']:9.0f}"
+        )
+    by_key = {r["key"]: r for r in rows}
+    for label, num, den, per_step, bound in TARGETS:
+        if num in by_key and den in by_key:
+            col = "us_per_drone_step" if per_step else "s_per_sim_h"
+            ratio = by_key[num][col] / max(by_key[den][col], 1e-12)
+            verdict = "met" if ratio <= bound else "NOT met"
+            print(f"{label}: {ratio:.2f} (target <= {bound:g}: {verdict})")
+    if json_path:
         import json
 
-        a.json.write_text(json.dumps({"duration_s": d_s, "rows": rows}, indent=1))
+        json_path.write_text(json.dumps({"duration_s": d_s, "rows": rows}, indent=1))
 
 
 if __name__ == "__main__":

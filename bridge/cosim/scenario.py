@@ -64,8 +64,8 @@ class RunSettings(Config):
 class AreaSettings(Config):
     """The plain rectangular area of the ``surveillance`` task (no SUMO, no roads)."""
 
-    width_m: float = param(140.0, lo=0.0, lo_open=True, hi=3000.0, doc="area width (x), m")
-    height_m: float = param(70.0, lo=0.0, lo_open=True, hi=3000.0, doc="area height (y), m")
+    width_m: float = param(140.0, lo=0.0, lo_open=True, hi=4000.0, doc="area width (x), m")
+    height_m: float = param(70.0, lo=0.0, lo_open=True, hi=4000.0, doc="area height (y), m")
     n_bases: int = param(1, lo=1, hi=50, doc="bases spread along the lower edge")
 
 
