@@ -263,10 +263,8 @@ def _ops_part(d: LogData, p: dict[str, float]) -> dict[str, Any]:
     dur = O.mode_durations_s(mode, dt)
     swaps = O.battery_swaps(mode)
     waits = O.queue_waits_s(mode, dt)
-    airborne = (mode >= 0) & (mode != Mode.LANDED) & (mode != Mode.LOST)
-    sep = O.separation(
-        _pad_xy(d.drone_xy_m), airborne & np.isfinite(d.drone_xy_m).all(-1), p["safety_radius_m"]
-    )
+    airborne = O.airborne_drones(mode, d.drone_xy_m)
+    sep = O.log_separation(mode, d.drone_xy_m, p["safety_radius_m"], dt)
     ev_swaps = sum(1 for e in d.events if e.kind == "battery_exchange")
     return {
         "airborne_fraction": _f(airborne.mean()) if airborne.size else None,
@@ -282,6 +280,8 @@ def _ops_part(d: LogData, p: dict[str, float]) -> dict[str, Any]:
         "safety_radius_m": p["safety_radius_m"],
         "violations": sep.violations,
         "collisions": sep.collisions,
+        "instants_under_1m": sep.instants_under_collision,
+        "time_under_safety_s": _f(sep.time_under_safety_s),
     }
 
 
@@ -483,8 +483,9 @@ def format_report(rep: dict[str, Any]) -> str:
         f"  airborne {_fmt(o['airborne_fraction'])}  sensing {_fmt(o['sensing_fraction'])}"
         f"  battery swaps {o['battery_swaps']}  returning {_fmt(o['time_returning_s'], 0)} s"
         f"  queued {_fmt(o['time_queued_s'], 0)} s  lost {o['drones_lost']}",
-        f"  min separation {_fmt(o['min_separation_m'], 2)} m  violations (< R_s) "
-        f"{o['violations']}  collisions (< 1 m) {o['collisions']}",
+        f"  min separation {_fmt(o['min_separation_m'], 2)} m  pair-instants < R_s "
+        f"{o['violations']}, < 1 m {o['collisions']}  instants < 1 m {o['instants_under_1m']}"
+        f"  time under R_s {_fmt(o['time_under_safety_s'], 1)} s",
     ]
     hl = rep.get("health") or {}
     if hl:

@@ -205,6 +205,9 @@ def test_load_and_report(log_path: tuple[Path, dict]) -> None:
     assert rep["operations"]["battery_exchange_events"] == 1
     assert rep["operations"]["collisions"] == 0
     assert rep["operations"]["min_separation_m"] == pytest.approx(120.0, abs=0.5)
+    # two drones 120 m apart: never under R_s, no instant under 1 m
+    assert rep["operations"]["instants_under_1m"] == 0
+    assert rep["operations"]["time_under_safety_s"] == 0.0
     assert rep["age"]["E_final"] > 0
     assert rep["fields"]["temperature"]["n_cells"] > 0
     text = format_report(rep)
