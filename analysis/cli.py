@@ -133,6 +133,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     r.add_argument("--scaling", type=Path, default=Path("out/results/scaling"))
     r.add_argument("--robustness", type=Path, default=Path("out/results/robustness"))
     r.add_argument(
+        "--robustness-all",
+        type=Path,
+        default=Path("out/results/robustness-all"),
+        help="every strategy under the same faults (scenarios/results/robustness-all.toml)",
+    )
+    r.add_argument(
         "--bench",
         type=Path,
         default=Path("docs/results/data/bench_scale.json"),
@@ -301,7 +307,13 @@ def _results(args: argparse.Namespace) -> int:
 
     notes = args.notes.read_text() if args.notes is not None else ""
     out = write_results_doc(
-        args.main, args.out, args.scaling, args.robustness, notes, bench_json=args.bench
+        args.main,
+        args.out,
+        args.scaling,
+        args.robustness,
+        notes,
+        bench_json=args.bench,
+        robustness_all_dir=args.robustness_all,
     )
     print(f"wrote {out}")
     return 0

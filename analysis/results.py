@@ -9,7 +9,6 @@ which come from the logs the sweeps wrote.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -18,59 +17,26 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from swarmcity.errors import InputError
-
-#: The dissertation's figures after one hour with 10 drones (excerpt §10.1.3).
-DISSERTATION = {"traffic": 0.28, "pedestrians": 0.11, "environment": 0.48}
-#: Which metric scores each task (metrics.md §1, §2).
-TASK_METRIC = {
-    "traffic": ("eta_cars_mean", "window efficiency of cars (30 s windows, after 300 s)"),
-    "pedestrians": ("eta_ped_mean", "window efficiency of pedestrians (30 s windows, after 300 s)"),
-    "environment": ("E_mean", "information-age efficiency E = a_min / mean age (after 5 a_min)"),
-}
-TASK_HEAT = {"traffic": "q_heat_cars", "pedestrians": "q_heat_ped"}
-TASK_BOUND = {"traffic": "eta_max_cars", "pedestrians": "eta_max_ped"}
-STRATEGY_ORDER = ("bbsva", "bbsva-tuned", "random", "sweep", "greedy", "evap", "kn-repel")
-VARIANT_LABELS = {
-    "nominal": "fault-free",
-    "loss50": "50 % of messages lost",
-    "loss80": "80 % of messages lost",
-    "loss95": "95 % of messages lost",
-    "pos5m": "position error σ = 5 m",
-    "pos10m": "position error σ = 10 m",
-    "pos5m-tau60": "position error σ = 5 m, correlated (τ = 60 s)",
-    "pos10m-tau60": "position error σ = 10 m, correlated (τ = 60 s)",
-    "fail25": "25 % of drones fail at 30 min",
-    "fail50": "50 % of drones fail at 30 min",
-    "loss80-prox": "80 % of messages lost, onboard proximity sense (10 m)",
-    "loss95-prox": "95 % of messages lost, onboard proximity sense (10 m)",
-}
-
-
-def load_summary(sweep_dir: str | Path) -> list[dict[str, Any]]:
-    """The group summaries of one sweep directory."""
-    p = Path(sweep_dir) / "summary.json"
-    if not p.exists():
-        raise InputError(f"{p}: not found; run the sweep first (swarmcity sweep ...)")
-    return json.loads(p.read_text())
-
-
-def task_of(scenario: str) -> str:
-    """The task of a sweep scenario path (``scenarios/traffic.toml`` -> ``traffic``)."""
-    stem = Path(scenario).stem
-    for task in DISSERTATION:
-        if stem.startswith(task):
-            return task
-    return stem
-
-
-def _cell(m: Mapping[str, Any] | None, digits: int = 3) -> str:
-    if not m or m.get("mean") is None:
-        return "–"
-    lo, hi = m.get("ci95", [None, None])
-    show = lo is not None and hi is not None and m.get("n", 0) >= 2  # no interval from one run
-    ci = f" [{lo:.{digits}f}, {hi:.{digits}f}]" if show else ""
-    return f"{m['mean']:.{digits}f}{ci}"
+from analysis.robustness import (
+    _robustness_plot,
+    paired,
+    paired_fractions,
+    robustness_table,
+    strategies_plot,
+    strategies_table,
+)
+from analysis.sweeps import (
+    DISSERTATION,
+    TASK_BOUND,
+    TASK_HEAT,
+    TASK_METRIC,
+    cell,
+    load_rows,
+    load_summary,
+    seeds_text,
+    strategy_rank,
+    task_of,
+)
 
 
 def main_table(
@@ -86,7 +52,7 @@ def main_table(
         rows = [g for g in groups if task_of(g["scenario"]) == task]
         if not rows:
             continue
-        rows.sort(key=lambda g: _order(row_label(g)))
+        rows.sort(key=lambda g: strategy_rank(row_label(g)))
         seeds = sorted({s for g in rows for s in g["seeds"]})
         out.append(f"### {task.capitalize()}: {label}\n")
         head = "| strategy | runs | efficiency, mean [95 % CI] |"
@@ -96,19 +62,19 @@ def main_table(
             sep += "---|---|---|"
         out += [head, sep]
         for g in rows:
-            line = f"| {row_label(g)} | {g['n_runs']} | {_cell(g.get(metric))} |"
+            line = f"| {row_label(g)} | {g['n_runs']} | {cell(g.get(metric))} |"
             if task in TASK_HEAT:
                 obs = "q_heat_obs_cars" if task == "traffic" else "q_heat_obs_ped"
                 line += (
-                    f" {_cell(g.get(TASK_HEAT[task]), 2)} | {_cell(g.get(obs), 2)} |"
-                    f" {_cell(g.get(TASK_BOUND[task]), 3).split(' [')[0]} |"
+                    f" {cell(g.get(TASK_HEAT[task]), 2)} | {cell(g.get(obs), 2)} |"
+                    f" {cell(g.get(TASK_BOUND[task]), 3).split(' [')[0]} |"
                 )
             out.append(line)
         if task in tuned:
             out.append("\n" + tuned[task])
         out.append(
             f"\nDissertation (Unity city, best configuration, 1 h, 10 drones): "
-            f"**{DISSERTATION[task]:.2f}**. Seeds: {_seeds(seeds)}.\n"
+            f"**{DISSERTATION[task]:.2f}**. Seeds: {seeds_text(seeds)}.\n"
         )
     return "\n".join(out)
 
@@ -119,17 +85,6 @@ def row_label(g: Mapping[str, Any]) -> str:
     return g["strategy"] if v in ("default", "", None) else f"{g['strategy']}-{v}"
 
 
-def _order(name: str) -> int:
-    return STRATEGY_ORDER.index(name) if name in STRATEGY_ORDER else len(STRATEGY_ORDER)
-
-
-def _seeds(seeds: Sequence[int]) -> str:
-    s = list(seeds)
-    if s and s == list(range(s[0], s[-1] + 1)):
-        return f"{s[0]}–{s[-1]} ({len(s)})"
-    return ", ".join(map(str, s))
-
-
 def scaling_table(groups: Sequence[Mapping[str, Any]], metric: str = "eta_cars_mean") -> str:
     rows = sorted(groups, key=lambda g: g["drones"])
     lines = [
@@ -137,58 +92,9 @@ def scaling_table(groups: Sequence[Mapping[str, Any]], metric: str = "eta_cars_m
         "|---|---|---|---|",
     ]
     for g in rows:
-        bound = _cell(g.get("eta_max_cars")).split(" [")[0]
-        lines.append(f"| {g['drones']} | {g['n_runs']} | {_cell(g.get(metric))} | {bound} |")
+        bound = cell(g.get("eta_max_cars")).split(" [")[0]
+        lines.append(f"| {g['drones']} | {g['n_runs']} | {cell(g.get(metric))} | {bound} |")
     return "\n".join(lines)
-
-
-def paired(
-    rows: Sequence[Mapping[str, Any]],
-    metric: str = "E_mean",
-    nominal: str = "nominal",
-    how: str = "ratio",
-) -> dict[tuple[str, str], dict[str, Any]]:
-    """Per (scenario, variant): metric(variant, seed) against metric(nominal, seed), per seed.
-
-    ``rows`` are a sweep's per-run rows (``results.json``); runs pair up by scenario, strategy,
-    drone count and seed. ``how`` is ``"ratio"`` (variant / nominal) or ``"diff"`` (variant -
-    nominal). Returns {(scenario, variant): {"n", "mean", "ci95": [lo, hi], "seeds", "wins"}}
-    (``wins``: seeds where the variant scored higher) over the seeds both runs completed.
-    """
-    from analysis.compare import t_interval
-
-    ok = [r for r in rows if r.get("status") == "ok" and r.get(metric) is not None]
-
-    def key(r: Mapping[str, Any]) -> tuple[Any, ...]:
-        return (r["scenario"], r["strategy"], r["drones"], r["seed"])
-
-    base = {key(r): float(r[metric]) for r in ok if r["variant"] == nominal}
-    pairs: dict[tuple[str, str], list[tuple[int, float, float]]] = {}
-    for r in ok:
-        b = base.get(key(r))
-        if b is None or (how == "ratio" and b == 0.0):
-            continue
-        v = float(r[metric])
-        pairs.setdefault((r["scenario"], r["variant"]), []).append((int(r["seed"]), v, b))
-    out = {}
-    for k, ps in pairs.items():
-        vals = [v / b if how == "ratio" else v - b for _, v, b in ps]
-        mean, _, lo, hi = t_interval(vals)
-        out[k] = {
-            "n": len(ps),
-            "mean": mean,
-            "ci95": [lo, hi],
-            "seeds": [s for s, _, _ in ps],
-            "wins": sum(v > b for _, v, b in ps),
-        }
-    return out
-
-
-def paired_fractions(
-    rows: Sequence[Mapping[str, Any]], metric: str = "E_mean", nominal: str = "nominal"
-) -> dict[str, dict[str, Any]]:
-    """Per variant: the mean [95 % CI] of the per-seed ratio to the nominal run (one scenario)."""
-    return {v: m for (_, v), m in paired(rows, metric, nominal, "ratio").items()}
 
 
 def tuned_lines(rows: Sequence[Mapping[str, Any]]) -> dict[str, str]:
@@ -198,7 +104,7 @@ def tuned_lines(rows: Sequence[Mapping[str, Any]]) -> dict[str, str]:
     for task, (metric, _) in TASK_METRIC.items():
         sel = [r for r in bb if task_of(r["scenario"]) == task]
         d = paired(sel, metric, "default", "diff")
-        m = next((v for (_, var), v in d.items() if var == "tuned"), None)
+        m = next((v for (_, _, var), v in d.items() if var == "tuned"), None)
         if m is None or m["n"] < 1:
             continue
         ci = f" [{m['ci95'][0]:+.3f}, {m['ci95'][1]:+.3f}]" if m["n"] >= 2 else ""
@@ -224,117 +130,6 @@ def scale_table(bench: Mapping[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _separation_cells(
-    variant: str, group: Mapping[str, Any], rows: Sequence[Mapping[str, Any]] | None
-) -> str:
-    """The separation cells of one robustness row: the closest approach (lowest of the runs,
-    or the mean of the group without rows), the sampled instants with a pair under 1 m (total
-    over the runs) and the time with a pair under R_s (mean per run), "–" where unknown."""
-
-    def fin(v: Any) -> float | None:
-        return float(v) if v not in (None, "") and math.isfinite(float(v)) else None
-
-    if rows:
-        ok = [r for r in rows if r.get("variant") == variant and r.get("status") == "ok"]
-        closest = [v for v in (fin(r.get("min_separation_m")) for r in ok) if v is not None]
-        under1 = [v for v in (fin(r.get("instants_under_1m")) for r in ok) if v is not None]
-        t_rs = [v for v in (fin(r.get("time_under_r_s_s")) for r in ok) if v is not None]
-        cells = (
-            f"{min(closest):.2f}" if closest else "–",
-            f"{int(sum(under1))}" if under1 else "–",
-            f"{sum(t_rs) / len(t_rs):.1f}" if t_rs else "–",
-        )
-    else:
-        c = (group.get("min_separation_m") or {}).get("mean")
-        t = (group.get("time_under_r_s_s") or {}).get("mean")
-        cells = (f"{c:.2f} (mean)" if c is not None else "–", "–", f"{t:.1f}" if t else "–")
-    return " | ".join(cells)
-
-
-def robustness_table(
-    groups: Sequence[Mapping[str, Any]],
-    metric: str = "E_mean",
-    rows: Sequence[Mapping[str, Any]] | None = None,
-) -> str:
-    """Markdown table of the robustness sweep: E per condition and its fraction of fault-free,
-    and the separation of the drones (:func:`_separation_cells`).
-
-    With the per-run ``rows``, the fraction is paired per seed (mean [95 % CI] of the ratios);
-    without, it is the ratio of the group means.
-    """
-    nominal = next((g for g in groups if g["variant"] == "nominal"), None)
-    base = nominal[metric]["mean"] if nominal and nominal[metric]["mean"] else None
-    fractions = paired_fractions(rows, metric) if rows else {}
-    lines = [
-        "| condition | runs | E, mean [95 % CI] | fraction of fault-free"
-        + (", paired per seed [95 % CI]" if fractions else "")
-        + " | closest approach, m | instants with a pair < 1 m | time with a pair < R_s, s/run |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for key in VARIANT_LABELS:
-        g = next((x for x in groups if x["variant"] == key), None)
-        if g is None:
-            continue
-        m = g[metric]["mean"]
-        if key in fractions:
-            frac = _cell(fractions[key], 2)
-        else:
-            frac = f"{m / base:.2f}" if base and m is not None else "–"
-        lines.append(
-            f"| {VARIANT_LABELS[key]} | {g['n_runs']} | {_cell(g.get(metric))} | {frac} | "
-            f"{_separation_cells(key, g, rows)} |"
-        )
-    return "\n".join(lines)
-
-
-def _robustness_plot(fractions: Mapping[str, Mapping[str, Any]], out: Path) -> None:
-    """Fraction of the fault-free efficiency per fault kind, against the fault's size."""
-    series = {
-        "message loss": (
-            "loss",
-            [("nominal", 0.0), ("loss50", 50.0), ("loss80", 80.0), ("loss95", 95.0)],
-            "lost messages, %",
-        ),
-        "position error (white)": (
-            "pos",
-            [("nominal", 0.0), ("pos5m", 5.0), ("pos10m", 10.0)],
-            "σ, m",
-        ),
-        "position error (τ = 60 s)": (
-            "pos",
-            [("nominal", 0.0), ("pos5m-tau60", 5.0), ("pos10m-tau60", 10.0)],
-            "σ, m",
-        ),
-        "drone failures at 30 min": (
-            "fail",
-            [("nominal", 0.0), ("fail25", 25.0), ("fail50", 50.0)],
-            "failed drones, %",
-        ),
-    }
-    fig = Figure(figsize=(12, 3.6), dpi=110, layout="constrained")
-    FigureCanvasAgg(fig)
-    axs = dict(zip(("loss", "pos", "fail"), fig.subplots(1, 3), strict=True))
-    for name, (ax_key, points, xlabel) in series.items():
-        pts = [(x, fractions[v]) for v, x in points if v in fractions or v == "nominal"]
-        pts = [(x, f if isinstance(f, Mapping) else None) for x, f in pts]
-        x = np.array([p for p, _ in pts], dtype=float)
-        mean = np.array([1.0 if f is None else f["mean"] for _, f in pts], dtype=float)
-        lo = np.array([1.0 if f is None else f["ci95"][0] for _, f in pts], dtype=float)
-        hi = np.array([1.0 if f is None else f["ci95"][1] for _, f in pts], dtype=float)
-        if len(x) < 2:
-            continue
-        ax = axs[ax_key]
-        ax.plot(x, mean, "o-", label=name)
-        ax.fill_between(x, lo, hi, alpha=0.2)
-        ax.set_xlabel(xlabel)
-        ax.set_ylim(0, 1.2)
-        ax.axhline(1.0, color="0.6", lw=0.8)
-        ax.legend(fontsize=8, loc="lower left")
-    axs["loss"].set_ylabel("fraction of fault-free E")
-    fig.suptitle("BB-SvA, environment task, 10 drones, 1 h: paired per seed, mean and 95 % CI")
-    fig.savefig(out)
-
-
 def _bar_plot(groups: Sequence[Mapping[str, Any]], out: Path) -> None:
     fig = Figure(figsize=(12, 4), dpi=110, layout="constrained")
     FigureCanvasAgg(fig)
@@ -342,7 +137,7 @@ def _bar_plot(groups: Sequence[Mapping[str, Any]], out: Path) -> None:
     for ax, (task, (metric, label)) in zip(axs, TASK_METRIC.items(), strict=True):
         rows = sorted(
             (g for g in groups if task_of(g["scenario"]) == task),
-            key=lambda g: _order(row_label(g)),
+            key=lambda g: strategy_rank(row_label(g)),
         )
         names = [row_label(g) for g in rows]
         mean = np.array([g[metric]["mean"] or np.nan for g in rows], dtype=float)
@@ -387,6 +182,7 @@ def write_results_doc(
     robustness_dir: str | Path | None = None,
     notes: str = "",
     bench_json: str | Path | None = None,
+    robustness_all_dir: str | Path | None = None,
 ) -> Path:
     """Write ``out_md`` and its PNGs (beside it, in ``<stem>/``) from the sweeps' summaries."""
     out_md = Path(out_md)
@@ -437,6 +233,20 @@ def write_results_doc(
         ]
         if rb_rows:
             parts.append(f"![robustness]({img_dir.name}/robustness.png)\n")
+    all_rows = load_rows(robustness_all_dir) if robustness_all_dir is not None else None
+    if all_rows:
+        parts.append("## Every strategy under the same faults (10 drones, 1 hour)\n")
+        parts.append(
+            "Each condition as a fraction of the same strategy's fault-free score on the same "
+            "seed (mean [95 % CI] of the per-seed ratios), so a strategy is judged against "
+            "itself.\n"
+        )
+        for task, (_, label) in TASK_METRIC.items():
+            if any(task_of(r["scenario"]) == task for r in all_rows):
+                parts += [f"### {task.capitalize()}: {label}\n", strategies_table(all_rows, task)]
+                parts.append("")
+        strategies_plot(all_rows, img_dir / "robustness-all.png")
+        parts.append(f"![robustness of every strategy]({img_dir.name}/robustness-all.png)\n")
     if bench_json is not None and Path(bench_json).exists():
         parts += [
             "## Speed at scale (benchmarks/bench_scale.py)\n",
@@ -450,6 +260,7 @@ def write_results_doc(
         "swarmcity sweep scenarios/results/main.toml\n"
         "swarmcity sweep scenarios/results/scaling.toml\n"
         "swarmcity sweep scenarios/results/robustness.toml\n"
+        "swarmcity sweep scenarios/results/robustness-all.toml\n"
         "python benchmarks/bench_scale.py --json docs/results/data/bench_scale.json\n"
         "swarmcity results --notes docs/results-notes.md --out docs/results.md\n"
         "```\n",

@@ -77,3 +77,48 @@ def test_robustness_fraction_is_paired_per_seed(tmp_path: Path) -> None:
     # paired mean of the ratios is 0.75; the ratio of the means would be 1.6 / 2.1 = 0.76
     assert "| 0.75 [" in line and "paired per seed" in text
     assert (tmp_path / "r" / "robustness.png").stat().st_size > 10_000
+
+
+def test_every_strategy_is_judged_against_its_own_fault_free_runs(tmp_path: Path) -> None:
+    """The all-strategy robustness table (issue 15 item 2): per task, a column per strategy,
+    fractions paired per seed against that strategy's own nominal runs, worked by hand."""
+    from analysis.robustness import strategies_table
+
+    traffic, env = "scenarios/traffic.toml", "scenarios/environment.toml"
+    # bbsva: nominal 0.2, 0.3, 0.4; loss80 0.1, 0.3, 0.2 -> ratios 0.5, 1.0, 0.5 (mean 0.667)
+    # random: nominal 0.1 x 3; loss80 0.05, 0.1, 0.15 -> ratios 0.5, 1.0, 1.5 (mean 1.0)
+    values = {
+        ("bbsva", "nominal"): (0.2, 0.3, 0.4),
+        ("bbsva", "loss80"): (0.1, 0.3, 0.2),
+        ("random", "nominal"): (0.1, 0.1, 0.1),
+        ("random", "loss80"): (0.05, 0.1, 0.15),
+    }
+    rows = []
+    for (strategy, variant), vals in values.items():
+        for seed, v in zip((1, 2, 3), vals, strict=True):
+            for scen in (traffic, env):
+                r = _row(scen, strategy, seed, v, variant)  # E_mean = v / 2: same ratios
+                r.update(min_separation_m=2.0 + seed + (variant == "loss80"), instants_under_1m=0)
+                rows.append(r)
+    rows[-1]["instants_under_1m"] = 3  # random, loss80, seed 3, environment
+    rows[-1]["min_separation_m"] = 0.4
+    text = strategies_table(rows, "traffic")
+    lines = text.splitlines()
+    assert lines[0] == "| condition | bbsva | random |"
+    loss = next(x for x in lines if x.startswith("| 80 % of messages lost"))
+    cells = [c.strip() for c in loss.strip("|").split("|")]
+    assert cells[1].startswith("0.67 [") and cells[2].startswith("1.00 [")
+    assert lines[2].startswith("| fault-free score") and "0.300 [" in lines[2]
+    env_text = strategies_table(rows, "environment")
+    sep = [x for x in env_text.splitlines() if x.startswith("| 80 % of messages lost")][-1]
+    assert [c.strip() for c in sep.strip("|").split("|")][1:] == ["4.00 (0)", "0.40 (3)"]
+    main = tmp_path / "main"
+    main.mkdir()
+    nominal = [r for r in rows if r["variant"] == "nominal"]
+    (main / "summary.json").write_text(json.dumps(summarise_rows(nominal)))
+    rob = tmp_path / "rob-all"
+    rob.mkdir()
+    (rob / "results.json").write_text(json.dumps(rows))
+    page = write_results_doc(main, tmp_path / "r.md", robustness_all_dir=rob).read_text()
+    assert "## Every strategy under the same faults" in page and loss in page
+    assert (tmp_path / "r" / "robustness-all.png").stat().st_size > 10_000
