@@ -139,6 +139,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         help="every strategy under the same faults (scenarios/results/robustness-all.toml)",
     )
     r.add_argument(
+        "--separation",
+        type=Path,
+        default=Path("out/results/separation"),
+        help="closest approaches of every strategy (scenarios/results/separation.toml)",
+    )
+    r.add_argument(
         "--bench",
         type=Path,
         default=Path("docs/results/data/bench_scale.json"),
@@ -314,6 +320,7 @@ def _results(args: argparse.Namespace) -> int:
         notes,
         bench_json=args.bench,
         robustness_all_dir=args.robustness_all,
+        separation_dir=args.separation,
     )
     print(f"wrote {out}")
     return 0

@@ -22,6 +22,7 @@ from analysis.robustness import (
     paired,
     paired_fractions,
     robustness_table,
+    separation_table,
     strategies_plot,
     strategies_table,
 )
@@ -183,6 +184,7 @@ def write_results_doc(
     notes: str = "",
     bench_json: str | Path | None = None,
     robustness_all_dir: str | Path | None = None,
+    separation_dir: str | Path | None = None,
 ) -> Path:
     """Write ``out_md`` and its PNGs (beside it, in ``<stem>/``) from the sweeps' summaries."""
     out_md = Path(out_md)
@@ -233,6 +235,16 @@ def write_results_doc(
         ]
         if rb_rows:
             parts.append(f"![robustness]({img_dir.name}/robustness.png)\n")
+    sep_rows = load_rows(separation_dir) if separation_dir is not None else None
+    if sep_rows:
+        parts += [
+            "## Separation of the drones, every strategy, fault-free (10 drones, 1 hour)\n",
+            "The closest approach of two airborne drones at a sampled instant (every 0.5 s), the "
+            "instants with a pair under 1 m and the time with a pair under R_s = 4 m "
+            "(metrics.md §4; `analysis.operations.log_separation`).\n",
+            separation_table(sep_rows),
+            "",
+        ]
     all_rows = load_rows(robustness_all_dir) if robustness_all_dir is not None else None
     if all_rows:
         parts.append("## Every strategy under the same faults (10 drones, 1 hour)\n")
@@ -261,6 +273,7 @@ def write_results_doc(
         "swarmcity sweep scenarios/results/scaling.toml\n"
         "swarmcity sweep scenarios/results/robustness.toml\n"
         "swarmcity sweep scenarios/results/robustness-all.toml\n"
+        "swarmcity sweep scenarios/results/separation.toml\n"
         "python benchmarks/bench_scale.py --json docs/results/data/bench_scale.json\n"
         "swarmcity results --notes docs/results-notes.md --out docs/results.md\n"
         "```\n",

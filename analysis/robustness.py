@@ -5,7 +5,7 @@ separation; for BB-SvA alone and for every strategy side by side."""
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -164,10 +164,8 @@ def strategies_table(rows: Sequence[Mapping[str, Any]], task: str) -> str:
         sep_cells = []
         for n in names:
             runs = [r for r in ok if r["strategy"] == n and r["variant"] == key]
-            closest = [_finite(r.get("min_separation_m")) for r in runs]
-            closest = [c for c in closest if c is not None]
-            under = [_finite(r.get("instants_under_1m")) for r in runs]
-            n_under = int(sum(u for u in under if u is not None))
+            closest = _known(r.get("min_separation_m") for r in runs)
+            n_under = int(sum(_known(r.get("instants_under_1m") for r in runs)))
             sep_cells.append(f"{min(closest):.2f} ({n_under})" if closest else "–")
         sep_lines.append(f"| {label} | " + " | ".join(sep_cells) + " |")
     return (
@@ -181,6 +179,11 @@ def _finite(v: Any) -> float | None:
     return float(v) if v not in (None, "") and math.isfinite(float(v)) else None
 
 
+def _known(values: Iterable[Any]) -> list[float]:
+    """The finite values of ``values`` (None, "" and non-finite left out)."""
+    return [x for x in (_finite(v) for v in values) if x is not None]
+
+
 def _separation_cells(
     variant: str, group: Mapping[str, Any], rows: Sequence[Mapping[str, Any]] | None
 ) -> str:
@@ -190,9 +193,9 @@ def _separation_cells(
 
     if rows:
         ok = [r for r in rows if r.get("variant") == variant and r.get("status") == "ok"]
-        closest = [v for v in (_finite(r.get("min_separation_m")) for r in ok) if v is not None]
-        under1 = [v for v in (_finite(r.get("instants_under_1m")) for r in ok) if v is not None]
-        t_rs = [v for v in (_finite(r.get("time_under_r_s_s")) for r in ok) if v is not None]
+        closest = _known(r.get("min_separation_m") for r in ok)
+        under1 = _known(r.get("instants_under_1m") for r in ok)
+        t_rs = _known(r.get("time_under_r_s_s") for r in ok)
         cells = (
             f"{min(closest):.2f}" if closest else "–",
             f"{int(sum(under1))}" if under1 else "–",
@@ -298,3 +301,35 @@ def strategies_plot(rows: Sequence[Mapping[str, Any]], out: Path) -> None:
             break
     fig.suptitle("Every strategy under the same faults, 10 drones, 1 h: paired per seed, mean")
     fig.savefig(out)
+
+
+def separation_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Markdown table of the nominal separation sweep: a row per strategy, per task the closest
+    approach of two airborne drones (lowest of the runs, and each seed's), the sampled instants
+    with a pair under 1 m (all runs) and the time with a pair under R_s (mean per run)."""
+    ok = [r for r in rows if r.get("status") == "ok"]
+    tasks = [t for t in TASK_METRIC if any(task_of(r["scenario"]) == t for r in ok)]
+    head = "| strategy | " + " | ".join(
+        f"{t}: closest, m (per seed) | {t}: instants < 1 m | {t}: time < R_s, s/run" for t in tasks
+    )
+    lines = [head + " |", "|---|" + "---|---|---|" * len(tasks)]
+    names = sorted({r["strategy"] for r in ok}, key=lambda n: (strategy_rank(n), n))
+    for name in names:
+        cells = []
+        for t in tasks:
+            runs = sorted(
+                (r for r in ok if r["strategy"] == name and task_of(r["scenario"]) == t),
+                key=lambda r: int(r["seed"]),
+            )
+            closest = [_finite(r.get("min_separation_m")) for r in runs]
+            known = [c for c in closest if c is not None]
+            per_seed = ", ".join("–" if c is None else f"{c:.2f}" for c in closest)
+            under = _known(r.get("instants_under_1m") for r in runs)
+            t_rs = _known(r.get("time_under_r_s_s") for r in runs)
+            cells += [
+                f"**{min(known):.2f}** ({per_seed})" if known else "–",
+                f"{int(sum(under))}" if under else "–",
+                f"{sum(t_rs) / len(t_rs):.1f}" if t_rs else "–",
+            ]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)

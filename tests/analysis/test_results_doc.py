@@ -122,3 +122,31 @@ def test_every_strategy_is_judged_against_its_own_fault_free_runs(tmp_path: Path
     page = write_results_doc(main, tmp_path / "r.md", robustness_all_dir=rob).read_text()
     assert "## Every strategy under the same faults" in page and loss in page
     assert (tmp_path / "r" / "robustness-all.png").stat().st_size > 10_000
+
+
+def test_separation_table_quotes_every_run(tmp_path: Path) -> None:
+    """The nominal separation table: per strategy and task the lowest closest approach with each
+    seed's, the instants under 1 m summed, the time under R_s averaged (by hand)."""
+    from analysis.robustness import separation_table
+
+    rows = []
+    for strategy, closest, under, t_rs in (
+        ("bbsva", (3.0, 2.5), (0, 0), (1.0, 2.0)),
+        ("random", (0.8, 4.0), (2, 0), (4.0, 0.0)),
+    ):
+        for seed, c, u, t in zip((1, 2), closest, under, t_rs, strict=True):
+            r = _row("scenarios/traffic.toml", strategy, seed, 0.2, "default")
+            r.update(min_separation_m=c, instants_under_1m=u, time_under_r_s_s=t)
+            rows.append(r)
+    lines = separation_table(rows).splitlines()
+    assert lines[0].startswith("| strategy | traffic: closest, m (per seed) |")
+    assert lines[2] == "| bbsva | **2.50** (3.00, 2.50) | 0 | 1.5 |"
+    assert lines[3] == "| random | **0.80** (0.80, 4.00) | 2 | 2.0 |"
+    main = tmp_path / "main"
+    main.mkdir()
+    (main / "summary.json").write_text(json.dumps(summarise_rows(rows)))
+    sep = tmp_path / "sep"
+    sep.mkdir()
+    (sep / "results.json").write_text(json.dumps(rows))
+    page = write_results_doc(main, tmp_path / "r.md", separation_dir=sep).read_text()
+    assert "## Separation of the drones, every strategy" in page and lines[3] in page
