@@ -203,6 +203,22 @@ def _age_part(d: LogData, p: dict[str, float], mask_name: str | None) -> dict[st
         "max_age_over_a_min": _f(s.max_over_a_min()),
         "p95_age_over_a_min": _f(s.p95_over_a_min()),
         "series": {"t_s": s.t_s[::10].tolist(), "E": [_f(v) for v in s.efficiency[::10]]},
+        "at_100s": _at_hundreds(s),
+    }
+
+
+def _at_hundreds(s: M.AgeSeries) -> dict[str, list[Any]]:
+    """E(t) at t = 100, 200, ... s (the dissertation's instants): for each, the last sample at
+    or before it, kept if at most 1 s before (``t_s`` the sample times: 599 s for a 600 s run,
+    whose last sensing instant is 599.5 s)."""
+    marks = np.arange(100.0, s.t_end_s + 100.0, 100.0)
+    idx = np.searchsorted(s.t_s, marks + M.EDGE_EPS_S, side="right") - 1
+    keep = (idx >= 0) & (marks - s.t_s[np.maximum(idx, 0)] <= 1.0 + M.EDGE_EPS_S)
+    e = s.efficiency
+    return {
+        "t_mark_s": marks[keep].tolist(),
+        "t_s": s.t_s[idx[keep]].tolist(),
+        "E": [_f(e[i]) for i in idx[keep]],
     }
 
 

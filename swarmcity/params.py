@@ -133,6 +133,12 @@ class KnowledgeParams(Config):
     )
     t_stale_s: float = param(5.0, lo=0.0, doc="neighbour entries older than this are dropped, s")
     extrapolate_max_s: float = param(2.0, lo=0.0, doc="max extrapolation of neighbours, s")
+    # Design choice (spec §5.4): the maps start from the true initial ages a(0), phi(0) = S·a(0),
+    # the same array the metrics start from; "none" starts them at zero (the swarm knows nothing
+    # of the ages at t = 0; the metrics still start from a(0)). The plain-area ablation switches it.
+    initial_maps: Literal["truth", "none"] = param(
+        "truth", doc="initial maps: truth = phi(0) = S·a(0) (spec §5.4); none = phi(0) = 0"
+    )
 
 
 @dataclass(frozen=True)

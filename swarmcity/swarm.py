@@ -151,7 +151,9 @@ class Swarm(SwarmEpoch, SwarmExchange, SwarmTick, SwarmDecisions):
             params.layers,
             self.epoch_s,
             1 if shared else n,
-            self.initial_age_s,
+            self.initial_age_s
+            if params.knowledge.initial_maps == "truth"
+            else np.zeros_like(self.initial_age_s),
         )
         self.knowledge = Knowledge(n, shared, layers, grid)
         self.n_owners = self.knowledge.n_owners

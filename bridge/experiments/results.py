@@ -44,7 +44,10 @@ METRIC_PATHS: dict[str, tuple[str, ...]] = {
 #: (``analysis.operations.log_separation``): sampled instants with a pair under 1 m, time with a
 #: pair under R_s.
 SEPARATION_METRICS = ("instants_under_1m", "time_under_r_s_s")
-EXTRA_METRICS = ("eta_cars_all", "eta_ped_all", "E_all", *SEPARATION_METRICS)
+#: E(t) at the dissertation's instants t = 100, 200, ..., 600 s (the report's ``age.at_100s``).
+E_AT_S = (100, 200, 300, 400, 500, 600)
+E_AT_METRICS = tuple(f"E_{t}s" for t in E_AT_S)
+EXTRA_METRICS = ("eta_cars_all", "eta_ped_all", "E_all", *SEPARATION_METRICS, *E_AT_METRICS)
 METRIC_COLUMNS: tuple[str, ...] = (*METRIC_PATHS, *EXTRA_METRICS)
 ROW_COLUMNS: tuple[str, ...] = (
     "run_id",
@@ -108,6 +111,10 @@ def key_metrics(rep: Mapping[str, Any]) -> dict[str, Any]:
     out["E_all"] = _mean(_get(rep, ("age", "series", "E")))
     for k in SEPARATION_METRICS:
         out[k] = None
+    at = _get(rep, ("age", "at_100s")) or {}
+    e_at = dict(zip(at.get("t_mark_s", []), at.get("E", []), strict=True))
+    for t, k in zip(E_AT_S, E_AT_METRICS, strict=True):
+        out[k] = e_at.get(float(t))
     return out
 
 

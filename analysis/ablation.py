@@ -1,0 +1,207 @@
+"""The plain-area ablation (docs/results.md, "Plain-area ablation (S1-S3)"; issue 15 item 4).
+
+Reads the per-run rows (``results.json``) of ``swarmcity sweep scenarios/results/ablation.toml``
+and gives, per configuration and scenario, E(t) = a_min / mean age at t = 100, 200, ..., 600 s
+(the dissertation's instants; the columns ``E_100s`` ... ``E_600s`` that
+``bridge.experiments.results.key_metrics`` takes from the report's ``age.at_100s``, which the
+report takes from ``analysis.metrics.AgeSeries.efficiency``): the mean and the [min, max] over
+the seeds. It writes the Markdown tables and the plot of the results page::
+
+    python -m analysis.ablation out/results/ablation --png docs/ablation.png --md ablation.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from swarmcity.errors import InputError, SwarmCityError
+
+#: The instants of the table, s (the results columns ``E_{t}s``).
+T_MARKS_S = (100, 200, 300, 400, 500, 600)
+#: Row order: BB-SvA with the defaults, then each design choice switched off, then the baselines.
+CONFIG_ORDER = (
+    "bbsva",
+    "bbsva no-exchange",
+    "bbsva no-prior",
+    "bbsva no-redecide",
+    "bbsva cell-2Rf",
+    "bbsva consume-continuous",
+    "bbsva vehicle-A",
+    "bbsva avoid-spec",
+    "evap",
+    "random",
+)
+SCENARIO_TITLES = {
+    "s1": "S1: 140 x 70 m, R_f 7 m",
+    "s2": "S2: 212 x 212 m, R_f 7 m",
+    "s3": "S3: 212 x 212 m, R_f 15 m",
+}
+
+
+@dataclass(frozen=True)
+class EStats:
+    """E(t) of one configuration in one scenario over its seeds.
+
+    Attributes:
+        n: number of completed runs (seeds) behind every value.
+        mean, lo, hi: per instant of ``T_MARKS_S``, the mean, min and max of E over the seeds
+            (NaN where no run has a value).
+    """
+
+    n: int
+    mean: tuple[float, ...]
+    lo: tuple[float, ...]
+    hi: tuple[float, ...]
+
+
+def config_label(row: Mapping[str, Any]) -> str:
+    """``bbsva`` for BB-SvA with the defaults, ``bbsva <variant>`` for a switched choice, and
+    the strategy name for a baseline (which only runs the default variant)."""
+    strategy, variant = str(row["strategy"]), str(row["variant"])
+    if variant == "default":
+        return strategy
+    return f"{strategy} {variant}"
+
+
+def ablation_stats(rows: Sequence[Mapping[str, Any]]) -> dict[tuple[str, str], EStats]:
+    """(configuration, scenario) -> :class:`EStats` over the completed runs (``status`` ok)."""
+    groups: dict[tuple[str, str], list[Mapping[str, Any]]] = {}
+    for r in rows:
+        if r.get("status") == "ok":
+            groups.setdefault((config_label(r), str(r["scenario"])), []).append(r)
+    out: dict[tuple[str, str], EStats] = {}
+    for key, rs in groups.items():
+        mean, lo, hi = [], [], []
+        for t in T_MARKS_S:
+            vals = [float(r[f"E_{t}s"]) for r in rs if r.get(f"E_{t}s") is not None]
+            vals = [v for v in vals if math.isfinite(v)]
+            mean.append(sum(vals) / len(vals) if vals else math.nan)
+            lo.append(min(vals) if vals else math.nan)
+            hi.append(max(vals) if vals else math.nan)
+        out[key] = EStats(len(rs), tuple(mean), tuple(lo), tuple(hi))
+    return out
+
+
+def _ordered(names: Sequence[str], order: Sequence[str]) -> list[str]:
+    return [c for c in order if c in names] + sorted(c for c in names if c not in order)
+
+
+def _cell(s: EStats, i: int) -> str:
+    if not math.isfinite(s.mean[i]):
+        return "–"
+    return f"{s.mean[i]:.3f} [{s.lo[i]:.2f}, {s.hi[i]:.2f}]"
+
+
+def ablation_markdown(stats: Mapping[tuple[str, str], EStats]) -> str:
+    """One Markdown table per scenario: rows configurations, columns E(100) ... E(600)."""
+    scenarios = _ordered(sorted({s for _, s in stats}), list(SCENARIO_TITLES))
+    configs = _ordered(sorted({c for c, _ in stats}), CONFIG_ORDER)
+    parts: list[str] = []
+    head = " | ".join(f"E({t})" for t in T_MARKS_S)
+    for sc in scenarios:
+        parts.append(f"**{SCENARIO_TITLES.get(sc, sc)}** (mean [min, max] over the seeds)\n")
+        parts.append(f"| configuration | runs | {head} |")
+        parts.append("|---|---|" + "---|" * len(T_MARKS_S))
+        for c in configs:
+            s = stats.get((c, sc))
+            if s is None:
+                continue
+            cells = " | ".join(_cell(s, i) for i in range(len(T_MARKS_S)))
+            parts.append(f"| {c} | {s.n} | {cells} |")
+        parts.append("")
+    return "\n".join(parts)
+
+
+def plot_ablation(stats: Mapping[tuple[str, str], EStats], path: str | Path) -> Path:
+    """E(t) per configuration, one panel per scenario: the mean over the seeds, and the
+    [min, max] band of BB-SvA with the defaults. Written to ``path`` (PNG) beside-and-rename."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    scenarios = _ordered(sorted({s for _, s in stats}), list(SCENARIO_TITLES))
+    configs = _ordered(sorted({c for c, _ in stats}), CONFIG_ORDER)
+    fig = Figure(figsize=(4.2 * len(scenarios) + 2.6, 4.2))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(scenarios), sharey=True, squeeze=False)[0]
+    cmap = {c: f"C{i % 10}" for i, c in enumerate(configs)}
+    t = list(T_MARKS_S)
+    for ax, sc in zip(axes, scenarios, strict=True):
+        for c in configs:
+            s = stats.get((c, sc))
+            if s is None:
+                continue
+            base = c in ("evap", "random")
+            ax.plot(
+                t, s.mean, marker="o", ms=3, color=cmap[c], label=c,
+                ls="--" if base else "-", lw=2.2 if c == "bbsva" else 1.2,
+            )  # fmt: skip
+            if c == "bbsva":
+                ax.fill_between(t, s.lo, s.hi, color=cmap[c], alpha=0.15, lw=0)
+        ax.set_title(SCENARIO_TITLES.get(sc, sc), fontsize=10)
+        ax.set_xlabel("t, s")
+        ax.set_xticks(t)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("E(t) = a_min / mean age")
+    axes[-1].legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8, frameon=False)
+    fig.suptitle("Plain-area ablation: E(t), mean over the seeds (band: bbsva min-max)")
+    fig.tight_layout()
+    p = Path(path)
+    tmp = p.with_name(p.stem + ".tmp" + p.suffix)
+    fig.savefig(tmp, dpi=110)
+    tmp.replace(p)
+    return p
+
+
+def load_rows(out_dir: str | Path) -> list[dict[str, Any]]:
+    """The rows of ``OUT_DIR/results.json`` (written by ``swarmcity sweep``)."""
+    p = Path(out_dir) / "results.json"
+    if not p.is_file():
+        raise InputError(f"{p}: no such file (run the ablation sweep first)")
+    try:
+        rows = json.loads(p.read_text())
+    except ValueError as exc:
+        raise InputError(f"{p}: not a sweep results file ({exc})") from exc
+    if not isinstance(rows, list):
+        raise InputError(f"{p}: expected a list of run rows")
+    return rows
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m analysis.ablation OUT_DIR [--png FILE] [--md FILE]``."""
+    ap = argparse.ArgumentParser(
+        prog="python -m analysis.ablation",
+        description="Tables and plot of the plain-area ablation from a sweep's results.json.",
+    )
+    ap.add_argument("out_dir", help="the sweep's out_dir (out/results/ablation)")
+    ap.add_argument("--png", help="write the plot here (e.g. docs/ablation.png)")
+    ap.add_argument("--md", help="write the tables here (default: print them)")
+    a = ap.parse_args(argv)
+    try:
+        stats = ablation_stats(load_rows(a.out_dir))
+        if not stats:
+            raise InputError(f"{a.out_dir}: no completed runs")
+        text = ablation_markdown(stats)
+        if a.md:
+            md = Path(a.md)
+            tmp = md.with_name(md.name + ".tmp")
+            tmp.write_text(text)
+            tmp.replace(md)
+        else:
+            print(text)
+        if a.png:
+            plot_ablation(stats, a.png)
+    except SwarmCityError as exc:
+        print(f"ablation: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
