@@ -53,12 +53,40 @@ class EStats:
         n: number of completed runs (seeds) behind every value.
         mean, lo, hi: per instant of ``T_MARKS_S``, the mean, min and max of E over the seeds
             (NaN where no run has a value).
+        per_seed: seed -> the mean of E over the instants of ``T_MARKS_S`` (runs with all six).
     """
 
     n: int
     mean: tuple[float, ...]
     lo: tuple[float, ...]
     hi: tuple[float, ...]
+    per_seed: Mapping[int, float]
+
+
+@dataclass(frozen=True)
+class Paired:
+    """The paired difference of the time-mean E (mean over the six instants) to a reference
+    configuration, over the seeds both ran (same seed: same initial ages and start).
+
+    Attributes:
+        n: common seeds; mean, lo, hi: mean, min, max of the difference; higher: seeds on
+            which the configuration scored higher than the reference.
+    """
+
+    n: int
+    mean: float
+    lo: float
+    hi: float
+    higher: int
+
+
+def paired_delta(s: EStats, ref: EStats) -> Paired | None:
+    """:class:`Paired` of ``s`` against ``ref``; None without a common seed."""
+    common = sorted(set(s.per_seed) & set(ref.per_seed))
+    if not common:
+        return None
+    d = [s.per_seed[k] - ref.per_seed[k] for k in common]
+    return Paired(len(d), sum(d) / len(d), min(d), max(d), sum(x > 0 for x in d))
 
 
 def config_label(row: Mapping[str, Any]) -> str:
@@ -85,7 +113,12 @@ def ablation_stats(rows: Sequence[Mapping[str, Any]]) -> dict[tuple[str, str], E
             mean.append(sum(vals) / len(vals) if vals else math.nan)
             lo.append(min(vals) if vals else math.nan)
             hi.append(max(vals) if vals else math.nan)
-        out[key] = EStats(len(rs), tuple(mean), tuple(lo), tuple(hi))
+        per_seed: dict[int, float] = {}
+        for r in rs:
+            v = [r.get(f"E_{t}s") for t in T_MARKS_S]
+            if all(x is not None and math.isfinite(float(x)) for x in v):
+                per_seed[int(r["seed"])] = sum(float(x) for x in v) / len(v)  # type: ignore[arg-type]
+        out[key] = EStats(len(rs), tuple(mean), tuple(lo), tuple(hi), per_seed)
     return out
 
 
@@ -100,21 +133,29 @@ def _cell(s: EStats, i: int) -> str:
 
 
 def ablation_markdown(stats: Mapping[tuple[str, str], EStats]) -> str:
-    """One Markdown table per scenario: rows configurations, columns E(100) ... E(600)."""
+    """One Markdown table per scenario: rows configurations, columns E(100) ... E(600), then
+    the paired difference of the time-mean E to BB-SvA with the defaults (:func:`paired_delta`)."""
     scenarios = _ordered(sorted({s for _, s in stats}), list(SCENARIO_TITLES))
     configs = _ordered(sorted({c for c, _ in stats}), CONFIG_ORDER)
     parts: list[str] = []
     head = " | ".join(f"E({t})" for t in T_MARKS_S)
     for sc in scenarios:
         parts.append(f"**{SCENARIO_TITLES.get(sc, sc)}** (mean [min, max] over the seeds)\n")
-        parts.append(f"| configuration | runs | {head} |")
-        parts.append("|---|---|" + "---|" * len(T_MARKS_S))
+        parts.append(f"| configuration | runs | {head} | Δ mean E vs bbsva, paired [min, max] |")
+        parts.append("|---|---|" + "---|" * (len(T_MARKS_S) + 1))
+        ref = stats.get(("bbsva", sc))
         for c in configs:
             s = stats.get((c, sc))
             if s is None:
                 continue
             cells = " | ".join(_cell(s, i) for i in range(len(T_MARKS_S)))
-            parts.append(f"| {c} | {s.n} | {cells} |")
+            pd = paired_delta(s, ref) if ref is not None and c != "bbsva" else None
+            delta = (
+                f"{pd.mean:+.3f} [{pd.lo:+.2f}, {pd.hi:+.2f}], higher on {pd.higher}/{pd.n}"
+                if pd is not None
+                else "–"
+            )
+            parts.append(f"| {c} | {s.n} | {cells} | {delta} |")
         parts.append("")
     return "\n".join(parts)
 

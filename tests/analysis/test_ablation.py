@@ -16,6 +16,7 @@ from analysis.ablation import (
     ablation_stats,
     config_label,
     main,
+    paired_delta,
     plot_ablation,
 )
 from analysis.report import _at_hundreds
@@ -94,6 +95,9 @@ def test_stats_table_and_plot(tmp_path: Path) -> None:
     assert s.n == 3  # the failed run is left out
     assert s.mean[0] == pytest.approx(0.7) and s.lo[0] == 0.5 and s.hi[0] == 0.9
     assert s.mean[5] == pytest.approx(0.75)
+    assert st[("bbsva", "s1")].per_seed[2] == pytest.approx(0.925)  # mean of 0.90 ... 0.95
+    pd = paired_delta(st[("evap", "s1")], s)
+    assert pd is not None and pd.n == 3 and pd.mean == pytest.approx(0.0) and pd.higher == 0
     md = ablation_markdown(st)
     lines = md.splitlines()
     assert "| bbsva | 3 | 0.700 [0.50, 0.90]" in md
