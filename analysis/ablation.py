@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from swarmcity.errors import InputError, SwarmCityError
+from swarmcity.files import replace_when_done
 
 #: The instants of the table, s (the results columns ``E_{t}s``).
 T_MARKS_S = (100, 200, 300, 400, 500, 600)
@@ -194,10 +195,82 @@ def plot_ablation(stats: Mapping[tuple[str, str], EStats], path: str | Path) -> 
     fig.suptitle("Plain-area ablation: E(t), mean over the seeds (band: bbsva min-max)")
     fig.tight_layout()
     p = Path(path)
-    tmp = p.with_name(p.stem + ".tmp" + p.suffix)
-    fig.savefig(tmp, dpi=110)
-    tmp.replace(p)
+    with replace_when_done(p, "wb") as fh:
+        fig.savefig(fh, dpi=110, format="png")
     return p
+
+
+#: The results page's description of the ablation (above its tables).
+ABLATION_INTRO = """\
+The dissertation's outdoor surveillance scenarios, flown on the plain area (no SUMO): 5 drones at
+V_n = 2.5 m/s for 600 s, one base at the middle of the lower edge; **S1** 140 x 70 m, R_f 7 m
+(`scenarios/ablation/s1.toml`, the same as `scenarios/surveillance.toml`); **S2** 212 x 212 m,
+R_f 7 m; **S3** 212 x 212 m, R_f 15 m (search cells 12, 12 and 24 m, about 1.6 R_f; d_R = 2 l_s,
+d_B = l_s, R_ff = 8 l_s, r_dec = 0.3 l_s). E(t) = a_min / mean age of the area (metrics.md §1;
+a_min = 28, 128 and 60 s), at t = 100, 200, ..., 600 s (the last 1 s sample at or before each
+instant: 599 s for 600 s), from the logs; seeds 1–10 for every row, 240 runs, vehicle model PM.
+Every row but the baselines is BB-SvA with the defaults and **one** of our design choices
+switched off (sweep `scenarios/results/ablation.toml`); the same seed gives the same initial
+ages, start and decision streams in every row, so the last column is the paired difference of
+the mean of the six E values to the defaults, with the number of seeds on which the row scored
+higher.
+
+"""
+
+
+#: The rows of the ablation and what each switches: (row, what is switched, scenario field).
+SWITCHES: tuple[tuple[str, str, str], ...] = (
+    ("bbsva", "nothing (the defaults)", "–"),
+    (
+        "no-exchange",
+        "no goal-cell exchange: neither capture nor coincident-goal rules (spec §8.3); "
+        "forecast and force stay",
+        "`swarm.avoidance.exchange = false`",
+    ),
+    (
+        "no-prior",
+        "the maps start at zero instead of φ(0) = S·a(0) from the true initial ages "
+        "(spec §5.4); the metrics start from a(0) in both",
+        '`swarm.knowledge.initial_maps = "none"` (new; default `"truth"`)',
+    ),
+    (
+        "no-redecide",
+        "T_c beyond the mission: a coincident goal never makes the higher id decide again "
+        "(spec §8.3 rule 2)",
+        "`swarm.avoidance.t_c_s = 1e6`",
+    ),
+    (
+        "cell-2Rf",
+        "search cell l_s = 2 R_f (14, 14, 30 m) instead of ~1.6 R_f, with d_R, d_B, R_ff, "
+        "r_dec kept in cells",
+        "`grid.search_cell_m`, `swarm.behaviours.*`",
+    ),
+    (
+        "vehicle-A",
+        "the source's generic vehicle model A (speed drop after each heading change, excerpt "
+        "Eq. 12.15) instead of our point mass PM",
+        '`swarm.vehicle.model = "A"`',
+    ),
+    ("evap, random", "baselines (spec §13), defaults otherwise", "`run.strategy`"),
+)
+
+
+def ablation_section(rows: Sequence[Mapping[str, Any]], png: Path, png_ref: str) -> str:
+    """The results page's section: the description, the tables and the plot (written to
+    ``png``, linked as ``png_ref``); "" without completed runs."""
+    stats = ablation_stats(rows)
+    if not stats:
+        return ""
+    plot_ablation(stats, png)
+    return (
+        "## Plain-area ablation (S1-S3)\n\n"
+        + ABLATION_INTRO
+        + "\n| row | what is switched | scenario field |\n|---|---|---|\n"
+        + "".join(f"| {r} | {w} | {f} |\n" for r, w, f in SWITCHES)
+        + "\n"
+        + ablation_markdown(stats)
+        + f"\n![plain-area ablation]({png_ref})\n\nWhat each choice does to E(t): see the Notes.\n"
+    )
 
 
 def load_rows(out_dir: str | Path) -> list[dict[str, Any]]:
@@ -230,10 +303,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise InputError(f"{a.out_dir}: no completed runs")
         text = ablation_markdown(stats)
         if a.md:
-            md = Path(a.md)
-            tmp = md.with_name(md.name + ".tmp")
-            tmp.write_text(text)
-            tmp.replace(md)
+            with replace_when_done(a.md, "w") as fh:
+                fh.write(text)
         else:
             print(text)
         if a.png:

@@ -145,6 +145,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         help="closest approaches of every strategy (scenarios/results/separation.toml)",
     )
     r.add_argument(
+        "--ablation",
+        type=Path,
+        default=Path("out/results/ablation"),
+        help="the plain-area ablation S1-S3 (scenarios/results/ablation.toml)",
+    )
+    r.add_argument(
         "--bench",
         type=Path,
         default=Path("docs/results/data/bench_scale.json"),
@@ -321,6 +327,7 @@ def _results(args: argparse.Namespace) -> int:
         bench_json=args.bench,
         robustness_all_dir=args.robustness_all,
         separation_dir=args.separation,
+        ablation_dir=args.ablation,
     )
     print(f"wrote {out}")
     return 0

@@ -185,6 +185,7 @@ def write_results_doc(
     bench_json: str | Path | None = None,
     robustness_all_dir: str | Path | None = None,
     separation_dir: str | Path | None = None,
+    ablation_dir: str | Path | None = None,
 ) -> Path:
     """Write ``out_md`` and its PNGs (beside it, in ``<stem>/``) from the sweeps' summaries."""
     out_md = Path(out_md)
@@ -235,6 +236,12 @@ def write_results_doc(
         ]
         if rb_rows:
             parts.append(f"![robustness]({img_dir.name}/robustness.png)\n")
+    abl_rows = load_rows(ablation_dir) if ablation_dir is not None else None
+    if abl_rows:
+        from analysis.ablation import ablation_section
+
+        png = img_dir / "ablation.png"
+        parts.append(ablation_section(abl_rows, png, f"{img_dir.name}/{png.name}"))
     sep_rows = load_rows(separation_dir) if separation_dir is not None else None
     if sep_rows:
         parts += [
@@ -274,6 +281,7 @@ def write_results_doc(
         "swarmcity sweep scenarios/results/robustness.toml\n"
         "swarmcity sweep scenarios/results/robustness-all.toml\n"
         "swarmcity sweep scenarios/results/separation.toml\n"
+        "swarmcity sweep scenarios/results/ablation.toml\n"
         "python benchmarks/bench_scale.py --json docs/results/data/bench_scale.json\n"
         "swarmcity results --notes docs/results-notes.md --out docs/results.md\n"
         "```\n",
