@@ -6,9 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _pairs import resolve_coincident
 from _plain import plain_world, small_params
 
-from swarmcity.avoidance import AvoidanceParams, exchange_init, resolve_coincident
+from swarmcity.avoidance import AvoidanceParams, exchange_init
 from swarmcity.errors import ConfigError
 from swarmcity.params import KnowledgeParams
 from swarmcity.swarm import Detections, Swarm
