@@ -83,12 +83,10 @@ def figures(log: Path) -> dict[str, object]:
     """The benchmark's figures of one log."""
     from analysis.loader import load_log
     from analysis.report import compute_report
-    from bridge.experiments.results import separation_metrics
 
     d = load_log(log)
     rep = compute_report(d, age=False)
     c, h = rep["cars"], rep["health"]
-    sep = separation_metrics(d, rep["operations"]["safety_radius_m"])
     eta, bound = c["eta_mean"], c["eta_max"]
     return {
         "eta": eta,
@@ -99,7 +97,7 @@ def figures(log: Path) -> dict[str, object]:
         "spread_m": h.get("drone_spread_m", []),
         "min_sep_m": h.get("min_separation_m"),
         "under_1m": h.get("pairs_under_1m"),
-        "under_rs_s": sep["time_under_r_s_s"],
+        "under_rs_s": rep["operations"]["time_under_safety_s"],
         "t_end_s": float(d.t_s[-1]) if len(d.t_s) else None,
         "teleports": h.get("teleports"),
         "warnings": h.get("warnings", []),

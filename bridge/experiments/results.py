@@ -19,6 +19,7 @@ from typing import Any
 
 from bridge.experiments.plan import RunSpec
 from swarmcity.errors import InputError, SwarmCityError
+from swarmcity.files import replace_when_done
 
 #: Columns of the results table taken from a report (name -> path in compute_report's dict).
 METRIC_PATHS: dict[str, tuple[str, ...]] = {
@@ -38,16 +39,16 @@ METRIC_PATHS: dict[str, tuple[str, ...]] = {
     "eta_max_ped": ("pedestrians", "eta_max"),
     "q_heat_obs_cars": ("cars", "heat", "q_heat_obs"),
     "q_heat_obs_ped": ("pedestrians", "heat", "q_heat_obs"),
+    # the separation beyond the closest approach (``analysis.operations.log_separation``):
+    # sampled instants with a pair under 1 m, time with a pair under R_s
+    "instants_under_1m": ("operations", "instants_under_1m"),
+    "time_under_r_s_s": ("operations", "time_under_safety_s"),
 }
-#: Extra columns: means over *all* windows / instants (defined for runs shorter than the burn-in),
-#: and the separation of the drones beyond the report's closest approach
-#: (``analysis.operations.log_separation``): sampled instants with a pair under 1 m, time with a
-#: pair under R_s.
-SEPARATION_METRICS = ("instants_under_1m", "time_under_r_s_s")
+#: Extra columns: means over *all* windows / instants (defined for runs shorter than the burn-in).
 #: E(t) at the dissertation's instants t = 100, 200, ..., 600 s (the report's ``age.at_100s``).
 E_AT_S = (100, 200, 300, 400, 500, 600)
 E_AT_METRICS = tuple(f"E_{t}s" for t in E_AT_S)
-EXTRA_METRICS = ("eta_cars_all", "eta_ped_all", "E_all", *SEPARATION_METRICS, *E_AT_METRICS)
+EXTRA_METRICS = ("eta_cars_all", "eta_ped_all", "E_all", *E_AT_METRICS)
 METRIC_COLUMNS: tuple[str, ...] = (*METRIC_PATHS, *EXTRA_METRICS)
 ROW_COLUMNS: tuple[str, ...] = (
     "run_id",
@@ -109,25 +110,11 @@ def key_metrics(rep: Mapping[str, Any]) -> dict[str, Any]:
     out["eta_cars_all"] = _mean(_get(rep, ("cars", "series", "eta")))
     out["eta_ped_all"] = _mean(_get(rep, ("pedestrians", "series", "eta")))
     out["E_all"] = _mean(_get(rep, ("age", "series", "E")))
-    for k in SEPARATION_METRICS:
-        out[k] = None
     at = _get(rep, ("age", "at_100s")) or {}
     e_at = dict(zip(at.get("t_mark_s", []), at.get("E", []), strict=True))
     for t, k in zip(E_AT_S, E_AT_METRICS, strict=True):
         out[k] = e_at.get(float(t))
     return out
-
-
-def separation_metrics(d: Any, safety_radius_m: float) -> dict[str, Any]:
-    """The ``SEPARATION_METRICS`` of a loaded log (``analysis.logdata.LogData``)."""
-    from analysis.operations import log_separation
-
-    sep = log_separation(d.mode, d.drone_xy_m, safety_radius_m, d.epoch_s)
-    t = sep.time_under_safety_s
-    return {
-        "instants_under_1m": sep.instants_under_collision,
-        "time_under_r_s_s": t if math.isfinite(t) else None,
-    }
 
 
 def log_metrics(path: str | Path) -> dict[str, Any]:
@@ -144,15 +131,9 @@ def log_metrics(path: str | Path) -> dict[str, Any]:
             data = json.loads(cache.read_text())
             if data.get("stamp") == stamp and set(METRIC_COLUMNS) <= set(data["metrics"]):
                 return dict(data["metrics"])
-    d = load_log(p)
-    rep = compute_report(d)
-    metrics = key_metrics(rep)
-    r_s = _get(rep, ("operations", "safety_radius_m"))
-    if r_s is not None:
-        metrics.update(separation_metrics(d, float(r_s)))
-    tmp = cache.with_name(cache.name + ".tmp")
-    tmp.write_text(json.dumps({"stamp": stamp, "metrics": metrics}))
-    tmp.replace(cache)
+    metrics = key_metrics(compute_report(load_log(p)))
+    with replace_when_done(cache, "w") as fh:
+        fh.write(json.dumps({"stamp": stamp, "metrics": metrics}))
     return metrics
 
 
