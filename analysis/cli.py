@@ -129,27 +129,21 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         description="Write the results page (tables and plots) from the summary.json files of "
         "the sweeps in scenarios/results/ (run them first with swarmcity sweep).",
     )
-    r.add_argument("--main", type=Path, default=Path("out/results/main"), help="main sweep dir")
-    r.add_argument("--scaling", type=Path, default=Path("out/results/scaling"))
-    r.add_argument("--robustness", type=Path, default=Path("out/results/robustness"))
-    r.add_argument(
-        "--robustness-all",
-        type=Path,
-        default=Path("out/results/robustness-all"),
-        help="every strategy under the same faults (scenarios/results/robustness-all.toml)",
+    sweeps = (
+        ("main", "every strategy on every task"),
+        ("scaling", "swarm sizes"),
+        ("robustness", "BB-SvA under faults"),
+        ("robustness-all", "every strategy under the same faults"),
+        ("separation", "closest approaches of every strategy"),
+        ("ablation", "plain-area ablation S1-S3"),
     )
-    r.add_argument(
-        "--separation",
-        type=Path,
-        default=Path("out/results/separation"),
-        help="closest approaches of every strategy (scenarios/results/separation.toml)",
-    )
-    r.add_argument(
-        "--ablation",
-        type=Path,
-        default=Path("out/results/ablation"),
-        help="the plain-area ablation S1-S3 (scenarios/results/ablation.toml)",
-    )
+    for name, what in sweeps:
+        r.add_argument(
+            f"--{name}",
+            type=Path,
+            default=Path(f"out/results/{name}"),
+            help=f"{what}: the out_dir of scenarios/results/{name}.toml",
+        )
     r.add_argument(
         "--bench",
         type=Path,

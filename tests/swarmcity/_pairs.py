@@ -22,6 +22,7 @@ from swarmcity.avoidance import (
     coincident_step,
     pair_record,
 )
+from swarmcity.control import _rows2 as _rows
 from swarmcity.forces import pair_forces
 from swarmcity.grid import GridGeometry
 
@@ -41,10 +42,6 @@ def _pair_mask(known: BoolArray | None, n: int) -> BoolArray:
     m = np.ones((n, n), dtype=bool) if known is None else np.asarray(known, dtype=bool).copy()
     np.fill_diagonal(m, False)
     return m
-
-
-def _rows(x: FloatArray) -> FloatArray:
-    return np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(-1, 2))
 
 
 def avoidance_force(
