@@ -136,6 +136,23 @@ def main() -> None:
         "--plain-only", action="store_true", help="only the plain-area configurations (no SUMO)"
     )
     ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
+    ap.add_argument(
+        "--only",
+        action="append",
+        default=[],
+        metavar="KEY",
+        help="run only the plain configuration(s) with this key (plain800x10, plain3200x10,"
+        " plain3200x100, plain800x30, plain800x30pa); repeatable",
+    )
+    ap.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a scenario override for every timed run, e.g. swarm.layers.max_step_epochs=1"
+        " (to time the same code with a setting changed); repeatable",
+    )
     a = ap.parse_args()
     d_s = a.duration
     short_s = min(20.0, d_s / 10)
@@ -143,16 +160,20 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         common = ["--duration", "{D}", "--no-progress", *THIN_LOG]
+        for kv in a.overrides:
+            common += ["--set", kv]
         swarmcity("run", *PLAIN, "--duration", "20", "--no-progress", "--out", str(d / "w.mcap"))
         if a.plain or a.plain_only:
-            rows += plain_rows(d, common, d_s, short_s)
+            rows += plain_rows(d, common, d_s, short_s, a.only)
         if not a.plain_only:
             rows += city_rows(d, common, d_s, short_s, a.skip_large)
     report(rows, d_s, a.json)
 
 
-def plain_rows(d: Path, common: list[str], d_s: float, short_s: float) -> list[dict[str, Any]]:
-    """The plain-area configurations (no SUMO, no traffic)."""
+def plain_rows(
+    d: Path, common: list[str], d_s: float, short_s: float, only: list[str] | None = None
+) -> list[dict[str, Any]]:
+    """The plain-area configurations (no SUMO, no traffic); ``only``: keys to keep."""
     rows: list[dict[str, Any]] = []
     configs = [
         ("plain 800 m, 10 drones", "plain800x10", 800, 10, []),
@@ -167,7 +188,12 @@ def plain_rows(d: Path, common: list[str], d_s: float, short_s: float) -> list[d
             ["--set", "swarm.knowledge.map_mode=per_agent"],
         ),
     ]
+    unknown = set(only or ()) - {c[1] for c in configs}
+    if unknown:
+        raise SystemExit(f"--only: no plain configuration {sorted(unknown)}")
     for label, key, size, n, extra in configs:
+        if only and key not in only:
+            continue
         area = ["--set", f"area.width_m={size}", "--set", f"area.height_m={size}"]
         args = ["run", *PLAIN, "--out", str(d / "p.mcap"), "--drones", str(n), *common, *area]
         w, per_s = timed_run([*args, *extra], d_s, short_s)

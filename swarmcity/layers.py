@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from swarmcity.grid import SearchGrid
 from swarmcity.params import LayerParams, RoadTaskParams
-from swarmcity.pheromone import FtcsOperator, block_means, face_diffusion
+from swarmcity.pheromone import FtcsOperator, block_means, face_diffusion, max_face, step_epochs
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -36,6 +36,10 @@ TASKS: tuple[str, ...] = ("environment", "traffic", "pedestrians")
 
 #: 3x3 stencil of a detection source (spec §4.2: s_car/9 at c* and its 8 neighbours).
 _STENCIL = np.array([[di, dj] for di in (-1, 0, 1) for dj in (-1, 0, 1)], dtype=np.int64)
+
+#: One entry of a layer's step window: (cells, lo, hi, c): the production of the window's
+#: epochs lo..hi-1 (0-based) in the sorted unique flat fine ``cells`` is multiplied by c.
+WindowEvent = tuple[IntArray, int, int, float]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -86,11 +90,45 @@ def _split_blocks_nb(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _take_zero_nb(flat: FloatArray, idx: IntArray, saved: FloatArray) -> None:
-    """saved = flat[idx]; flat[idx] = 0 (idx unique)."""
-    for i in range(idx.shape[0]):
-        saved[i] = flat[idx[i]]
-        flat[idx[i]] = 0.0
+def _scale_window_nb(
+    flat: FloatArray,
+    cells: IntArray,
+    starts: IntArray,
+    lo: IntArray,
+    hi: IntArray,
+    c: FloatArray,
+    period: int,
+    slot: IntArray,
+    idx: IntArray,
+    saved: FloatArray,
+) -> int:
+    """Scale the source ``flat`` (nx*ny) by each named cell's mean production weight over the
+    step (see :func:`_step`), keeping the old values: event ``e`` multiplies the weights of
+    epochs lo[e]..hi[e]-1 of cells[starts[e]:starts[e+1]] by c[e]. Writes the distinct cells
+    to ``idx`` and their old source values to ``saved`` (both at least len(cells) long) and
+    returns how many; ``slot`` (nx*ny, all -1) is scratch and is left all -1."""
+    weights = np.ones((cells.shape[0], period))
+    n = 0
+    for ev in range(starts.shape[0] - 1):
+        for t in range(starts[ev], starts[ev + 1]):
+            cell = cells[t]
+            s = slot[cell]
+            if s < 0:
+                s = n
+                slot[cell] = n
+                idx[n] = cell
+                n += 1
+            for j in range(lo[ev], hi[ev]):
+                weights[s, j] *= c[ev]
+    for s in range(n):
+        total = 0.0
+        for j in range(period):
+            total += weights[s, j]
+        cell = idx[s]
+        slot[cell] = -1
+        saved[s] = flat[cell]
+        flat[cell] = saved[s] * (total / period)
+    return n
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -132,9 +170,11 @@ class LayerDef:
         name: e.g. ``"traffic/L1"``.
         source: (nx, ny) fixed S, 1/s, or None for an S2-sourced layer (``s2_name``).
         s2_name: name of the source field (e.g. ``"traffic/S2"``) for L2 layers.
-        op: the precomputed FTCS integrator over one epoch.
+        op: the precomputed FTCS integrator over one step (``period`` epochs).
         delta: consumption on entry.
         init_from_age: phi(0) = S * a(0) (P and L1, spec §5.4) or 0 (L2).
+        period: epochs per FTCS step (:func:`~swarmcity.pheromone.step_epochs`): the layer is
+            integrated at the end of every ``period``-th epoch over the ``period`` epochs since.
     """
 
     name: str
@@ -143,6 +183,7 @@ class LayerDef:
     op: FtcsOperator
     delta: float
     init_from_age: bool
+    period: int = 1
 
 
 @dataclass(eq=False)
@@ -157,6 +198,10 @@ class LayerSet:
         lambda_s: S2 name -> forgetting rate, 1/s.
         coarse: name -> (M, NI, NJ) search-cell means Phi of phi (spec §4), kept up to date by
             :func:`epoch_update` (block size ``k`` fine cells).
+        epoch: number of epoch updates done.
+        held: name -> per owner, the :data:`WindowEvent` s since the layer's last FTCS step
+            (held cells and consumptions that scale the step's production, ``_step``).
+        slot: (nx*ny,) int scratch of the window kernel, all -1 between calls.
     """
 
     defs: list[LayerDef]
@@ -168,6 +213,9 @@ class LayerSet:
     k_delta_1_s: float = 1.0
     k: int = 1
     coarse: dict[str, FloatArray] = field(default_factory=dict)
+    epoch: int = 0
+    slot: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    held: dict[str, list[list[WindowEvent]]] = field(default_factory=dict)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -194,24 +242,53 @@ class LayerSet:
                 block_means(phi[o], self.k, out[o])
 
 
+def _layer_def(
+    name: str,
+    source: FloatArray | None,
+    s2_name: str | None,
+    d_m2_s: FloatArray,
+    rho_1_s: float,
+    delta: float,
+    init_from_age: bool,
+    dl: float,
+    t_b: float,
+    max_step_epochs: int,
+) -> LayerDef:
+    """One layer over cell diffusion ``d_m2_s`` (nx, ny), m^2/s: its faces, its step period
+    (the largest stable multiple of T_b, at most ``max_step_epochs``; spec §5.2) and its
+    FTCS operator over that period."""
+    dx, dy = face_diffusion(d_m2_s)
+    period = step_epochs(t_b, max_face(dx, dy), dl, rho_1_s, max_step_epochs)
+    op = FtcsOperator(dx, dy, dl, period * t_b, None, rho_1_s)
+    return LayerDef(name, source, s2_name, op, delta, init_from_age, period)
+
+
 def _road_defs(
-    task: str, mask: BoolArray, valid_fine: BoolArray, p: RoadTaskParams, dl: float, t_b: float
+    task: str,
+    mask: BoolArray,
+    valid_fine: BoolArray,
+    p: RoadTaskParams,
+    dl: float,
+    t_b: float,
+    max_step_epochs: int,
 ) -> list[LayerDef]:
     s1 = np.where(valid_fine, np.where(mask, 1.0, p.s_off_ratio), 0.0)
     d1 = np.where(valid_fine, np.where(mask, p.d_road_m2_s, p.d_off_m2_s), 0.0)
     ratio = p.d_off_m2_s / p.d_road_m2_s if p.d_road_m2_s > 0 else 0.0
     d2 = np.where(valid_fine, np.where(mask, p.d2_m2_s, p.d2_m2_s * ratio), 0.0)
-    dx1, dy1 = face_diffusion(d1)
-    dx2, dy2 = face_diffusion(d2)
     return [
-        LayerDef(f"{task}/L1", s1, None, FtcsOperator(dx1, dy1, dl, t_b), p.delta_l1, True),
-        LayerDef(
+        _layer_def(f"{task}/L1", s1, None, d1, 0.0, p.delta_l1, True, dl, t_b, max_step_epochs),
+        _layer_def(
             f"{task}/L2",
             None,
             f"{task}/S2",
-            FtcsOperator(dx2, dy2, dl, t_b, None, p.rho_l2_1_s),
+            d2,
+            p.rho_l2_1_s,
             p.delta_l2,
             False,
+            dl,
+            t_b,
+            max_step_epochs,
         ),
     ]
 
@@ -247,13 +324,35 @@ def build_layers(
         if task == "environment":
             e = params.environment
             s = np.where(valid_fine, 1.0, 0.0)
-            dx, dy = face_diffusion(np.where(valid_fine, e.d_p_m2_s, 0.0))
-            op = FtcsOperator(dx, dy, dl, epoch_s, None, e.rho_p_1_s)
-            defs.append(LayerDef("environment/P", s, None, op, e.delta_p, True))
+            d_p = np.where(valid_fine, e.d_p_m2_s, 0.0)
+            defs.append(
+                _layer_def(
+                    "environment/P",
+                    s,
+                    None,
+                    d_p,
+                    e.rho_p_1_s,
+                    e.delta_p,
+                    True,
+                    dl,
+                    epoch_s,
+                    params.max_step_epochs,
+                )
+            )
         else:
             p = params.traffic if task == "traffic" else params.pedestrians
             mask = road if task == "traffic" else ped
-            defs.extend(_road_defs(task, np.asarray(mask, bool), valid_fine, p, dl, epoch_s))
+            defs.extend(
+                _road_defs(
+                    task,
+                    np.asarray(mask, bool),
+                    valid_fine,
+                    p,
+                    dl,
+                    epoch_s,
+                    params.max_step_epochs,
+                )
+            )
             lam[f"{task}/S2"] = p.lambda_s_1_s
     shape = (n_owners, *grid.fine.shape)
     phi: dict[str, FloatArray] = {}
@@ -308,14 +407,24 @@ def epoch_update(
     Steps: 1. integrate with S_eff = S (1 - H), H = F_{k-1} & F_k; 2. consume on entry
     E = F_k & ~F_{k-1} (or continuously under F_k); 3. add sources to S2; 4. store F_k.
 
+    A layer whose stable step spans several epochs (``LayerDef.period`` > 1, spec §5.2) is
+    integrated at the end of every period-th epoch over the whole period, its source off in
+    each cell for the epochs that cell was held; consumption and sources stay per epoch. S2
+    is taken as it is at the step (a source added within the period counts from its start).
+
     Sparse implementation (the values of the dense masks): S^eff is S with the H cells
-    temporarily set to 0 (S * 0 = 0 exactly), the FTCS kernel runs in place with sources and
-    evaporation fused and writes the search-cell means; consumption touches only the E (or
-    F_k) cells and the means of their blocks are recomputed in the same summation order.
+    temporarily scaled (set to 0, S * 0 = 0 exactly, when held for the whole step), the FTCS
+    kernel runs in place with sources and evaporation fused and writes the search-cell means;
+    consumption touches only the E (or F_k) cells and the means of their blocks are recomputed
+    in the same summation order.
     """
     m_own = len(layers.f_idx)
     cur = _index_lists(f_k, m_own)
+    if not layers.held:
+        layers.held = {d.name: [[] for _ in range(m_own)] for d in layers.defs}
     ny = layers.shape[1]
+    if layers.slot.shape[0] != ny * layers.shape[0]:
+        layers.slot = np.full(ny * layers.shape[0], -1, dtype=np.int64)
     k = layers.k
     fac = float(np.exp(-layers.k_delta_1_s * epoch_s))
     _owner_updates(layers, cur, ny, k, fac)
@@ -327,12 +436,48 @@ def epoch_update(
             for m, cells in enumerate(sources[name]):
                 add_sources(s2[m], cells)
     layers.f_idx = cur
+    layers.epoch += 1
+
+
+def _step(
+    d: LayerDef,
+    phi: FloatArray,
+    src: FloatArray,
+    window: list[WindowEvent],
+    k: int,
+    means: FloatArray,
+    slot: IntArray,
+) -> None:
+    """One FTCS step of one owner's layer over its ``d.period`` epochs, in place.
+
+    Each cell named in ``window`` gets S^eff = S * (mean over the period's epochs of its
+    production weight): weights start at 1; a cell held at epoch e (observed at both of its
+    ends; spec §5.3 S^eff = S (1 - H)) has weight 0 at e; a consumption phi <- c phi at epoch e
+    before the step multiplies the weights of epochs 1..e by c (it would have taken that share
+    of their production). With D = 0 this is exactly the per-epoch update; period 1 gives
+    S (1 - H). The cells of S are scaled for the kernel call (:func:`_scale_window_nb`; ``slot``
+    its all -1 scratch, nx*ny int) and restored after it; the kernel also writes the means.
+    """
+    cells = np.concatenate([ev[0] for ev in window]) if len(window) > 1 else window[0][0]
+    sizes = np.array([ev[0].shape[0] for ev in window], dtype=np.int64)
+    starts = np.zeros(len(window) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=starts[1:])
+    lo = np.array([ev[1] for ev in window], dtype=np.int64)
+    hi = np.array([ev[2] for ev in window], dtype=np.int64)
+    c = np.array([ev[3] for ev in window], dtype=np.float64)
+    flat = src.reshape(-1)
+    idx = np.empty(cells.shape[0], dtype=np.int64)
+    saved = np.empty(cells.shape[0])
+    n = _scale_window_nb(flat, cells, starts, lo, hi, c, d.period, slot, idx, saved)
+    idx, saved = idx[:n], saved[:n]
+    d.op.advance(phi, src, k, means)
+    _put_nb(flat, idx, saved)
 
 
 def _owner_updates(layers: LayerSet, cur: list[IntArray], ny: int, k: int, fac: float) -> None:
     """Steps 1-2 of :func:`epoch_update` for every owner: split F_k into H = F_{k-1} & F_k and
-    the touched cells (E = F_k & ~F_{k-1} on entry, F_k when continuous), integrate with
-    S^eff = S (1 - H) (the H cells of S zeroed for the FTCS call, then restored), consume the
+    the touched cells (E = F_k & ~F_{k-1} on entry, F_k when continuous), integrate each layer
+    whose step ends at this epoch (:func:`_step`), consume the
     touched cells (:func:`_consume_nb`) and recompute the search-cell means of their blocks."""
     entry = layers.consumption == "entry"
     nbj = ny // k
@@ -350,26 +495,26 @@ def _owner_updates(layers: LayerSet, cur: list[IntArray], ny: int, k: int, fac: 
         )
         h, touched = h_buf[:nh], t_buf[:nt]
         bi, bj = bi_buf[:nb], bj_buf[:nb]
-        saved = np.empty(nh)
         for d in layers.defs:
             phi = layers.phi[d.name][m]
-            src = layers.s2[d.s2_name][m] if d.s2_name is not None else d.source
-            assert src is not None
-            flat = src.reshape(-1)
-            _take_zero_nb(flat, h, saved)  # S^eff = S (1 - H)
             means = layers.coarse[d.name][m]
-            d.op.advance(phi, src, k, means)
-            _put_nb(flat, h, saved)
+            window = layers.held[d.name][m]
+            e = layers.epoch % d.period + 1  # position of this epoch in the layer's step
+            window.append((h, e - 1, e, 0.0))
+            if e == d.period:
+                src = layers.s2[d.s2_name][m] if d.s2_name is not None else d.source
+                assert src is not None
+                _step(d, phi, src, window, k, means, layers.slot)
+                window.clear()
             if not nt:
                 continue
-            pf = phi.reshape(-1)
             if entry:
-                if d.delta >= 1.0:
-                    _consume_nb(pf, touched, True, 0.0)
-                elif d.delta > 0.0:
-                    _consume_nb(pf, touched, False, 1.0 - d.delta)
-                else:
+                if d.delta <= 0.0:
                     continue
+                c = max(0.0, 1.0 - d.delta)
             else:
-                _consume_nb(pf, touched, False, fac)
+                c = fac
+            _consume_nb(phi.reshape(-1), touched, c == 0.0, c)
+            if e < d.period:
+                window.append((touched, 0, e, c))
             block_means(phi, k, means, bi, bj)

@@ -72,6 +72,14 @@ class LayerParams(Config):
     pedestrians: RoadTaskParams = param(factory=RoadTaskParams)
     consumption: str = param("entry", choices=("entry", "continuous"), doc="spec §5.3 step 2")
     k_delta_1_s: float = param(1.0, lo=0.0, doc="continuous consumption rate k_delta, 1/s")
+    max_step_epochs: int = param(
+        4,
+        lo=1,
+        hi=64,
+        doc="largest FTCS step in epochs: each layer steps at the largest multiple of T_b within"
+        " c_s x its stability limit (the source's largest stable step), at most this many;"
+        " 1 = every epoch (spec §5.2)",
+    )
 
 
 @dataclass(frozen=True)

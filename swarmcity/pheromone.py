@@ -18,6 +18,12 @@ in-place numba kernel that also fuses the search-cell means of the last sub-step
 from __future__ import annotations
 
 import math
+import os
+
+# The parallel kernel's threads sleep at a barrier instead of spinning (OpenMP's default spins):
+# spinning threads cost far more than they save when another process shares the cores. Only
+# a default: a user's setting wins. Must be set before the first parallel call.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numba
 import numpy as np
@@ -34,8 +40,10 @@ __all__ = [
     "face_diffusion",
     "ftcs_cell",
     "integrate",
+    "max_face",
     "n_substeps",
     "stable_dt_s",
+    "step_epochs",
 ]
 
 #: Safety factor c_s of the sub-step rule (spec §5.2, design choice).
@@ -141,6 +149,50 @@ def _add_row_to_means(a: FloatArray, i: int, k: int, means: FloatArray) -> None:
         bj += 1
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", inline="always")
+def _ftcs_rows(
+    a: FloatArray,
+    lo: int,
+    hi: int,
+    up0: FloatArray,
+    down_last: FloatArray,
+    cx: FloatArray,
+    cy: FloatArray,
+    src: FloatArray,
+    dt: float,
+    lose: float,
+    k: int,
+    means: FloatArray,
+    last: bool,
+) -> None:
+    """Rows lo..hi-1 of one FTCS step of ``a`` in place (:func:`_ftcs_row` per row).
+
+    The original values of rows i-1 and i are kept in two ghost-padded row buffers, so no
+    second grid and no copy back are needed. ``up0`` (ny + 2, padded): the original row lo-1
+    (unused for lo = 0); ``down_last`` (ny): the original row hi (unused for hi = nx). With
+    ``last``, each new row is added to the k x k block sums in ``means``.
+    """
+    nx, ny = a.shape
+    prev = np.empty(ny + 2)
+    cur = np.empty(ny + 2)
+    row = np.empty(ny)
+    for i in range(lo, hi):
+        up = (up0 if lo > 0 else cur) if i == lo else prev
+        down = down_last if (i == hi - 1 and hi < nx) else a[min(i + 1, nx - 1)]
+        _ftcs_row(a, i, up, cur, down, cx, cy, src, dt, lose, row)
+        if last:
+            _add_row_to_means(a, i, k, means)
+        prev, cur = cur, prev
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", inline="always")
+def _divide_means(means: FloatArray, k: int) -> None:
+    kk = float(k * k)
+    for bi in range(means.shape[0]):
+        for bj in range(means.shape[1]):
+            means[bi, bj] = means[bi, bj] / kk
+
+
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 def _ftcs_inplace_nb(
     a: FloatArray,
@@ -153,33 +205,81 @@ def _ftcs_inplace_nb(
     k: int,
     means: FloatArray,
 ) -> None:
-    """n_steps FTCS steps of (nx, ny) ``a`` in place, sources and evaporation fused.
-
-    The original values of rows i-1 and i are kept in two ghost-padded row buffers, so no
-    second grid and no copy back are needed. If ``means`` is (nx/k, ny/k), the last step
-    also writes the k x k block means of the result into it (row-major summation order,
-    the same as :func:`_block_means_nb`); pass a (0, 0) array to skip.
-    """
-    nx, ny = a.shape
-    prev = np.empty(ny + 2)
-    cur = np.empty(ny + 2)
-    row = np.empty(ny)
+    """n_steps FTCS steps of (nx, ny) ``a`` in place, sources and evaporation fused, on one
+    thread. If ``means`` is (nx/k, ny/k), the last step also writes the k x k block means of
+    the result into it (row-major summation order, the same as :func:`_block_means_nb`);
+    pass a (0, 0) array to skip."""
+    nx = a.shape[0]
     do_means = means.shape[0] > 0
-    kk = float(k * k)
+    none = np.empty(0)
     for step in range(n_steps):
         last = do_means and step == n_steps - 1
         if last:
             means[:, :] = 0.0
-        for i in range(nx):
-            up = prev if i > 0 else cur
-            _ftcs_row(a, i, up, cur, a[min(i + 1, nx - 1)], cx, cy, src, dt, lose, row)
-            if last:
-                _add_row_to_means(a, i, k, means)
-            prev, cur = cur, prev
+        _ftcs_rows(a, 0, nx, none, none, cx, cy, src, dt, lose, k, means, last)
     if do_means:
-        for bi in range(nx // k):
-            for bj in range(ny // k):
-                means[bi, bj] = means[bi, bj] / kk
+        _divide_means(means, k)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", parallel=True)
+def _ftcs_parallel_nb(
+    a: FloatArray,
+    cx: FloatArray,
+    cy: FloatArray,
+    src: FloatArray,
+    dt: float,
+    lose: float,
+    n_steps: int,
+    k: int,
+    means: FloatArray,
+    bounds: NDArray[np.int64],
+) -> None:
+    """:func:`_ftcs_inplace_nb` with the rows split into chunks [bounds[c], bounds[c+1]) that
+    threads step at once (numba prange). Before each step the original rows next to each
+    chunk are copied aside, so every cell sees the same values as on one thread: the result
+    is bit for bit that of :func:`_ftcs_inplace_nb`. Chunk edges are multiples of k."""
+    nx, ny = a.shape
+    nch = bounds.shape[0] - 1
+    halo_up = np.empty((nch, ny + 2))
+    halo_down = np.empty((nch, ny))
+    do_means = means.shape[0] > 0
+    for step in range(n_steps):
+        last = do_means and step == n_steps - 1
+        if last:
+            means[:, :] = 0.0
+        for c in range(nch):
+            lo, hi = bounds[c], bounds[c + 1]
+            if lo > 0:
+                halo_up[c, 1 : ny + 1] = a[lo - 1]
+                halo_up[c, 0] = a[lo - 1, 0]
+                halo_up[c, ny + 1] = a[lo - 1, ny - 1]
+            if hi < nx:
+                halo_down[c, :] = a[hi]
+        for c in numba.prange(nch):
+            _ftcs_rows(
+                a, bounds[c], bounds[c + 1], halo_up[c], halo_down[c], cx, cy, src, dt, lose,
+                k, means, last,
+            )  # fmt: skip
+    if do_means:
+        _divide_means(means, k)
+
+
+def _row_chunks(nx: int, ny: int, k: int) -> NDArray[np.int64] | None:
+    """Row chunk bounds for :func:`_ftcs_parallel_nb`, one per numba thread, edges at whole
+    multiples of k (block rows); None (one thread) when there is one thread or the map is
+    small (< :data:`PARALLEL_MIN_CELLS` cells)."""
+    threads = numba.get_num_threads()
+    unit = max(k, 1)
+    units = nx // unit
+    if threads < 2 or nx * ny < PARALLEL_MIN_CELLS or units < 2 or nx % unit:
+        return None
+    n = min(threads, units)
+    edges = [round(c * units / n) * unit for c in range(n + 1)]
+    return np.array(edges, dtype=np.int64)
+
+
+#: Maps with fewer cells than this are stepped on one thread (threads cost more than they save).
+PARALLEL_MIN_CELLS = 65536
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
@@ -238,7 +338,25 @@ def n_substeps(epoch_s: float, d_max_m2_s: float, dl_m: float, rho_1_s: float = 
     return max(1, math.ceil(epoch_s * rate / C_S - 1e-12))
 
 
-def _max_face(dx: FloatArray, dy: FloatArray) -> float:
+def step_epochs(
+    epoch_s: float, d_max_m2_s: float, dl_m: float, rho_1_s: float = 0.0, cap: int = 1
+) -> int:
+    """Epochs per FTCS step: the largest whole number w <= ``cap`` with w T_b <= c_s dt_max.
+
+    The source runs the update at the largest stable step (excerpt §9.4, Eq. 12.10) rather than
+    at every epoch; spec §5.2. dt_max = :func:`stable_dt_s`, c_s = 0.9. 1 when one epoch is
+    already at or above the limit (then :func:`n_substeps` sub-steps the epoch instead).
+    """
+    if cap <= 1 or epoch_s <= 0:
+        return 1
+    limit = stable_dt_s(d_max_m2_s, dl_m, rho_1_s)
+    if math.isinf(limit):
+        return int(cap)
+    return int(min(cap, max(1, math.floor(C_S * limit / epoch_s + 1e-12))))
+
+
+def max_face(dx: FloatArray, dy: FloatArray) -> float:
+    """Largest face coefficient of (Dx, Dy), m^2/s (the D_max of the stability limit)."""
     return float(max(dx.max(initial=0.0), dy.max(initial=0.0)))
 
 
@@ -266,7 +384,7 @@ class FtcsOperator:
         *,
         check: bool = True,
     ) -> None:
-        d_max = _max_face(dx_m2_s, dy_m2_s)
+        d_max = max_face(dx_m2_s, dy_m2_s)
         if n_sub is None:
             n_sub = n_substeps(duration_s, d_max, dl_m, rho_1_s)
         if n_sub < 1:
@@ -320,9 +438,16 @@ class FtcsOperator:
                 block_means(phi, k, means)
             return
         m = means if (means is not None and k > 0) else _NO_MEANS
-        _ftcs_inplace_nb(
-            phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub, k, m
-        )
+        bounds = _row_chunks(phi.shape[0], phi.shape[1], k if m.shape[0] else 0)
+        if bounds is None:
+            _ftcs_inplace_nb(
+                phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub, k, m
+            )
+        else:
+            _ftcs_parallel_nb(
+                phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub, k, m,
+                bounds,
+            )  # fmt: skip
 
 
 _NO_MEANS = np.zeros((0, 0))

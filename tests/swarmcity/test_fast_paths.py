@@ -11,7 +11,10 @@ from swarmcity.pheromone import consume
 
 def test_sparse_epoch_update_equals_dense_masks() -> None:
     """Sparse epoch_update == the dense mask algebra of spec §5.3 written out in the test
-    (S^eff = S (1 - H), consumption on E, sources); incremental means exact."""
+    (S^eff = S (1 - H), consumption on E, sources); incremental means exact. At the defaults
+    environment/P steps every 3 epochs (D_P = 0.5, spec §5.2) and the traffic layers every
+    epoch: the reference keeps per cell and epoch of the step a production weight (0 where
+    held, times c for a consumption at or after it) and steps with S * mean weight."""
     from swarmcity.grid import GridGeometry, SearchGrid
 
     g = SearchGrid.build(np.ones((32, 24), bool), GridGeometry((0.0, 0.0), 2.0, (32, 24)), 8.0)
@@ -22,16 +25,26 @@ def test_sparse_epoch_update_equals_dense_masks() -> None:
     lp = LayerParams()
     dense = build_layers(g, road, road, ["traffic", "environment"], lp, 0.5, 2, a0)
     sparse = build_layers(g, road, road, ["traffic", "environment"], lp, 0.5, 2, a0)
+    periods = {d.name: d.period for d in dense.defs}
+    assert periods == {"environment/P": 3, "traffic/L1": 1, "traffic/L2": 1}
+    weights = {n: np.ones((w, 2, *g.fine.shape)) for n, w in periods.items()}
     f_prev = np.zeros((2, *g.fine.shape), bool)
-    for _ in range(30):
+    for epoch in range(31):
         f = rng.random((2, *g.fine.shape)) < 0.05
         src = {"traffic/S2": [rng.integers(0, 24, (2, 2)), np.zeros((0, 2), np.int64)]}
         # reference: the whole-grid boolean algebra of spec §5.3 (double-buffer kernel)
-        not_h, entry = ~(f_prev & f), f & ~f_prev
+        held, entry = f_prev & f, f & ~f_prev
         for d in dense.defs:
-            s = dense.s2[d.s2_name] if d.s2_name is not None else d.source
-            d.op(dense.phi[d.name], s * not_h)
+            w, e = d.period, epoch % d.period + 1
+            wt = weights[d.name]
+            wt[e - 1][held] = 0.0
+            if e == w:
+                s = dense.s2[d.s2_name] if d.s2_name is not None else d.source
+                d.op(dense.phi[d.name], s * wt.sum(axis=0) / w)
+                wt[...] = 1.0
             consume(dense.phi[d.name], entry, d.delta)
+            if e < w:
+                wt[:e][np.broadcast_to(entry, wt[:e].shape)] *= 1.0 - d.delta
         for name, cells in src.items():
             for m, c in enumerate(cells):
                 add_sources(dense.s2[name][m], c)

@@ -73,19 +73,23 @@ def test_suppression_expires() -> None:
     assert acc.tolist() == [True]
 
 
-def _plain_layers(tasks: list[str], **over: object) -> tuple[SearchGrid, object]:
-    """16 x 16 fine cells (2 m), search cells of 4 x 4, D = 0 everywhere, ρ = 0, a(0) = 10 s."""
+def _plain_layers(
+    tasks: list[str], max_step_epochs: int = 1, **over: object
+) -> tuple[SearchGrid, object]:
+    """16 x 16 fine cells (2 m), search cells of 4 x 4, D = 0 everywhere, ρ = 0, a(0) = 10 s;
+    every layer steps every epoch unless ``max_step_epochs`` > 1 (D = 0 has no limit)."""
     from swarmcity.config import from_mapping
 
     g = SearchGrid.build(np.ones((16, 16), bool), GridGeometry((0.0, 0.0), 2.0, (16, 16)), 8.0)
     road = np.zeros(g.fine.shape, bool)
     road[:, 4:8] = True
-    data = {
+    data: dict[str, object] = {
+        "max_step_epochs": max_step_epochs,
         "environment": {"d_p_m2_s": 0.0},
         "traffic": {"d_road_m2_s": 0.0, "d_off_m2_s": 0.0, "d2_m2_s": 0.0, "rho_l2_1_s": 0.0},
     }
     for k, v in over.items():
-        data.setdefault(k, {}).update(v)  # type: ignore[union-attr]
+        data.setdefault(k, {}).update(v)  # type: ignore[attr-defined]
     lp = from_mapping(LayerParams, data)
     return g, build_layers(g, road, road, tasks, lp, 0.5, 1, np.full(g.fine.shape, 10.0))
 
@@ -150,3 +154,54 @@ def test_detection_source_by_hand() -> None:
     s2c = np.zeros((16, 16))
     add_sources(s2c, np.array([[0, 0]]))
     assert s2c[:2, :2].tolist() == [[1 / 9] * 2] * 2 and s2c.sum() == pytest.approx(4 / 9)
+
+
+def test_step_period_by_hand() -> None:
+    """Spec §5.2: the largest w <= cap with w T_b <= c_s dl^2/(4 D_max + rho dl^2), c_s = 0.9.
+    dl = 2 m, T_b = 0.5 s: D = 0.5 -> limit 2 s, 0.9 * 2 / 0.5 = 3.6 -> 3; D = 1 -> 1 s -> 1.8 -> 1;
+    D = 0.1 -> 10 s -> 18 -> the cap 4; D = 0, rho = 0 -> no limit -> the cap; cap 1 -> 1."""
+    from swarmcity.pheromone import step_epochs
+
+    assert step_epochs(0.5, 0.5, 2.0, 0.0, 4) == 3
+    assert step_epochs(0.5, 1.0, 2.0, 0.0, 4) == 1
+    assert step_epochs(0.5, 0.1, 2.0, 0.0, 4) == 4
+    assert step_epochs(0.5, 0.0, 2.0, 0.0, 7) == 7
+    assert step_epochs(0.5, 0.5, 2.0, 0.0, 1) == 1
+    _, ls = _plain_layers(["environment", "traffic"], max_step_epochs=4)
+    assert {d.name: d.period for d in ls.defs} == {
+        "environment/P": 4, "traffic/L1": 4, "traffic/L2": 4
+    }  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("over", "consumption"),
+    [({}, "entry"), ({"environment": {"delta_p": 0.5}}, "entry"), ({}, "continuous")],
+    ids=["reset", "partial", "continuous"],
+)
+def test_stepping_every_few_epochs_equals_every_epoch_without_diffusion(
+    over: dict, consumption: str
+) -> None:
+    """With D = 0 (no diffusion) a layer stepped every 4 epochs is exactly the per-epoch update
+    at every 4th epoch: the window's held cells produce nothing for the epochs they were held,
+    and a consumption before the step takes its share of the production before it
+    (consumption on entry with δ = 1 and 0.5, and continuous consumption). Random footprints."""
+    rng = np.random.default_rng(3)
+    _, every = _plain_layers(["environment", "traffic"], 1, **over)
+    _, windowed = _plain_layers(["environment", "traffic"], 4, **over)
+    for ls in (every, windowed):
+        ls.consumption = consumption
+    for epoch in range(1, 41):
+        cells = [np.flatnonzero(rng.random(256) < 0.15)]
+        det = {"traffic/S2": [rng.integers(0, 16, (1, 2))]}
+        epoch_update(every, cells, det)
+        epoch_update(windowed, cells, det)
+        if epoch % 4 == 0:
+            for name in ("environment/P", "traffic/L1"):
+                np.testing.assert_allclose(
+                    windowed.phi[name], every.phi[name], rtol=1e-12, atol=1e-12
+                )
+                np.testing.assert_allclose(
+                    windowed.coarse[name], every.coarse[name], rtol=1e-12, atol=1e-12
+                )
+    assert every.phi["environment/P"].max() > 10.0  # ages grew
+    assert (every.phi["environment/P"] < 5.0).any()  # and were consumed

@@ -1,0 +1,60 @@
+"""The multi-threaded FTCS kernel is the one-thread kernel, bit for bit (spec §5.1)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numba
+
+from swarmcity.pheromone import _row_chunks
+
+_CHECK = """
+import numba, numpy as np
+from swarmcity.pheromone import FtcsOperator, _ftcs_inplace_nb, _ftcs_parallel_nb, face_diffusion
+assert numba.get_num_threads() == 2
+rng = np.random.default_rng(5)
+nx, ny, k = 120, 72, 8
+d = rng.uniform(0.1, 1.0, (nx, ny))
+d[rng.random((nx, ny)) < 0.2] = 0.0
+dx, dy = face_diffusion(d)
+op = FtcsOperator(dx, dy, 2.0, 2.4, None, 0.01)
+assert op.n_sub == 3
+phi = rng.random((nx, ny))
+src = rng.random((nx, ny))
+for n_chunks in (2, 3, 5):
+    one, many = phi.copy(), phi.copy()
+    m_one, m_many = np.zeros((nx // k, ny // k)), np.zeros((nx // k, ny // k))
+    _ftcs_inplace_nb(one, op.cx, op.cy, src, op.dt_s, op.lose, op.n_sub, k, m_one)
+    edges = np.linspace(0, nx // k, n_chunks + 1).round().astype(np.int64) * k
+    _ftcs_parallel_nb(many, op.cx, op.cy, src, op.dt_s, op.lose, op.n_sub, k, m_many, edges)
+    assert np.array_equal(many, one), n_chunks
+    assert np.array_equal(m_many, m_one), n_chunks
+    assert not np.array_equal(one, phi)
+print("ok")
+"""
+
+
+def test_threaded_ftcs_equals_one_thread() -> None:
+    """Random D (a fifth of the cells 0: walls), sources, evaporation, 3 sub-steps, fused 8 x 8
+    means; rows split into 2, 3 and 5 chunks at block edges and stepped by numba prange on two
+    threads (a fresh process with NUMBA_NUM_THREADS=2, since the suite runs on one): phi and
+    the means equal the one-thread kernel exactly."""
+    env = {**os.environ, "NUMBA_NUM_THREADS": "2"}
+    out = subprocess.run(
+        [sys.executable, "-c", _CHECK], env=env, capture_output=True, text=True, timeout=600
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.strip() == "ok"
+
+
+def test_row_chunks_at_block_edges(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """One chunk per thread, edges at multiples of k; small maps and one thread: no chunks."""
+    monkeypatch.setattr(numba, "get_num_threads", lambda: 1)
+    assert _row_chunks(800, 800, 8) is None
+    monkeypatch.setattr(numba, "get_num_threads", lambda: 2)
+    assert _row_chunks(400, 400, 8).tolist() == [0, 200, 400]
+    assert _row_chunks(408, 400, 8).tolist() == [0, 208, 408]  # 51 blocks: 26 + 25
+    assert _row_chunks(100, 100, 8) is None  # < 65,536 cells
+    assert _row_chunks(404, 400, 8) is None  # not whole blocks
