@@ -10,14 +10,18 @@ replayed from one recording per city so that only the swarm and the log are time
   10 drones over 800 m and 3200 m, 100 drones over 3200 m, 30 drones over 800 m with the shared
   and with per-agent maps, and the ratios issue 15 sets targets for (3200 m / 800 m at 10
   drones <= 3; per drone-step, 100 drones over 3200 m / 10 over 800 m <= 0.6; per-agent /
-  shared at 30 drones <= 2).
+  shared at 30 drones <= 2);
+- the city scale (``--city-scale``): a real network (the DRT city of the wheel, 2.6 x 3.3 km, by
+  default) with 1,500 cars, SUMO alone against 100 drones on the same live traffic (target <=
+  1.5x).
 
 Prints wall seconds per simulated hour and per drone-step (a drone-step = one drone, one control
 tick), so that growth with the number of drones is visible, and each configuration's peak
 resident memory (of the longer run's process). Usage:
 ``python benchmarks/bench_scale.py [--duration 600] [--skip-large] [--plain | --plain-only]
-[--json FILE]``. Start-up is timed separately (a short run of each configuration) and removed;
-one untimed warm-up run fills the numba cache first.
+[--city-scale [--city-net NET] [--city-cars 1500] [--city-drones 100]] [--only KEY]
+[--set KEY=VALUE] [--json FILE]``. Start-up is timed separately (a short run of each
+configuration) and removed; one untimed warm-up run fills the numba cache first.
 """
 
 from __future__ import annotations
@@ -137,6 +141,20 @@ def main() -> None:
     )
     ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     ap.add_argument(
+        "--city-scale",
+        action="store_true",
+        help="only the city-scale pair: a real network (--city-net) with --city-cars cars, SUMO"
+        " alone against 100 drones on the same (live, same-seed) traffic",
+    )
+    ap.add_argument(
+        "--city-net",
+        type=Path,
+        help="network of the city-scale pair (default: the DRT city of the eclipse-sumo wheel,"
+        " tools/game/DRT/osm.net.xml, 2.6 x 3.3 km)",
+    )
+    ap.add_argument("--city-cars", type=int, default=1500, help="cars kept in the city-scale run")
+    ap.add_argument("--city-drones", type=int, default=100, help="drones of the city-scale run")
+    ap.add_argument(
         "--only",
         action="append",
         default=[],
@@ -163,9 +181,12 @@ def main() -> None:
         for kv in a.overrides:
             common += ["--set", kv]
         swarmcity("run", *PLAIN, "--duration", "20", "--no-progress", "--out", str(d / "w.mcap"))
-        if a.plain or a.plain_only:
+        if a.city_scale:
+            net = a.city_net or drt_net()
+            rows += city_scale_rows(d, common, d_s, short_s, net, a.city_cars, a.city_drones)
+        elif a.plain or a.plain_only:
             rows += plain_rows(d, common, d_s, short_s, a.only)
-        if not a.plain_only:
+        if not (a.plain_only or a.city_scale):
             rows += city_rows(d, common, d_s, short_s, a.skip_large)
     report(rows, d_s, a.json)
 
@@ -198,6 +219,36 @@ def plain_rows(
         args = ["run", *PLAIN, "--out", str(d / "p.mcap"), "--drones", str(n), *common, *area]
         w, per_s = timed_run([*args, *extra], d_s, short_s)
         rows.append(row(label, key, n, w, per_s))
+    return rows
+
+
+def drt_net() -> Path:
+    """The DRT city of the eclipse-sumo wheel (2.6 x 3.3 km, OSM-derived)."""
+    import sumo
+
+    return Path(sumo.__file__).resolve().parent / "tools" / "game" / "DRT" / "osm.net.xml"
+
+
+def city_scale_rows(
+    d: Path,
+    common: list[str],
+    d_s: float,
+    short_s: float,
+    net: Path,
+    cars: int,
+    drones: int,
+) -> list[dict[str, Any]]:
+    """SUMO alone (``--drones 0``) and ``drones`` drones on a real network with ``cars`` cars,
+    both live SUMO with the same seed, so both runs simulate the same traffic."""
+    if not net.is_file():
+        raise SystemExit(f"--city-net: {net} is not a file (a SUMO .net.xml is expected)")
+    rows: list[dict[str, Any]] = []
+    city = ["--net", str(net), "--set", f"traffic.cars={cars}"]
+    for n in (0, drones):
+        label = f"{net.name}, {cars} cars, " + ("SUMO alone" if n == 0 else f"{n} drones")
+        args = ["run", SCENARIO, *city, "--drones", str(n), "--out", str(d / "c.mcap"), *common]
+        w, per_s = timed_run(args, d_s, short_s)
+        rows.append(row(label, "cityscale0" if n == 0 else "cityscale", n, w, per_s))
     return rows
 
 
@@ -300,6 +351,7 @@ TARGETS = [
         0.6,
     ),
     ("per-agent / shared maps, 30 drones, per hour", "plain800x30pa", "plain800x30", False, 2.0),
+    ("city scale: drones and SUMO / SUMO alone, per hour", "cityscale", "cityscale0", False, 1.5),
 ]
 
 
@@ -311,7 +363,7 @@ def report(rows: list[dict[str, Any]], d_s: float, json_path: Path | None) -> No
     for r in rows:
         per_s = float(r["per_sim_s"])
         r["s_per_sim_h"] = per_s * 3600.0
-        r["us_per_drone_step"] = per_s / (int(r["drones"]) * ticks_per_s) * 1e6
+        r["us_per_drone_step"] = per_s / (max(int(r["drones"]), 1) * ticks_per_s) * 1e6
         print(
             f"{r['configuration']:46s} {r['s_per_sim_h']:10.1f} {r['us_per_drone_step']:16.1f}"
             f" {r['peak_rss_mib']:9.0f}"

@@ -278,8 +278,10 @@ def _row_chunks(nx: int, ny: int, k: int) -> NDArray[np.int64] | None:
     return np.array(edges, dtype=np.int64)
 
 
-#: Maps with fewer cells than this are stepped on one thread (threads cost more than they save).
-PARALLEL_MIN_CELLS = 65536
+#: Maps with fewer cells than this are stepped on one thread. Below about a million cells (2 x 2
+#: km at 2 m) a whole run gains nothing from threads (the 800 m city: 400 x 400), and threads
+#: lose much when another process shares the cores.
+PARALLEL_MIN_CELLS = 1 << 20
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")

@@ -52,9 +52,9 @@ def test_threaded_ftcs_equals_one_thread() -> None:
 def test_row_chunks_at_block_edges(monkeypatch) -> None:  # type: ignore[no-untyped-def]
     """One chunk per thread, edges at multiples of k; small maps and one thread: no chunks."""
     monkeypatch.setattr(numba, "get_num_threads", lambda: 1)
-    assert _row_chunks(800, 800, 8) is None
+    assert _row_chunks(1600, 1600, 8) is None
     monkeypatch.setattr(numba, "get_num_threads", lambda: 2)
-    assert _row_chunks(400, 400, 8).tolist() == [0, 200, 400]
-    assert _row_chunks(408, 400, 8).tolist() == [0, 208, 408]  # 51 blocks: 26 + 25
-    assert _row_chunks(100, 100, 8) is None  # < 65,536 cells
-    assert _row_chunks(404, 400, 8) is None  # not whole blocks
+    assert _row_chunks(1600, 1600, 8).tolist() == [0, 800, 1600]
+    assert _row_chunks(1608, 1600, 8).tolist() == [0, 800, 1608]  # 201 blocks: 100 + 101
+    assert _row_chunks(400, 400, 8) is None  # < 2^20 cells
+    assert _row_chunks(1604, 1600, 8) is None  # not whole blocks
