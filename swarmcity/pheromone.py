@@ -49,6 +49,12 @@ __all__ = [
 #: Safety factor c_s of the sub-step rule (spec §5.2, design choice).
 C_S = 0.9
 
+#: Concentrations below this are set to 0 by :func:`ftcs_cell`. A spreading front would otherwise
+#: fill the map with subnormal numbers (below 2.2e-308), which the CPU computes 4x or more
+#: slower (a 1000 x 1000 step: 12.6 ms normal, 55.5 ms subnormal); 1e-300 of pheromone means
+#: nothing next to any value a decision compares.
+PHI_FLOOR = 1e-300
+
 
 class StabilityError(ValueError):
     """A time step above the FTCS positivity limit was requested with checking on."""
@@ -75,7 +81,8 @@ def ftcs_cell(
     phi_s)] + (S^eff dt - rho dt phi), where cx_*, cy_* = D_face dt/dl^2 of the four faces
     (harmonic means, Eq. 12.9; 0 on the area edge: Neumann, Eq. 12.11), ``east``/``west`` the
     neighbours along x (i+1, i-1), ``north``/``south`` along y (j+1, j-1), ``src`` S^eff in
-    1/s and ``lose`` = rho dt. Every FTCS kernel of the package calls this function.
+    1/s and ``lose`` = rho dt. Every FTCS kernel of the package calls this function. A result
+    smaller in size than :data:`PHI_FLOOR` is 0 (no subnormal numbers).
     """
     acc = (
         cx_east * (east - p)
@@ -83,7 +90,8 @@ def ftcs_cell(
         + cy_north * (north - p)
         - cy_south * (p - south)
     )
-    return p + acc + (src * dt - lose * p)
+    out = p + acc + (src * dt - lose * p)
+    return out if abs(out) >= PHI_FLOOR else 0.0
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", inline="always")
@@ -343,18 +351,20 @@ def n_substeps(epoch_s: float, d_max_m2_s: float, dl_m: float, rho_1_s: float = 
 def step_epochs(
     epoch_s: float, d_max_m2_s: float, dl_m: float, rho_1_s: float = 0.0, cap: int = 1
 ) -> int:
-    """Epochs per FTCS step: the largest whole number w <= ``cap`` with w T_b <= c_s dt_max.
+    """Epochs per FTCS step: the largest whole number w <= ``cap`` with w T_b <= dt_max.
 
-    The source runs the update at the largest stable step (excerpt §9.4, Eq. 12.10) rather than
-    at every epoch; spec §5.2. dt_max = :func:`stable_dt_s`, c_s = 0.9. 1 when one epoch is
-    already at or above the limit (then :func:`n_substeps` sub-steps the epoch instead).
+    The source runs the update at the largest stable step, dt = dl^2/(4 D) (excerpt §9.4, Eq.
+    12.10), rather than at every epoch; spec §5.2. dt_max = :func:`stable_dt_s` (the same bound
+    with evaporation): every coefficient of the update stays >= 0 up to it, so no safety
+    factor is applied. 1 when one epoch is already above the limit (then :func:`n_substeps`
+    sub-steps the epoch, with its safety factor c_s).
     """
     if cap <= 1 or epoch_s <= 0:
         return 1
     limit = stable_dt_s(d_max_m2_s, dl_m, rho_1_s)
     if math.isinf(limit):
         return int(cap)
-    return int(min(cap, max(1, math.floor(C_S * limit / epoch_s + 1e-12))))
+    return int(min(cap, max(1, math.floor(limit / epoch_s * (1 + 1e-12)))))
 
 
 def max_face(dx: FloatArray, dy: FloatArray) -> float:

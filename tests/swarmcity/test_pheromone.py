@@ -191,3 +191,28 @@ def test_consume_partial() -> None:
     m[1, 1] = True
     ph.consume(phi, m, 0.25)
     assert phi[1, 1] == 1.5 and phi[0, 0] == 2.0
+
+
+def test_ftcs_flushes_values_below_the_floor() -> None:
+    """A result smaller in size than PHI_FLOOR = 1e-300 is 0 (ftcs_cell); above it unchanged.
+    A point source spreading along a 1000 x 4 strip for 450 steps leaves no subnormal number
+    (without the floor the cells 341-450 cells out would hold them: the front after t steps is
+    about (D dt/dl^2)^t = 0.125^t, below 2.2e-308 from t = 341 on)."""
+    from swarmcity.pheromone import PHI_FLOOR, FtcsOperator, face_diffusion, ftcs_cell
+
+    assert PHI_FLOOR == 1e-300
+    assert ftcs_cell(1e-305, 0, 0, 0, 0, 0, 0, 0, 0, 0.0, 0.5, 0.0) == 0.0
+    assert ftcs_cell(-1e-305, 0, 0, 0, 0, 0, 0, 0, 0, 0.0, 0.5, 0.0) == 0.0
+    assert ftcs_cell(2e-300, 0, 0, 0, 0, 0, 0, 0, 0, 0.0, 0.5, 0.0) == 2e-300
+    dx, dy = face_diffusion(np.full((1000, 4), 1.0))
+    op = FtcsOperator(dx, dy, 2.0, 0.5)
+    phi = np.zeros((1000, 4))
+    phi[500, :] = 1.0
+    for _ in range(450):
+        op(phi)
+    tiny = np.finfo(np.float64).tiny  # smallest normal number, 2.2e-308
+    assert not np.any((phi != 0) & (np.abs(phi) < tiny))
+    reach = np.flatnonzero(phi[:, 0] > 0)
+    assert 500 - reach[0] > 300  # the spread went far out, down to 1e-300
+    assert phi[reach[0], 0] < 1e-290
+    assert phi.sum() == pytest.approx(4.0, rel=1e-12)  # mass kept (the flushed part is < 1e-290)
