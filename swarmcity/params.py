@@ -77,8 +77,8 @@ class LayerParams(Config):
         lo=1,
         hi=64,
         doc="largest FTCS step in epochs: each layer steps at the largest multiple of T_b within"
-        " its stability limit dl^2/(4 D_max + rho dl^2) (the source's largest stable step), at"
-        " most this many; 1 = every epoch (spec §5.2)",
+        " c_s = 0.9 x its stability limit dl^2/(4 D_max + rho dl^2) (the source's largest stable"
+        " step), at most this many; 1 = every epoch (spec §5.2)",
     )
 
 

@@ -351,20 +351,21 @@ def n_substeps(epoch_s: float, d_max_m2_s: float, dl_m: float, rho_1_s: float = 
 def step_epochs(
     epoch_s: float, d_max_m2_s: float, dl_m: float, rho_1_s: float = 0.0, cap: int = 1
 ) -> int:
-    """Epochs per FTCS step: the largest whole number w <= ``cap`` with w T_b <= dt_max.
+    """Epochs per FTCS step: the largest whole number w <= ``cap`` with w T_b <= c_s dt_max.
 
     The source runs the update at the largest stable step, dt = dl^2/(4 D) (excerpt §9.4, Eq.
     12.10), rather than at every epoch; spec §5.2. dt_max = :func:`stable_dt_s` (the same bound
-    with evaporation): every coefficient of the update stays >= 0 up to it, so no safety
-    factor is applied. 1 when one epoch is already above the limit (then :func:`n_substeps`
-    sub-steps the epoch, with its safety factor c_s).
+    with evaporation), c_s = 0.9 as for sub-steps: at the bound itself the centre weight of the
+    update is 0 and a checkerboard pattern no longer decays (stepping the city's L1, D = 1, at
+    1 s instead of 0.5 s cost the traffic window efficiency about 0.015 on seeds 6-9). 1 when
+    one epoch is already above c_s dt_max (then :func:`n_substeps` sub-steps the epoch).
     """
     if cap <= 1 or epoch_s <= 0:
         return 1
     limit = stable_dt_s(d_max_m2_s, dl_m, rho_1_s)
     if math.isinf(limit):
         return int(cap)
-    return int(min(cap, max(1, math.floor(limit / epoch_s * (1 + 1e-12)))))
+    return int(min(cap, max(1, math.floor(C_S * limit / epoch_s + 1e-12))))
 
 
 def max_face(dx: FloatArray, dy: FloatArray) -> float:

@@ -12,8 +12,8 @@ from swarmcity.pheromone import consume
 def test_sparse_epoch_update_equals_dense_masks() -> None:
     """Sparse epoch_update == the dense mask algebra of spec §5.3 written out in the test
     (S^eff = S (1 - H), consumption on E, sources); incremental means exact. At the defaults
-    environment/P steps every 4 epochs (D_P = 0.5, spec §5.2), traffic/L1 every 2 (D_road =
-    1) and traffic/L2 every epoch (evaporation): the reference keeps per cell and epoch of the
+    environment/P steps every 3 epochs (D_P = 0.5, spec §5.2) and traffic/L1 and L2 every
+    epoch (D_road = D2 = 1): the reference keeps per cell and epoch of the
     step a production weight (0 where held, times c for a consumption at or after it) and
     steps with S * mean weight."""
     from swarmcity.grid import GridGeometry, SearchGrid
@@ -27,7 +27,7 @@ def test_sparse_epoch_update_equals_dense_masks() -> None:
     dense = build_layers(g, road, road, ["traffic", "environment"], lp, 0.5, 2, a0)
     sparse = build_layers(g, road, road, ["traffic", "environment"], lp, 0.5, 2, a0)
     periods = {d.name: d.period for d in dense.defs}
-    assert periods == {"environment/P": 4, "traffic/L1": 2, "traffic/L2": 1}
+    assert periods == {"environment/P": 3, "traffic/L1": 1, "traffic/L2": 1}
     weights = {n: np.ones((w, 2, *g.fine.shape)) for n, w in periods.items()}
     f_prev = np.zeros((2, *g.fine.shape), bool)
     for epoch in range(31):

@@ -157,17 +157,16 @@ def test_detection_source_by_hand() -> None:
 
 
 def test_step_period_by_hand() -> None:
-    """Spec §5.2: the largest w <= cap with w T_b <= dl^2/(4 D_max + rho dl^2) (excerpt Eq.
-    12.10). dl = 2 m, T_b = 0.5 s: D = 0.5 -> limit 2 s -> 4; D = 1 -> 1 s -> 2; D = 1 with rho =
-    1/120 -> 1/(1 + 1/120) = 0.992 s -> 1; D = 0.3 -> 3.33 s -> 6 -> the cap 4; D = 0, rho = 0 ->
-    no limit -> the cap; cap 1 -> 1."""
+    """Spec §5.2: the largest w <= cap with w T_b <= c_s dl^2/(4 D_max + rho dl^2), c_s = 0.9
+    (excerpt Eq. 12.10). dl = 2 m, T_b = 0.5 s: D = 0.5 -> limit 2 s, 0.9 * 2 / 0.5 = 3.6 -> 3;
+    D = 1 -> 1 s -> 1.8 -> 1; D = 0.2 -> 5 s -> 9 -> the cap 4; D = 0, rho = 0 -> no limit ->
+    the cap; cap 1 -> 1."""
     from swarmcity.pheromone import step_epochs
 
-    assert step_epochs(0.5, 0.5, 2.0, 0.0, 4) == 4
-    assert step_epochs(0.5, 0.5, 2.0, 0.0, 3) == 3
-    assert step_epochs(0.5, 1.0, 2.0, 0.0, 4) == 2
-    assert step_epochs(0.5, 1.0, 2.0, 1 / 120, 4) == 1
-    assert step_epochs(0.5, 0.3, 2.0, 0.0, 4) == 4
+    assert step_epochs(0.5, 0.5, 2.0, 0.0, 4) == 3
+    assert step_epochs(0.5, 0.5, 2.0, 0.0, 2) == 2
+    assert step_epochs(0.5, 1.0, 2.0, 0.0, 4) == 1
+    assert step_epochs(0.5, 0.2, 2.0, 0.0, 4) == 4
     assert step_epochs(0.5, 0.0, 2.0, 0.0, 7) == 7
     assert step_epochs(0.5, 0.5, 2.0, 0.0, 1) == 1
     _, ls = _plain_layers(["environment", "traffic"], max_step_epochs=4)
