@@ -181,6 +181,9 @@ def main() -> None:
         for kv in a.overrides:
             common += ["--set", kv]
         swarmcity("run", *PLAIN, "--duration", "20", "--no-progress", "--out", str(d / "w.mcap"))
+        # a second warm-up over 3200 m: large maps use the threaded FTCS kernel (compiled then)
+        big = ["--set", "area.width_m=3200", "--set", "area.height_m=3200", "--no-progress"]
+        swarmcity("run", *PLAIN, *big, "--duration", "5", "--out", str(d / "b.mcap"))
         if a.city_scale:
             net = a.city_net or drt_net()
             rows += city_scale_rows(d, common, d_s, short_s, net, a.city_cars, a.city_drones)
