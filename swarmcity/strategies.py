@@ -157,7 +157,9 @@ class RandomWalk(_Base):
 
 @strategy("greedy")
 class Greedy(BBSvA):
-    """Conscientious reactive: B1 alone on age-equivalent layers (spec §13)."""
+    """Conscientious reactive: B1 alone on age-equivalent layers (spec §13), updated every
+    epoch (without diffusion there is no stability limit, and a longer step would leave the
+    ages up to the step behind)."""
 
     def adjust_params(self, params: SwarmParams) -> SwarmParams:
         lay = params.layers
@@ -173,7 +175,7 @@ class Greedy(BBSvA):
             )
             for k in ("traffic", "pedestrians")
         }
-        lay = dataclasses.replace(lay, environment=env, **road)
+        lay = dataclasses.replace(lay, environment=env, max_step_epochs=1, **road)
         w = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         beh = dataclasses.replace(params.behaviours, weights=w)
         return dataclasses.replace(params, layers=lay, behaviours=beh)

@@ -44,3 +44,4 @@ def test_every_strategy_flies(name: str) -> None:
 def test_greedy_adjusts_layers() -> None:
     p = make_strategy("greedy").adjust_params(small_params())
     assert p.layers.environment.d_p_m2_s == 0.0 and p.behaviours.weights[0] == 1.0
+    assert p.layers.max_step_epochs == 1  # the ages every epoch, as before the step period
