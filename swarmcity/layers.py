@@ -23,7 +23,14 @@ from numpy.typing import NDArray
 
 from swarmcity.grid import SearchGrid
 from swarmcity.params import LayerParams, RoadTaskParams
-from swarmcity.pheromone import FtcsOperator, block_means, face_diffusion, max_face, step_epochs
+from swarmcity.pheromone import (
+    FtcsOperator,
+    block_means,
+    face_diffusion,
+    max_face,
+    step_epochs,
+    widen_span,
+)
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -162,6 +169,18 @@ def _add_sources_nb(s2: FloatArray, cells: IntArray, stencil: IntArray, v: float
                 s2[i, j] += v
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+def _widen_spans_nb(spans: IntArray, cells: IntArray, stencil: IntArray, ny: int) -> None:
+    """Widen the FTCS row spans (nx, 2) to every cell :func:`_add_sources_nb` writes."""
+    nx = spans.shape[0]
+    for r in range(cells.shape[0]):
+        for o in range(stencil.shape[0]):
+            i = cells[r, 0] + stencil[o, 0]
+            j = cells[r, 1] + stencil[o, 1]
+            if i >= 0 and i < nx and j >= 0 and j < ny:
+                widen_span(spans, i, j)
+
+
 @dataclass(frozen=True, eq=False)
 class LayerDef:
     """One diffusing layer.
@@ -202,6 +221,10 @@ class LayerSet:
         held: name -> per owner, the :data:`WindowEvent` s since the layer's last FTCS step
             (held cells and consumptions that scale the step's production, ``_step``).
         slot: (nx*ny,) int scratch of the window kernel, all -1 between calls.
+        spans: name -> (M, nx, 2) int, each owner's FTCS row spans of the layer
+            (:meth:`~swarmcity.pheromone.FtcsOperator.spans`: the cells with a face, a source
+            or a value; the rest stay 0 and are not computed); widened where S2 sources are
+            added. A layer without an entry is computed everywhere.
     """
 
     defs: list[LayerDef]
@@ -216,6 +239,7 @@ class LayerSet:
     epoch: int = 0
     slot: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     held: dict[str, list[list[WindowEvent]]] = field(default_factory=dict)
+    spans: dict[str, IntArray] = field(default_factory=dict)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -366,6 +390,13 @@ def build_layers(
             s2[d.s2_name] = np.zeros(shape)
     empty = [np.zeros(0, dtype=np.int64) for _ in range(n_owners)]
     ls = LayerSet(defs, phi, s2, empty, lam, params.consumption, params.k_delta_1_s, grid.k)
+    for d in defs:
+        live = phi[d.name][0] != 0
+        if d.source is not None:
+            live |= d.source != 0
+        ls.spans[d.name] = np.broadcast_to(
+            d.op.spans(live), (n_owners, grid.fine.shape[0], 2)
+        ).copy()
     ls.refresh_coarse()
     return ls
 
@@ -433,8 +464,17 @@ def epoch_update(
         if lam > 0:
             s2 *= np.exp(-lam * epoch_s)
         if sources and name in sources:
+            widen = [
+                layers.spans[d.name]
+                for d in layers.defs
+                if d.s2_name == name and d.name in layers.spans
+            ]
             for m, cells in enumerate(sources[name]):
                 add_sources(s2[m], cells)
+                if cells.size:
+                    c = np.ascontiguousarray(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
+                    for sp in widen:
+                        _widen_spans_nb(sp[m], c, _STENCIL, ny)
     layers.f_idx = cur
     layers.epoch += 1
 
@@ -447,6 +487,7 @@ def _step(
     k: int,
     means: FloatArray,
     slot: IntArray,
+    spans: IntArray | None = None,
 ) -> None:
     """One FTCS step of one owner's layer over its ``d.period`` epochs, in place.
 
@@ -457,6 +498,7 @@ def _step(
     of their production). With D = 0 this is exactly the per-epoch update; period 1 gives
     S (1 - H). The cells of S are scaled for the kernel call (:func:`_scale_window_nb`; ``slot``
     its all -1 scratch, nx*ny int) and restored after it; the kernel also writes the means.
+    ``spans``: the owner's row spans of the layer (``LayerSet.spans``), None = every cell.
     """
     cells = np.concatenate([ev[0] for ev in window]) if len(window) > 1 else window[0][0]
     sizes = np.array([ev[0].shape[0] for ev in window], dtype=np.int64)
@@ -470,7 +512,7 @@ def _step(
     saved = np.empty(cells.shape[0])
     n = _scale_window_nb(flat, cells, starts, lo, hi, c, d.period, slot, idx, saved)
     idx, saved = idx[:n], saved[:n]
-    d.op.advance(phi, src, k, means)
+    d.op.advance(phi, src, k, means, spans)
     _put_nb(flat, idx, saved)
 
 
@@ -504,7 +546,8 @@ def _owner_updates(layers: LayerSet, cur: list[IntArray], ny: int, k: int, fac: 
             if e == d.period:
                 src = layers.s2[d.s2_name][m] if d.s2_name is not None else d.source
                 assert src is not None
-                _step(d, phi, src, window, k, means, layers.slot)
+                sp = layers.spans.get(d.name)
+                _step(d, phi, src, window, k, means, layers.slot, None if sp is None else sp[m])
                 window.clear()
             if not nt:
                 continue

@@ -13,6 +13,12 @@ face arrays ``Dx`` (nx+1, ny) and ``Dy`` (nx, ny+1) in m^2/s with zero boundary 
 
 One implementation: the cell update :func:`ftcs_cell` (the formula), called row by row by the
 in-place numba kernel that also fuses the search-cell means of the last sub-step.
+
+Work follows the area: the kernel computes each row only over its *span*, the columns of the
+cells that can hold pheromone (:meth:`FtcsOperator.spans`): cells with a non-zero face, or a
+non-zero value or source. Every other cell has no face to exchange over and nothing to decay,
+so the formula leaves it at exactly 0 and skipping it changes nothing. On real cities most of
+the bounding box is outside the flyable area (the DRT city: 74 %).
 """
 
 from __future__ import annotations
@@ -94,7 +100,9 @@ def ftcs_cell(
     return out if abs(out) >= PHI_FLOOR else 0.0
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", inline="always")
+# Not inline="always": inlined at numba's level (with its array views), the row loop ran 2x
+# slower; LLVM still inlines the compiled function where it pays.
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 def _ftcs_row(
     a: FloatArray,
     i: int,
@@ -107,39 +115,51 @@ def _ftcs_row(
     dt: float,
     lose: float,
     row: FloatArray,
+    lo: int,
+    hi: int,
+    c_lo: int,
+    c_hi: int,
 ) -> None:
-    """Row ``i`` of one FTCS step, in place: ``cur`` (ny + 2) holds the original row i with
-    ghost cells, ``up`` (padded) the original row i-1, ``down`` (ny) the original row i+1;
-    each cell by :func:`ftcs_cell`. The ghost cells equal their neighbour, and the edge faces
-    are 0, so they contribute exactly 0 (zero flux)."""
+    """Columns lo..hi-1 of row ``i`` of one FTCS step, in place: ``cur`` (ny + 2) gets the
+    original row i with ghost cells over columns c_lo..c_hi-1 (which must cover lo-1..hi and
+    what the next row reads of it), ``up`` (padded) holds the original row i-1, ``down``
+    (ny) the original row i+1; each cell by :func:`ftcs_cell`. The ghost cells equal their
+    neighbour, and the edge faces are 0, so they contribute exactly 0 (zero flux)."""
     ny = a.shape[1]
-    for j in range(ny):
-        cur[j + 1] = a[i, j]
-    cur[0] = cur[1]
-    cur[ny + 1] = cur[ny]
-    cxi, cxn, cyi, si = cx[i], cx[i + 1], cy[i], src[i]
-    for j in range(ny):
-        row[j] = ftcs_cell(
-            cur[j + 1], down[j], up[j + 1], cur[j + 2], cur[j],
+    dst, orig = cur[c_lo + 1 : c_hi + 1], a[i, c_lo:c_hi]
+    for j in range(c_hi - c_lo):
+        dst[j] = orig[j]
+    cur[0] = a[i, 0]
+    cur[ny + 1] = a[i, ny - 1]
+    # views that start at column lo, so that the loop counts from 0 (LLVM vectorises it so)
+    n = max(hi - lo, 0)
+    lo = min(lo, ny)
+    c, u, dn, out = cur[lo : hi + 2], up[lo : hi + 2], down[lo:hi], row[lo:hi]
+    cxi, cxn, cyi, si = cx[i, lo:hi], cx[i + 1, lo:hi], cy[i, lo : hi + 1], src[i, lo:hi]
+    for j in range(n):
+        out[j] = ftcs_cell(
+            c[j + 1], dn[j], u[j + 1], c[j + 2], c[j],
             cxn[j], cxi[j], cyi[j + 1], cyi[j], si[j], dt, lose,
         )  # fmt: skip
-    for j in range(ny):
-        a[i, j] = row[j]
+    ai = a[i, lo:hi]
+    for j in range(n):
+        ai[j] = out[j]
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", inline="always")
-def _add_row_to_means(a: FloatArray, i: int, k: int, means: FloatArray) -> None:
-    """Add row ``i`` of ``a`` to the k x k block sums in ``means`` (row-major order).
+def _add_row_to_means(a: FloatArray, i: int, k: int, means: FloatArray, bj0: int, nb: int) -> None:
+    """Add row ``i`` of ``a`` to the k x k block sums in ``means`` (row-major order), blocks
+    bj0..nb-1 (the others hold only zeros of this row: adding them changes no sum).
 
     Four blocks at a time with one accumulator each (independent add chains instead of
     one chain of k adds per block); each block's additions keep their order, so the sums
     are those of :func:`_block_means_nb`.
     """
-    mrow = means[i // k]
-    ai = a[i]
-    nb = a.shape[1] // k
+    mrow = means[i // k, bj0:nb]  # views from block bj0, so that indices count from 0
+    ai = a[i, bj0 * k : nb * k]
+    nbl = nb - bj0
     bj = 0
-    while bj + 4 <= nb:
+    while bj + 4 <= nbl:
         o = bj * k
         s0, s1, s2, s3 = mrow[bj], mrow[bj + 1], mrow[bj + 2], mrow[bj + 3]
         for t in range(k):
@@ -149,7 +169,7 @@ def _add_row_to_means(a: FloatArray, i: int, k: int, means: FloatArray) -> None:
             s3 += ai[o + 3 * k + t]
         mrow[bj], mrow[bj + 1], mrow[bj + 2], mrow[bj + 3] = s0, s1, s2, s3
         bj += 4
-    while bj < nb:
+    while bj < nbl:
         s = mrow[bj]
         for jj in range(bj * k, bj * k + k):
             s += ai[jj]
@@ -172,24 +192,35 @@ def _ftcs_rows(
     k: int,
     means: FloatArray,
     last: bool,
+    spans: NDArray[np.int64],
 ) -> None:
     """Rows lo..hi-1 of one FTCS step of ``a`` in place (:func:`_ftcs_row` per row).
 
     The original values of rows i-1 and i are kept in two ghost-padded row buffers, so no
     second grid and no copy back are needed. ``up0`` (ny + 2, padded): the original row lo-1
     (unused for lo = 0); ``down_last`` (ny): the original row hi (unused for hi = nx). With
-    ``last``, each new row is added to the k x k block sums in ``means``.
+    ``last``, each new row is added to the k x k block sums in ``means``. Row i is computed
+    over columns spans[i, 0]..spans[i, 1]-1 (:meth:`FtcsOperator.spans`; empty when
+    spans[i, 0] >= spans[i, 1]).
     """
     nx, ny = a.shape
-    prev = np.empty(ny + 2)
-    cur = np.empty(ny + 2)
+    prev = np.zeros(ny + 2)
+    cur = np.zeros(ny + 2)
     row = np.empty(ny)
     for i in range(lo, hi):
         up = (up0 if lo > 0 else cur) if i == lo else prev
         down = down_last if (i == hi - 1 and hi < nx) else a[min(i + 1, nx - 1)]
-        _ftcs_row(a, i, up, cur, down, cx, cy, src, dt, lose, row)
-        if last:
-            _add_row_to_means(a, i, k, means)
+        s_lo, s_hi = spans[i, 0], spans[i, 1]
+        # the buffer of row i must hold its values where row i and row i+1 compute (+- 1)
+        c_lo, c_hi = s_lo, s_hi
+        if i + 1 < hi:
+            c_lo, c_hi = min(c_lo, spans[i + 1, 0]), max(c_hi, spans[i + 1, 1])
+        _ftcs_row(
+            a, i, up, cur, down, cx, cy, src, dt, lose, row, s_lo, s_hi, max(c_lo - 1, 0),
+            min(c_hi + 1, ny),
+        )  # fmt: skip
+        if last and s_lo < s_hi:
+            _add_row_to_means(a, i, k, means, s_lo // k, min(-(-s_hi // k), ny // k))
         prev, cur = cur, prev
 
 
@@ -212,11 +243,13 @@ def _ftcs_inplace_nb(
     n_steps: int,
     k: int,
     means: FloatArray,
+    spans: NDArray[np.int64],
 ) -> None:
     """n_steps FTCS steps of (nx, ny) ``a`` in place, sources and evaporation fused, on one
-    thread. If ``means`` is (nx/k, ny/k), the last step also writes the k x k block means of
-    the result into it (row-major summation order, the same as :func:`_block_means_nb`);
-    pass a (0, 0) array to skip."""
+    thread, each row over its span (``spans`` (nx, 2), :meth:`FtcsOperator.spans`). If
+    ``means`` is (nx/k, ny/k), the last step also writes the k x k block means of the result
+    into it (row-major summation order, the same as :func:`_block_means_nb`); pass a (0, 0)
+    array to skip."""
     nx = a.shape[0]
     do_means = means.shape[0] > 0
     none = np.empty(0)
@@ -224,7 +257,7 @@ def _ftcs_inplace_nb(
         last = do_means and step == n_steps - 1
         if last:
             means[:, :] = 0.0
-        _ftcs_rows(a, 0, nx, none, none, cx, cy, src, dt, lose, k, means, last)
+        _ftcs_rows(a, 0, nx, none, none, cx, cy, src, dt, lose, k, means, last, spans)
     if do_means:
         _divide_means(means, k)
 
@@ -240,6 +273,7 @@ def _ftcs_parallel_nb(
     n_steps: int,
     k: int,
     means: FloatArray,
+    spans: NDArray[np.int64],
     bounds: NDArray[np.int64],
 ) -> None:
     """:func:`_ftcs_inplace_nb` with the rows split into chunks [bounds[c], bounds[c+1]) that
@@ -266,7 +300,7 @@ def _ftcs_parallel_nb(
         for c in numba.prange(nch):
             _ftcs_rows(
                 a, bounds[c], bounds[c + 1], halo_up[c], halo_down[c], cx, cy, src, dt, lose,
-                k, means, last,
+                k, means, last, spans,
             )  # fmt: skip
     if do_means:
         _divide_means(means, k)
@@ -417,6 +451,28 @@ class FtcsOperator:
         self.lose = rho_1_s * self.dt_s
         self.shape = (self.cx.shape[0] - 1, self.cx.shape[1])
         self._zero_src = np.zeros(self.shape)
+        self._full = np.zeros((self.shape[0], 2), dtype=np.int64)
+        self._full[:, 1] = self.shape[1]
+
+    def spans(self, may_be_nonzero: BoolArray | None = None) -> NDArray[np.int64]:
+        """(nx, 2) int column span [lo, hi) of each row that :meth:`advance` computes: the
+        cells with a non-zero face and the cells of ``may_be_nonzero`` (nx, ny) bool, where the
+        caller may put a non-zero value or source. A row without such cells has lo >= hi.
+
+        Every other cell has four zero faces, value 0 and source 0, so the formula keeps it
+        at exactly 0; the caller keeps that promise (or widens the span, :func:`widen_span`)
+        for as long as it passes these spans.
+        """
+        nx, ny = self.shape
+        live = (self.cx[:-1] != 0) | (self.cx[1:] != 0) | (self.cy[:, :-1] != 0)
+        live |= self.cy[:, 1:] != 0
+        if may_be_nonzero is not None:
+            live |= np.asarray(may_be_nonzero, dtype=bool)
+        out = np.empty((nx, 2), dtype=np.int64)
+        anyr = live.any(axis=1)
+        out[:, 0] = np.where(anyr, live.argmax(axis=1), ny)
+        out[:, 1] = np.where(anyr, ny - live[:, ::-1].argmax(axis=1), 0)
+        return out
 
     def __call__(self, phi: FloatArray, source_per_s: FloatArray | None = None) -> FloatArray:
         """Advance ``phi`` (nx, ny) or (M, nx, ny) by ``duration_s`` in place; return it.
@@ -438,32 +494,48 @@ class FtcsOperator:
         return phi
 
     def advance(
-        self, phi: FloatArray, source_per_s: FloatArray, k: int = 0, means: FloatArray | None = None
+        self,
+        phi: FloatArray,
+        source_per_s: FloatArray,
+        k: int = 0,
+        means: FloatArray | None = None,
+        spans: NDArray[np.int64] | None = None,
     ) -> None:
         """Advance one C-contiguous (nx, ny) map in place by ``duration_s`` (the hot path).
 
         ``source_per_s``: (nx, ny) S^eff, 1/s. With ``k`` > 0 and ``means`` (nx/k, ny/k), the
         k x k block means (search-cell means Phi, spec §4) of the result are written into
         ``means`` (fused into the last sub-step, summation order of :func:`block_means`).
+        ``spans``: the rows' spans (:meth:`spans`); None computes every cell.
         """
         if self.duration_s <= 0:
             if means is not None and k > 0:
                 block_means(phi, k, means)
             return
         m = means if (means is not None and k > 0) else _NO_MEANS
+        sp = self._full if spans is None else spans
         bounds = _row_chunks(phi.shape[0], phi.shape[1], k if m.shape[0] else 0)
         if bounds is None:
             _ftcs_inplace_nb(
-                phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub, k, m
+                phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub, k, m, sp
             )
         else:
             _ftcs_parallel_nb(
                 phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub, k, m,
-                bounds,
+                sp, bounds,
             )  # fmt: skip
 
 
 _NO_MEANS = np.zeros((0, 0))
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", inline="always")
+def widen_span(spans: NDArray[np.int64], i: int, j: int) -> None:
+    """Widen the span of row i (``spans`` (nx, 2), :meth:`FtcsOperator.spans`) to column j."""
+    if j < spans[i, 0]:
+        spans[i, 0] = j
+    if j + 1 > spans[i, 1]:
+        spans[i, 1] = j + 1
 
 
 def block_means(

@@ -207,3 +207,40 @@ def test_stepping_every_few_epochs_equals_every_epoch_without_diffusion(
                 )
     assert every.phi["environment/P"].max() > 10.0  # ages grew
     assert (every.phi["environment/P"] < 5.0).any()  # and were consumed
+
+
+def test_layer_spans_follow_the_area_and_the_sources() -> None:
+    """Real cities: the maps' bounding box is mostly outside the flyable area, and the FTCS
+    computes each row only over its span (LayerSet.spans). Two owners, an L-shaped area, a
+    few epochs of footprints and detection sources, one source in a row and columns no face
+    reaches (outside the area): everything equals the same layers computed over every cell,
+    bit for bit, and the L2 span of that row was widened to the source (without the
+    widening its L2 would stay 0 and the test fails)."""
+    import copy
+
+    area = np.zeros((48, 40), bool)
+    area[:, :16] = True
+    area[:16, :] = True
+    g = SearchGrid.build(area, GridGeometry((0.0, 0.0), 2.0, (48, 40)), 8.0)
+    road = np.zeros(g.fine.shape, bool)
+    road[:, 5:7] = True
+    road[10:12, :] = True
+    a0 = np.full(g.fine.shape, 3.0)
+    ls = build_layers(g, road, road, ["traffic"], LayerParams(), 0.5, 2, a0)
+    ref = copy.deepcopy(ls)
+    ref.spans = {}  # every cell
+    assert ls.spans["traffic/L2"][1, 40].tolist() == [0, 16]  # row 40: area at columns < 16
+    for e in range(6):
+        f = np.zeros((2, *g.fine.shape), bool)
+        f[0, 2 + e : 5 + e, 3:6] = True
+        f[1, 8:11, 2 + 2 * e : 5 + 2 * e] = True
+        cells = [np.array([[4 + e, 5]]), np.array([[10, 3 + e]])]
+        if e == 2:
+            cells[1] = np.array([[10, 3 + e], [40, 30]])  # (40, 30): outside the area
+        for lay in (ls, ref):
+            epoch_update(lay, f, {"traffic/S2": [c.copy() for c in cells]})
+    for name in ls.phi:
+        assert np.array_equal(ls.phi[name], ref.phi[name]), name
+        assert np.array_equal(ls.coarse[name], ref.coarse[name]), name
+    assert ls.phi["traffic/L2"][1, 40, 30] > 0  # the lone source was integrated
+    assert ls.spans["traffic/L2"][1, 40].tolist()[1] >= 31

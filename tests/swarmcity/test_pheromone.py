@@ -216,3 +216,53 @@ def test_ftcs_flushes_values_below_the_floor() -> None:
     assert 500 - reach[0] > 300  # the spread went far out, down to 1e-300
     assert phi[reach[0], 0] < 1e-290
     assert phi.sum() == pytest.approx(4.0, rel=1e-12)  # mass kept (the flushed part is < 1e-290)
+
+
+def test_spans_by_hand() -> None:
+    """FtcsOperator.spans: per row the columns of the cells with a non-zero face or a cell the
+    caller marks. D on a 4 x 5 grid (faces are harmonic means: 0 next to a D = 0 cell):
+    row 0: D = 1 at columns 1, 2 -> the face between them is non-zero: span [1, 3);
+    row 1: D = 1 at column 4 only, but row 0's column 4 is 0 and row 2's too: no face: empty;
+    row 2: D = 1 at 0 and 1: [0, 2); row 3: nothing, but column 3 is marked: [3, 4)."""
+    d = np.zeros((4, 5))
+    d[0, 1:3] = 1.0
+    d[1, 4] = 1.0
+    d[2, 0:2] = 1.0
+    op = ph.FtcsOperator(*ph.face_diffusion(d), 2.0, 0.5, 1)
+    marked = np.zeros((4, 5), dtype=bool)
+    marked[3, 3] = True
+    sp = op.spans(marked)
+    assert sp[0].tolist() == [1, 3] and sp[2].tolist() == [0, 2] and sp[3].tolist() == [3, 4]
+    assert sp[1, 0] >= sp[1, 1]  # empty
+    full = op.spans(np.ones((4, 5), dtype=bool))
+    assert full.tolist() == [[0, 5]] * 4
+
+
+def test_ftcs_over_spans_equals_every_cell() -> None:
+    """A map over an irregular area (a disc and a strip; D, phi and S are 0 outside it), 1 and
+    3 sub-steps with evaporation and the fused means: computing each row only over its span
+    gives exactly what computing every cell gives, while the spans leave out over half the
+    cells. A value put outside the spans is not computed (the contract of spans()): it
+    neither decays nor spreads."""
+    rng = np.random.default_rng(3)
+    nx, ny, k = 96, 80, 8
+    yy, xx = np.mgrid[:nx, :ny]
+    area = ((xx - 30) ** 2 + (yy - 40) ** 2 < 20**2) | ((yy > 70) & (yy < 76) & (xx > 20))
+    d = np.where(area, rng.uniform(0.3, 1.0, (nx, ny)), 0.0)
+    phi0 = np.where(area, rng.random((nx, ny)), 0.0)
+    src = np.where(area & (rng.random((nx, ny)) < 0.05), 2.0, 0.0)
+    for n_sub in (1, 3):
+        op = ph.FtcsOperator(*ph.face_diffusion(d), 2.0, 0.6 * n_sub, n_sub, rho_1_s=0.02)
+        sp = op.spans(area)
+        assert (sp[:, 1] - sp[:, 0]).clip(0).sum() < 0.5 * nx * ny
+        every, cut = phi0.copy(), phi0.copy()
+        m_every, m_cut = np.zeros((nx // k, ny // k)), np.zeros((nx // k, ny // k))
+        for _ in range(4):
+            op.advance(every, src, k, m_every)
+            op.advance(cut, src, k, m_cut, sp)
+        assert np.array_equal(cut, every) and np.array_equal(m_cut, m_every)
+        assert not np.array_equal(cut, phi0)
+    outside = phi0.copy()
+    outside[5, 75] = 1.0  # not in the area, not in a span
+    op.advance(outside, src, 0, None, sp)
+    assert outside[5, 75] == 1.0

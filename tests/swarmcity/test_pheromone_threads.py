@@ -23,24 +23,34 @@ op = FtcsOperator(dx, dy, 2.0, 2.4, None, 0.01)
 assert op.n_sub == 3
 phi = rng.random((nx, ny))
 src = rng.random((nx, ny))
-for n_chunks in (2, 3, 5):
-    one, many = phi.copy(), phi.copy()
+# spans: every cell, and rows limited to a band of columns (outside it D, phi and S are 0)
+band = np.zeros((nx, ny), dtype=bool)
+band[:, 10:50] = True
+band[40:60, 0:72] = True
+dband = np.where(band, d, 0.0)
+op_b = FtcsOperator(*face_diffusion(dband), 2.0, 2.4, None, 0.01)
+cases = [(op, phi, src, op.spans()), (op_b, np.where(band, phi, 0.0), np.where(band, src, 0.0),
+         op_b.spans(band))]
+assert (cases[1][3][:, 1] - cases[1][3][:, 0]).min() < ny  # some rows are cut
+for (o, p0, s0, spans), n_chunks in [(c, n) for c in cases for n in (2, 3, 5)]:
+    one, many = p0.copy(), p0.copy()
     m_one, m_many = np.zeros((nx // k, ny // k)), np.zeros((nx // k, ny // k))
-    _ftcs_inplace_nb(one, op.cx, op.cy, src, op.dt_s, op.lose, op.n_sub, k, m_one)
+    _ftcs_inplace_nb(one, o.cx, o.cy, s0, o.dt_s, o.lose, o.n_sub, k, m_one, spans)
     edges = np.linspace(0, nx // k, n_chunks + 1).round().astype(np.int64) * k
-    _ftcs_parallel_nb(many, op.cx, op.cy, src, op.dt_s, op.lose, op.n_sub, k, m_many, edges)
+    _ftcs_parallel_nb(many, o.cx, o.cy, s0, o.dt_s, o.lose, o.n_sub, k, m_many, spans, edges)
     assert np.array_equal(many, one), n_chunks
     assert np.array_equal(m_many, m_one), n_chunks
-    assert not np.array_equal(one, phi)
+    assert not np.array_equal(one, p0)
 print("ok")
 """
 
 
 def test_threaded_ftcs_equals_one_thread() -> None:
     """Random D (a fifth of the cells 0: walls), sources, evaporation, 3 sub-steps, fused 8 x 8
-    means; rows split into 2, 3 and 5 chunks at block edges and stepped by numba prange on two
-    threads (a fresh process with NUMBA_NUM_THREADS=2, since the suite runs on one): phi and
-    the means equal the one-thread kernel exactly."""
+    means, every cell or rows cut to their spans; rows split into 2, 3 and 5 chunks at block
+    edges and stepped by numba prange on two threads (a fresh process with
+    NUMBA_NUM_THREADS=2, since the suite runs on one): phi and the means equal the one-thread
+    kernel exactly."""
     env = {**os.environ, "NUMBA_NUM_THREADS": "2"}
     out = subprocess.run(
         [sys.executable, "-c", _CHECK], env=env, capture_output=True, text=True, timeout=600
