@@ -306,18 +306,27 @@ def _ftcs_parallel_nb(
         _divide_means(means, k)
 
 
-def _row_chunks(nx: int, ny: int, k: int) -> NDArray[np.int64] | None:
+def _row_chunks(
+    nx: int, ny: int, k: int, spans: NDArray[np.int64] | None = None
+) -> NDArray[np.int64] | None:
     """Row chunk bounds for :func:`_ftcs_parallel_nb`, one per numba thread, edges at whole
     multiples of k (block rows); None (one thread) when there is one thread or the map is
-    small (< :data:`PARALLEL_MIN_CELLS` cells)."""
+    small (< :data:`PARALLEL_MIN_CELLS` cells). With ``spans`` (nx, 2) the chunks hold
+    about equal numbers of computed cells (a city's area is not spread evenly over its rows)."""
     threads = numba.get_num_threads()
     unit = max(k, 1)
     units = nx // unit
     if threads < 2 or nx * ny < PARALLEL_MIN_CELLS or units < 2 or nx % unit:
         return None
     n = min(threads, units)
-    edges = [round(c * units / n) * unit for c in range(n + 1)]
-    return np.array(edges, dtype=np.int64)
+    if spans is None:
+        return np.array([round(c * units / n) * unit for c in range(n + 1)], dtype=np.int64)
+    # work of a block row: its computed cells, plus a row's copy (about ny/8 cells' worth)
+    width = np.clip(spans[:, 1] - spans[:, 0], 0, None) + ny // 8
+    cum = np.concatenate([[0], np.cumsum(width.reshape(units, unit).sum(axis=1))])
+    cuts = np.searchsorted(cum, cum[-1] * np.arange(1, n) / n)
+    edges = np.concatenate([[0], np.clip(cuts, 1, units - 1), [units]]) * unit
+    return np.maximum.accumulate(edges).astype(np.int64)
 
 
 #: Maps with fewer cells than this are stepped on one thread. Below about a million cells (2 x 2
@@ -514,7 +523,7 @@ class FtcsOperator:
             return
         m = means if (means is not None and k > 0) else _NO_MEANS
         sp = self._full if spans is None else spans
-        bounds = _row_chunks(phi.shape[0], phi.shape[1], k if m.shape[0] else 0)
+        bounds = _row_chunks(phi.shape[0], phi.shape[1], k if m.shape[0] else 0, spans)
         if bounds is None:
             _ftcs_inplace_nb(
                 phi, self.cx, self.cy, source_per_s, self.dt_s, self.lose, self.n_sub, k, m, sp

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -57,14 +58,47 @@ def camera_hits(
     Returns:
         Pairs sorted by drone, then object index.
     """
-    obj = np.asarray(obj_xy_m, dtype=np.float64).reshape(-1, 2)
+    obj = np.ascontiguousarray(obj_xy_m, dtype=np.float64).reshape(-1, 2)
     idx = np.flatnonzero(sensing)
     if len(idx) == 0 or len(obj) == 0:
         empty = np.zeros(0, dtype=np.int64)
         return CameraHits(empty, empty)
-    d = drone_xy_m[idx, None, :] - obj[None, :, :]  # (n_sensing, M, 2)
-    inside = np.einsum("ijk,ijk->ij", d, d) <= radius_m * radius_m
-    if p_det < 1.0:
-        inside &= rng.random(inside.shape) < p_det
-    di, oj = np.nonzero(inside)
-    return CameraHits(idx[di].astype(np.int64), oj.astype(np.int64))
+    pts = np.ascontiguousarray(drone_xy_m[idx], dtype=np.float64)
+    # one uniform draw per (sensing drone, object), row-major, only when p_det < 1
+    u = rng.random((len(idx), len(obj))) if p_det < 1.0 else _NO_DRAWS
+    n = _hits_nb(pts, obj, radius_m * radius_m, u, p_det, None)
+    di = np.empty(n, dtype=np.int64)
+    oj = np.empty(n, dtype=np.int64)
+    _hits_nb(pts, obj, radius_m * radius_m, u, p_det, (di, oj))
+    return CameraHits(idx[di], oj)
+
+
+_NO_DRAWS = np.zeros((0, 0))
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+def _hits_nb(
+    pts: NDArray[np.float64],
+    obj: NDArray[np.float64],
+    r2: float,
+    u: NDArray[np.float64],
+    p_det: float,
+    out: tuple[NDArray[np.int64], NDArray[np.int64]] | None,
+) -> int:
+    """The footprint test of :func:`camera_hits`: pairs (i, j), drone i of ``pts`` (n, 2),
+    object j of ``obj`` (M, 2), with (dx^2 + dy^2) <= r2 and, if ``u`` (n, M) is given,
+    u[i, j] < p_det; in order of i, then j. Counts them, and writes them into ``out`` (two
+    arrays of that count) when given."""
+    draws = u.shape[0] > 0
+    n = 0
+    for i in range(pts.shape[0]):
+        x, y = pts[i, 0], pts[i, 1]
+        for j in range(obj.shape[0]):
+            dx = x - obj[j, 0]
+            dy = y - obj[j, 1]
+            if dx * dx + dy * dy <= r2 and (not draws or u[i, j] < p_det):
+                if out is not None:
+                    out[0][n] = i
+                    out[1][n] = j
+                n += 1
+    return n

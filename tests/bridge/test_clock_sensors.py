@@ -51,3 +51,24 @@ def test_detection_probability_thins_hits() -> None:
     objs = rng.uniform(-5, 5, size=(4000, 2))
     hits = camera_hits(drones, np.array([True]), objs, 10.0, 0.3, rng)
     assert 0.27 < len(hits) / 4000 < 0.33
+
+
+def test_camera_hits_equal_the_all_pairs_distance_test() -> None:
+    """Many drones and objects (some on the footprint's edge, some drones not sensing), with
+    and without thinning: the pairs are those of the whole-array test |d|^2 <= R_f^2 (and one
+    uniform draw per sensing drone and object, row-major, below p_det), in drone-then-object
+    order."""
+    rng = np.random.default_rng(7)
+    drones = rng.uniform(0, 200, (40, 2))
+    sensing = rng.random(40) < 0.8
+    objs = np.concatenate([rng.uniform(0, 200, (600, 2)), drones[:5] + np.array([10.0, 0.0])])
+    for p_det in (1.0, 0.6):
+        idx = np.flatnonzero(sensing)
+        d = drones[idx, None, :] - objs[None, :, :]
+        inside = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] <= 100.0
+        if p_det < 1.0:
+            inside &= np.random.default_rng(3).random(inside.shape) < p_det
+        di, oj = np.nonzero(inside)
+        hits = camera_hits(drones, sensing, objs, 10.0, p_det, np.random.default_rng(3))
+        assert hits.drone.tolist() == idx[di].tolist() and hits.obj.tolist() == oj.tolist()
+        assert len(hits) > 20

@@ -68,3 +68,20 @@ def test_row_chunks_at_block_edges(monkeypatch) -> None:  # type: ignore[no-unty
     assert _row_chunks(1608, 1600, 8).tolist() == [0, 800, 1608]  # 201 blocks: 100 + 101
     assert _row_chunks(400, 400, 8) is None  # < 2^20 cells
     assert _row_chunks(1604, 1600, 8) is None  # not whole blocks
+
+
+def test_row_chunks_balance_the_computed_cells(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """With spans, chunk edges split the computed cells (plus a row copy each) about evenly:
+    a 1600 x 1600 map whose lower 400 rows are full and the rest computes 100 columns per row
+    gets its two-thread edge inside the full part, at a block edge."""
+    import numpy as np
+
+    monkeypatch.setattr(numba, "get_num_threads", lambda: 2)
+    spans = np.zeros((1600, 2), dtype=np.int64)
+    spans[:, 1] = 100
+    spans[:400, 1] = 1600
+    edges = _row_chunks(1600, 1600, 8, spans).tolist()
+    # per 8-row block: 8 * (1600 + 200) = 14400 in the full part, 8 * (100 + 200) = 2400
+    # after; total 50 * 14400 + 150 * 2400 = 1.08e6, half 5.4e5, first reached after 38
+    # blocks (547200): row 304
+    assert edges == [0, 304, 1600]
