@@ -254,11 +254,11 @@ def write_results_doc(
         ]
     all_rows = load_rows(robustness_all_dir) if robustness_all_dir is not None else None
     if all_rows:
-        parts.append("## Every strategy under the same faults (10 drones)\n")
+        parts.append("## Every strategy under the same faults (10 drones, 1 hour)\n")
         parts.append(
             "Each condition as a fraction of the same strategy's fault-free score on the same "
             "seed (mean [95 % CI] of the per-seed ratios), so a strategy is judged against "
-            "itself. Duration, seeds and conditions: `scenarios/results/robustness-all.toml`.\n"
+            "itself.\n"
         )
         for task, (_, label) in TASK_METRIC.items():
             if any(task_of(r["scenario"]) == task for r in all_rows):
