@@ -156,29 +156,24 @@ def _consume_nb(flat: FloatArray, idx: IntArray, zero: bool, factor: float) -> N
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _add_sources_nb(s2: FloatArray, cells: IntArray, stencil: IntArray, v: float) -> None:
+def _add_sources_nb(
+    s2: FloatArray, cells: IntArray, stencil: IntArray, v: float, spans: IntArray
+) -> None:
     """s2[c + o] += v for each cell c of ``cells`` (K, 2), then each offset o of
-    ``stencil`` (9, 2), inside the grid: the order of ``np.add.at`` in :func:`add_sources`."""
+    ``stencil`` (9, 2), inside the grid: the order of ``np.add.at`` in :func:`add_sources`.
+    ``spans`` (nx, 2), or (0, 2) for none: the FTCS row spans of the layer that S2 feeds,
+    widened to every cell written (:func:`~swarmcity.pheromone.widen_span`)."""
     nx = s2.shape[0]
     ny = s2.shape[1]
+    widen = spans.shape[0] > 0
     for r in range(cells.shape[0]):
         for o in range(stencil.shape[0]):
             i = cells[r, 0] + stencil[o, 0]
             j = cells[r, 1] + stencil[o, 1]
             if i >= 0 and i < nx and j >= 0 and j < ny:
                 s2[i, j] += v
-
-
-@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
-def _widen_spans_nb(spans: IntArray, cells: IntArray, stencil: IntArray, ny: int) -> None:
-    """Widen the FTCS row spans (nx, 2) to every cell :func:`_add_sources_nb` writes."""
-    nx = spans.shape[0]
-    for r in range(cells.shape[0]):
-        for o in range(stencil.shape[0]):
-            i = cells[r, 0] + stencil[o, 0]
-            j = cells[r, 1] + stencil[o, 1]
-            if i >= 0 and i < nx and j >= 0 and j < ny:
-                widen_span(spans, i, j)
+                if widen:
+                    widen_span(spans, i, j)
 
 
 @dataclass(frozen=True, eq=False)
@@ -401,16 +396,23 @@ def build_layers(
     return ls
 
 
-def add_sources(s2: FloatArray, cells: IntArray, s_obj_per_s: float = 1.0) -> None:
+def add_sources(
+    s2: FloatArray, cells: IntArray, s_obj_per_s: float = 1.0, spans: IntArray | None = None
+) -> None:
     """Add s_obj/9 at each fine cell of ``cells`` (K, 2) and its 8 neighbours to ``s2`` (nx, ny).
 
     Spec §4.2 (excerpt §10.1.2: the source goes to the closest cell and the eight around it).
-    Stencil cells outside the grid are dropped. In place; duplicates accumulate.
+    Stencil cells outside the grid are dropped. In place; duplicates accumulate. ``spans``
+    (nx, 2): the FTCS row spans of the layer S2 feeds, widened to the cells written.
     """
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     if cells.size == 0:
         return
-    _add_sources_nb(s2, np.ascontiguousarray(cells), _STENCIL, s_obj_per_s / 9.0)
+    sp = _NO_SPANS if spans is None else spans
+    _add_sources_nb(s2, np.ascontiguousarray(cells), _STENCIL, s_obj_per_s / 9.0, sp)
+
+
+_NO_SPANS = np.zeros((0, 2), dtype=np.int64)
 
 
 def _index_lists(f_k: BoolArray | Sequence[IntArray], n_owners: int) -> list[IntArray]:
@@ -464,17 +466,11 @@ def epoch_update(
         if lam > 0:
             s2 *= np.exp(-lam * epoch_s)
         if sources and name in sources:
-            widen = [
-                layers.spans[d.name]
-                for d in layers.defs
-                if d.s2_name == name and d.name in layers.spans
-            ]
+            # the spans of the layer this S2 feeds (one per task, build_layers)
+            fed = [layers.spans.get(d.name) for d in layers.defs if d.s2_name == name]
+            sp = fed[0] if len(fed) == 1 else None
             for m, cells in enumerate(sources[name]):
-                add_sources(s2[m], cells)
-                if cells.size:
-                    c = np.ascontiguousarray(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
-                    for sp in widen:
-                        _widen_spans_nb(sp[m], c, _STENCIL, ny)
+                add_sources(s2[m], cells, 1.0, None if sp is None else sp[m])
     layers.f_idx = cur
     layers.epoch += 1
 
