@@ -466,9 +466,13 @@ def epoch_update(
         if lam > 0:
             s2 *= np.exp(-lam * epoch_s)
         if sources and name in sources:
-            # the spans of the layer this S2 feeds (one per task, build_layers)
-            fed = [layers.spans.get(d.name) for d in layers.defs if d.s2_name == name]
-            sp = fed[0] if len(fed) == 1 else None
+            # the spans of the layer this S2 feeds (one per task in build_layers; should two
+            # share it, they are computed everywhere: one call widens one set of spans)
+            fed = [d.name for d in layers.defs if d.s2_name == name]
+            if len(fed) > 1:
+                for f in fed:
+                    layers.spans.pop(f, None)
+            sp = layers.spans.get(fed[0]) if len(fed) == 1 else None
             for m, cells in enumerate(sources[name]):
                 add_sources(s2[m], cells, 1.0, None if sp is None else sp[m])
     layers.f_idx = cur
