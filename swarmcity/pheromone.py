@@ -313,10 +313,11 @@ def _row_chunks(
     multiples of k (block rows); None (one thread) when there is one thread or the map is
     small (< :data:`PARALLEL_MIN_CELLS` cells). With ``spans`` (nx, 2) the chunks hold
     about equal numbers of computed cells (a city's area is not spread evenly over its rows)."""
-    threads = numba.get_num_threads()
     unit = max(k, 1)
     units = nx // unit
-    if threads < 2 or nx * ny < PARALLEL_MIN_CELLS or units < 2 or nx % unit:
+    if nx * ny < PARALLEL_MIN_CELLS or units < 2 or nx % unit:
+        return None  # before asking numba for its threads: that costs 26 µs a call
+    if (threads := numba.get_num_threads()) < 2:
         return None
     n = min(threads, units)
     if spans is None:
@@ -477,8 +478,7 @@ class FtcsOperator:
         live |= self.cy[:, 1:] != 0
         if may_be_nonzero is not None:
             live |= np.asarray(may_be_nonzero, dtype=bool)
-        out = np.empty((nx, 2), dtype=np.int64)
-        anyr = live.any(axis=1)
+        out, anyr = np.empty((nx, 2), dtype=np.int64), live.any(axis=1)
         out[:, 0] = np.where(anyr, live.argmax(axis=1), ny)
         out[:, 1] = np.where(anyr, ny - live[:, ::-1].argmax(axis=1), 0)
         return out
