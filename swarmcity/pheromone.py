@@ -131,7 +131,7 @@ def _ftcs_row(
         dst[j] = orig[j]
     cur[0] = a[i, 0]
     cur[ny + 1] = a[i, ny - 1]
-    # views that start at column lo, so that the loop counts from 0 (LLVM vectorises it so)
+    # views from column lo, so the loop counts from 0 (no negative-index checks per access)
     n = max(hi - lo, 0)
     lo = min(lo, ny)
     c, u, dn, out = cur[lo : hi + 2], up[lo : hi + 2], down[lo:hi], row[lo:hi]
