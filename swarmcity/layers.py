@@ -97,7 +97,7 @@ def _split_blocks_nb(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _scale_window_nb(
+def _window_source_nb(
     flat: FloatArray,
     cells: IntArray,
     starts: IntArray,
@@ -106,15 +106,14 @@ def _scale_window_nb(
     c: FloatArray,
     period: int,
     slot: IntArray,
-    idx: IntArray,
-    saved: FloatArray,
-) -> int:
-    """Scale the source ``flat`` (nx*ny) by each named cell's mean production weight over the
-    step (see :func:`_step`), keeping the old values: event ``e`` multiplies the weights of
-    epochs lo[e]..hi[e]-1 of cells[starts[e]:starts[e+1]] by c[e]. Writes the distinct cells
-    to ``idx`` and their old source values to ``saved`` (both at least len(cells) long) and
-    returns how many; ``slot`` (nx*ny, all -1) is scratch and is left all -1."""
+) -> tuple[IntArray, FloatArray]:
+    """The step's S^eff where it differs from the source ``flat`` (nx*ny): each named cell's
+    source times its mean production weight over the step (see :func:`_step`); event ``e``
+    multiplies the weights of epochs lo[e]..hi[e]-1 of cells[starts[e]:starts[e+1]] by c[e].
+    Returns the distinct cells, sorted, and their S^eff (the kernel's source overrides,
+    :mod:`swarmcity.ftcs`); ``slot`` (nx*ny, all -1) is scratch and is left all -1."""
     weights = np.ones((cells.shape[0], period))
+    idx = np.empty(cells.shape[0], dtype=np.int64)
     n = 0
     for ev in range(starts.shape[0] - 1):
         for t in range(starts[ev], starts[ev + 1]):
@@ -127,22 +126,16 @@ def _scale_window_nb(
                 n += 1
             for j in range(lo[ev], hi[ev]):
                 weights[s, j] *= c[ev]
+    val = np.empty(n)
     for s in range(n):
         total = 0.0
         for j in range(period):
             total += weights[s, j]
         cell = idx[s]
         slot[cell] = -1
-        saved[s] = flat[cell]
-        flat[cell] = saved[s] * (total / period)
-    return n
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _put_nb(flat: FloatArray, idx: IntArray, vals: FloatArray) -> None:
-    """flat[idx] = vals."""
-    for i in range(idx.shape[0]):
-        flat[idx[i]] = vals[i]
+        val[s] = flat[cell] * (total / period)
+    order = np.argsort(idx[:n])
+    return idx[:n][order], val[order]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -419,7 +412,13 @@ def _index_lists(f_k: BoolArray | Sequence[IntArray], n_owners: int) -> list[Int
     """Per owner sorted unique flat indices of a union mask given dense (M, nx, ny) or sparse."""
     if isinstance(f_k, np.ndarray):
         return [np.flatnonzero(f_k[m]) for m in range(n_owners)]
-    return [np.asarray(x, dtype=np.int64) for x in f_k]
+    # the same object for an int64 array (np.asarray copies an array numba returned): owners
+    # that share one F_k array share its split (_owner_updates)
+    return [x if _is_int64(x) else np.ascontiguousarray(x, dtype=np.int64) for x in f_k]
+
+
+def _is_int64(x: object) -> bool:
+    return isinstance(x, np.ndarray) and x.dtype == np.int64 and x.flags.c_contiguous
 
 
 def epoch_update(
@@ -483,81 +482,101 @@ def _step(
     d: LayerDef,
     phi: FloatArray,
     src: FloatArray,
-    window: list[WindowEvent],
+    windows: list[list[WindowEvent]],
     k: int,
     means: FloatArray,
     slot: IntArray,
     spans: IntArray | None = None,
 ) -> None:
-    """One FTCS step of one owner's layer over its ``d.period`` epochs, in place.
+    """One FTCS step of every owner's layer ``phi`` (M, nx, ny) over its ``d.period`` epochs,
+    in place, in one kernel call (``src`` (1, nx, ny) shared by the owners or (M, nx, ny)).
 
-    Each cell named in ``window`` gets S^eff = S * (mean over the period's epochs of its
-    production weight): weights start at 1; a cell held at epoch e (observed at both of its
-    ends; spec §5.3 S^eff = S (1 - H)) has weight 0 at e; a consumption phi <- c phi at epoch e
-    before the step multiplies the weights of epochs 1..e by c (it would have taken that share
-    of their production). With D = 0 this is exactly the per-epoch update; period 1 gives
-    S (1 - H). The cells of S are scaled for the kernel call (:func:`_scale_window_nb`; ``slot``
-    its all -1 scratch, nx*ny int) and restored after it; the kernel also writes the means.
-    ``spans``: the owner's row spans of the layer (``LayerSet.spans``), None = every cell.
+    Each cell named in owner m's ``windows[m]`` gets S^eff = S * (mean over the period's epochs
+    of its production weight): weights start at 1; a cell held at epoch e (observed at both of
+    its ends; spec §5.3 S^eff = S (1 - H)) has weight 0 at e; a consumption phi <- c phi at
+    epoch e before the step multiplies the weights of epochs 1..e by c (it would have taken that
+    share of their production). With D = 0 this is exactly the per-epoch update; period 1 gives
+    S (1 - H). These cells are the kernel's per-owner source overrides
+    (:func:`_window_source_nb`; ``slot`` its all -1 scratch, nx*ny int); owners whose windows
+    hold the same events over a shared source share one set. The kernel also writes the means
+    (M, nx/k, ny/k). ``spans``: the owners' row spans of the layer (``LayerSet.spans``, (M, nx,
+    2)), None = every cell.
     """
-    cells = np.concatenate([ev[0] for ev in window]) if len(window) > 1 else window[0][0]
-    sizes = np.array([ev[0].shape[0] for ev in window], dtype=np.int64)
-    starts = np.zeros(len(window) + 1, dtype=np.int64)
-    np.cumsum(sizes, out=starts[1:])
-    lo = np.array([ev[1] for ev in window], dtype=np.int64)
-    hi = np.array([ev[2] for ev in window], dtype=np.int64)
-    c = np.array([ev[3] for ev in window], dtype=np.float64)
-    flat = src.reshape(-1)
-    idx = np.empty(cells.shape[0], dtype=np.int64)
-    saved = np.empty(cells.shape[0])
-    n = _scale_window_nb(flat, cells, starts, lo, hi, c, d.period, slot, idx, saved)
-    idx, saved = idx[:n], saved[:n]
-    d.op.advance(phi, src, k, means, spans)
-    _put_nb(flat, idx, saved)
+    shared_src = src.shape[0] == 1
+    done: dict[tuple[object, ...], tuple[IntArray, FloatArray]] = {}
+    parts: list[tuple[IntArray, FloatArray]] = []
+    for m, window in enumerate(windows):
+        key = (m * (not shared_src), *((id(ev[0]), *ev[1:]) for ev in window))
+        if (hit := done.get(key)) is None:
+            cells = np.concatenate([ev[0] for ev in window]) if len(window) > 1 else window[0][0]
+            starts = np.zeros(len(window) + 1, dtype=np.int64)
+            np.cumsum([ev[0].shape[0] for ev in window], out=starts[1:])
+            lo = np.array([ev[1] for ev in window], dtype=np.int64)
+            hi = np.array([ev[2] for ev in window], dtype=np.int64)
+            c = np.array([ev[3] for ev in window], dtype=np.float64)
+            flat = src[0 if shared_src else m].reshape(-1)
+            hit = done[key] = _window_source_nb(flat, cells, starts, lo, hi, c, d.period, slot)
+        parts.append(hit)
+    o_start = np.zeros(len(parts) + 1, dtype=np.int64)
+    np.cumsum([p[0].shape[0] for p in parts], out=o_start[1:])
+    o_idx = np.concatenate([p[0] for p in parts])
+    o_val = np.concatenate([p[1] for p in parts])
+    d.op.advance(phi, src, k, means, spans, (o_start, o_idx, o_val))
 
 
 def _owner_updates(layers: LayerSet, cur: list[IntArray], ny: int, k: int, fac: float) -> None:
     """Steps 1-2 of :func:`epoch_update` for every owner: split F_k into H = F_{k-1} & F_k and
     the touched cells (E = F_k & ~F_{k-1} on entry, F_k when continuous), integrate each layer
-    whose step ends at this epoch (:func:`_step`), consume the
-    touched cells (:func:`_consume_nb`) and recompute the search-cell means of their blocks."""
+    whose step ends at this epoch (:func:`_step`, every owner in one call), consume the
+    touched cells (:func:`_consume_nb`) and recompute the search-cell means of their blocks.
+    Owners with the same F_{k-1} and F_k arrays (with lossless radio, all of them) share one
+    split."""
     entry = layers.consumption == "entry"
     nbj = ny // k
     n_blocks = (layers.shape[0] // k) * nbj
+    splits: dict[tuple[int, int], tuple[IntArray, IntArray, IntArray, IntArray]] = {}
+    per_owner = []
     for m in range(len(cur)):
-        prev = np.ascontiguousarray(layers.f_idx[m], dtype=np.int64)
-        fk = np.ascontiguousarray(cur[m], dtype=np.int64)
-        n = fk.shape[0]
-        h_buf = np.empty(n, dtype=np.int64)
-        t_buf = np.empty(n, dtype=np.int64)
-        bi_buf = np.empty(n, dtype=np.int64)
-        bj_buf = np.empty(n, dtype=np.int64)
-        nh, nt, nb = _split_blocks_nb(
-            fk, prev, entry, ny, k, nbj, n_blocks, h_buf, t_buf, bi_buf, bj_buf
-        )
-        h, touched = h_buf[:nh], t_buf[:nt]
-        bi, bj = bi_buf[:nb], bj_buf[:nb]
-        for d in layers.defs:
-            phi = layers.phi[d.name][m]
-            means = layers.coarse[d.name][m]
-            window = layers.held[d.name][m]
-            e = layers.epoch % d.period + 1  # position of this epoch in the layer's step
-            window.append((h, e - 1, e, 0.0))
-            if e == d.period:
-                src = layers.s2[d.s2_name][m] if d.s2_name is not None else d.source
-                assert src is not None
-                sp = layers.spans.get(d.name)
-                _step(d, phi, src, window, k, means, layers.slot, None if sp is None else sp[m])
-                window.clear()
-            if not nt:
-                continue
-            if entry:
-                if d.delta <= 0.0:
-                    continue
-                c = max(0.0, 1.0 - d.delta)
+        prev, fk = layers.f_idx[m], cur[m]
+        if not _is_int64(prev):
+            prev = np.ascontiguousarray(prev, dtype=np.int64)
+        if (hit := splits.get((id(layers.f_idx[m]), id(fk)))) is None:
+            n = fk.shape[0]
+            h_buf = np.empty(n, dtype=np.int64)
+            t_buf = np.empty(n, dtype=np.int64)
+            bi_buf = np.empty(n, dtype=np.int64)
+            bj_buf = np.empty(n, dtype=np.int64)
+            nh, nt, nb = _split_blocks_nb(
+                fk, prev, entry, ny, k, nbj, n_blocks, h_buf, t_buf, bi_buf, bj_buf
+            )
+            hit = (h_buf[:nh], t_buf[:nt], bi_buf[:nb], bj_buf[:nb])
+            splits[(id(layers.f_idx[m]), id(fk))] = hit
+        per_owner.append(hit)
+    for d in layers.defs:
+        phis, coarse, windows = layers.phi[d.name], layers.coarse[d.name], layers.held[d.name]
+        e = layers.epoch % d.period + 1  # position of this epoch in the layer's step
+        for m, (h, _, _, _) in enumerate(per_owner):
+            windows[m].append((h, e - 1, e, 0.0))
+        if e == d.period:
+            if d.s2_name is not None:
+                src = layers.s2[d.s2_name]
             else:
-                c = fac
+                assert d.source is not None
+                src = d.source[None]
+            _step(d, phis, src, windows, k, coarse, layers.slot, layers.spans.get(d.name))
+            for window in windows:
+                window.clear()
+        if entry:
+            if d.delta <= 0.0:
+                continue
+            c = max(0.0, 1.0 - d.delta)
+        else:
+            c = fac
+        for m, (_, touched, bi, bj) in enumerate(per_owner):
+            if not touched.shape[0]:
+                continue
+            phi = phis[m]
             _consume_nb(phi.reshape(-1), touched, c == 0.0, c)
             if e < d.period:
-                window.append((touched, 0, e, c))
-            block_means(phi, k, means, bi, bj)
+                windows[m].append((touched, 0, e, c))
+            block_means(phi, k, coarse[m], bi, bj)

@@ -57,10 +57,16 @@ class SwarmEpoch:
         f_k: list[IntArray] = []  # per owner: sorted unique flat fine cells of F_k (sparse)
         lay = kn.layers
         sources: dict[str, list[IntArray]] = {name: [] for name in lay.s2}
+        # owners that received the same drones' footprints share one union (one array object,
+        # which epoch_update also reuses per distinct input): with lossless radio every owner
+        unions: dict[bytes, IntArray] = {}
         for m in range(kn.n_owners):
             rcv = kn.receiver_of(m)
             who = delivered[:, rcv] & self.broadcast_sensing
-            f_k.append(footprint_union(grid.fine, xy_q, r_f, who))
+            key = np.packbits(who).tobytes()
+            if (cells_k := unions.get(key)) is None:
+                cells_k = unions[key] = footprint_union(grid.fine, xy_q, r_f, who)
+            f_k.append(cells_k)
             for kind, task in ((0, "traffic"), (1, "pedestrians")):
                 name = f"{task}/S2"
                 if name in sources:

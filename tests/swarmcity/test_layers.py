@@ -244,3 +244,35 @@ def test_layer_spans_follow_the_area_and_the_sources() -> None:
         assert np.array_equal(ls.coarse[name], ref.coarse[name]), name
     assert ls.phi["traffic/L2"][1, 40, 30] > 0  # the lone source was integrated
     assert ls.spans["traffic/L2"][1, 40].tolist()[1] >= 31
+
+
+def test_owners_sharing_footprint_arrays_equal_each_owner_alone() -> None:
+    """Owners that received the same footprints are given one F_k array (the swarm's epoch)
+    and share its split and their step's source overrides (layers._owner_updates, _step).
+    Four owners with diffusion, P stepping every few epochs, random footprints where owners
+    0-2 share one array object each epoch and owner 3 differs: every owner's maps and means
+    equal those of a one-owner layer set fed only that owner's footprints, bit for bit."""
+    rng = np.random.default_rng(11)
+    g = SearchGrid.build(np.ones((32, 24), bool), GridGeometry((0.0, 0.0), 2.0, (32, 24)), 8.0)
+    road = np.zeros(g.fine.shape, bool)
+    road[:, 8:11] = True
+    lp = LayerParams()
+    a0 = rng.uniform(1.0, 20.0, g.fine.shape)
+    tasks = ["environment", "traffic"]
+    four = build_layers(g, road, road, tasks, lp, 0.5, 4, a0)
+    alone = [build_layers(g, road, road, tasks, lp, 0.5, 1, a0) for _ in range(4)]
+    assert max(d.period for d in four.defs) > 1  # a windowed step is covered
+    for _ in range(12):
+        common = np.flatnonzero(rng.random(32 * 24) < 0.1)
+        other = np.flatnonzero(rng.random(32 * 24) < 0.1)
+        det = [rng.integers(0, 24, (1, 2)) for _ in range(4)]
+        f_k = [common, common, common, other]
+        epoch_update(four, f_k, {"traffic/S2": det})
+        for m in range(4):
+            epoch_update(alone[m], [f_k[m].copy()], {"traffic/S2": [det[m]]})
+    for name in four.phi:
+        for m in range(4):
+            assert np.array_equal(four.phi[name][m], alone[m].phi[name][0]), (name, m)
+            assert np.array_equal(four.coarse[name][m], alone[m].coarse[name][0]), (name, m)
+    p = four.phi["environment/P"]
+    assert not np.array_equal(p[0], p[3])

@@ -266,3 +266,35 @@ def test_ftcs_over_spans_equals_every_cell() -> None:
     outside[5, 75] = 1.0  # not in the area, not in a span
     op.advance(outside, src, 0, None, sp)
     assert outside[5, 75] == 1.0
+
+
+def test_stack_with_source_overrides_equals_each_map_alone() -> None:
+    """FtcsOperator.advance on a stack of three maps over one shared source, with map 1
+    overriding the source at some cells (the per-agent maps' held cells, swarmcity.ftcs),
+    equals stepping each map alone with that map's whole source array, bit for bit, means
+    included; the shared source is left as it was."""
+    from swarmcity.pheromone import FtcsOperator, face_diffusion
+
+    rng = np.random.default_rng(4)
+    nx, ny, k = 40, 32, 8
+    d = rng.uniform(0.2, 1.0, (nx, ny))
+    op = FtcsOperator(*face_diffusion(d), 2.0, 2.0, None, 0.01)
+    assert op.n_sub > 1
+    phi = rng.random((3, nx, ny))
+    src = rng.random((nx, ny))
+    cells = np.sort(rng.choice(nx * ny, 50, replace=False))
+    vals = rng.random(50) * 0.1
+    ovr = (np.array([0, 0, 50, 50]), cells, vals)
+    stack, means = phi.copy(), np.zeros((3, nx // k, ny // k))
+    src_before = src.copy()
+    op.advance(stack, src[None], k, means, None, ovr)
+    assert np.array_equal(src, src_before)
+    for m in range(3):
+        alone, m_alone = phi[m].copy(), np.zeros((nx // k, ny // k))
+        s_m = src.copy()
+        if m == 1:
+            s_m.reshape(-1)[cells] = vals
+        op.advance(alone, s_m, k, m_alone)
+        assert np.array_equal(stack[m], alone), m
+        assert np.array_equal(means[m], m_alone), m
+    assert not np.array_equal(stack[0], stack[2])

@@ -8,11 +8,12 @@ import sys
 
 import numba
 
-from swarmcity.pheromone import _row_chunks
+from swarmcity.ftcs import row_chunks as _row_chunks
 
 _CHECK = """
 import numba, numpy as np
-from swarmcity.pheromone import FtcsOperator, _ftcs_inplace_nb, _ftcs_parallel_nb, face_diffusion
+from swarmcity.ftcs import ftcs_stack_nb, ftcs_stack_parallel_nb
+from swarmcity.pheromone import FtcsOperator, face_diffusion
 assert numba.get_num_threads() == 2
 rng = np.random.default_rng(5)
 nx, ny, k = 120, 72, 8
@@ -33,21 +34,29 @@ cases = [(op, phi, src, op.spans()), (op_b, np.where(band, phi, 0.0), np.where(b
          op_b.spans(band))]
 assert (cases[1][3][:, 1] - cases[1][3][:, 0]).min() < ny  # some rows are cut
 for (o, p0, s0, spans), n_chunks in [(c, n) for c in cases for n in (2, 3, 5)]:
-    one, many = p0.copy(), p0.copy()
-    m_one, m_many = np.zeros((nx // k, ny // k)), np.zeros((nx // k, ny // k))
-    _ftcs_inplace_nb(one, o.cx, o.cy, s0, o.dt_s, o.lose, o.n_sub, k, m_one, spans)
+    # a stack of three maps over one shared source; map 1 overrides the source in some cells
+    one = np.stack([p0, 0.5 * p0, p0[::-1].copy()])
+    many = one.copy()
+    m_one, m_many = np.zeros((3, nx // k, ny // k)), np.zeros((3, nx // k, ny // k))
+    cells = np.flatnonzero(rng.random(nx * ny) < 0.05)
+    ovr = (np.array([0, 0, cells.size, cells.size]), cells, rng.random(cells.size))
+    src3, sp3 = s0[None].copy(), spans[None]
+    args = (o.cx, o.cy, src3, o.dt_s, o.lose, o.n_sub, k)
+    ftcs_stack_nb(one, *args, m_one, sp3, *ovr)
     edges = np.linspace(0, nx // k, n_chunks + 1).round().astype(np.int64) * k
-    _ftcs_parallel_nb(many, o.cx, o.cy, s0, o.dt_s, o.lose, o.n_sub, k, m_many, spans, edges)
+    ftcs_stack_parallel_nb(many, *args, m_many, sp3, *ovr, edges)
     assert np.array_equal(many, one), n_chunks
     assert np.array_equal(m_many, m_one), n_chunks
-    assert not np.array_equal(one, p0)
+    assert np.array_equal(src3[0], s0)  # the overrides are restored
+    assert not np.array_equal(one[0], p0)
 print("ok")
 """
 
 
 def test_threaded_ftcs_equals_one_thread() -> None:
     """Random D (a fifth of the cells 0: walls), sources, evaporation, 3 sub-steps, fused 8 x 8
-    means, every cell or rows cut to their spans; rows split into 2, 3 and 5 chunks at block
+    means, every cell or rows cut to their spans, a stack of three maps one of which overrides
+    the shared source in 5 % of the cells; rows split into 2, 3 and 5 chunks at block
     edges and stepped by numba prange on two threads (a fresh process with
     NUMBA_NUM_THREADS=2, since the suite runs on one): phi and the means equal the one-thread
     kernel exactly."""
