@@ -102,14 +102,13 @@ def _ftcs_row(
     src: FloatArray,
     dt: float,
     lose: float,
-    row: FloatArray,
     lo: int,
     hi: int,
     c_lo: int,
     c_hi: int,
 ) -> None:
     """Columns lo..hi-1 of row ``i`` of one FTCS step of the (nx, ny) map ``a``, in place:
-    ``cur`` (ny + 2) gets the original row i with ghost cells over columns c_lo..c_hi-1 (which
+    ``cur`` (ny + 2) first gets the original row i with ghost cells over columns c_lo..c_hi-1 (which
     must cover lo-1..hi and what the next row reads of it), ``up`` (padded) holds the original
     row i-1, ``down`` (ny) the original row i+1; each cell by :func:`ftcs_cell`. The ghost cells
     equal their neighbour, and the edge faces are 0, so they contribute exactly 0 (zero flux)."""
@@ -123,16 +122,14 @@ def _ftcs_row(
     # negative-index check on every access (12x slower)
     n = max(hi - lo, 0)
     lo = min(lo, ny)
-    c, u, dn, out = cur[lo : hi + 2], up[lo : hi + 2], down[lo:hi], row[lo:hi]
+    # the new values go straight into row i: its old values are in ``cur``
+    c, u, dn, out = cur[lo : hi + 2], up[lo : hi + 2], down[lo:hi], a[i, lo:hi]
     cxi, cxn, cyi, si = cx[i, lo:hi], cx[i + 1, lo:hi], cy[i, lo : hi + 1], src[i, lo:hi]
     for j in range(n):
         out[j] = ftcs_cell(
             c[j + 1], dn[j], u[j + 1], c[j + 2], c[j],
             cxn[j], cxi[j], cyi[j + 1], cyi[j], si[j], dt, lose,
         )  # fmt: skip
-    ai = a[i, lo:hi]
-    for j in range(n):
-        ai[j] = out[j]
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", inline="always")
@@ -184,7 +181,6 @@ def _ftcs_rows(
     nx, ny = a.shape
     prev = np.zeros(ny + 2)
     cur = np.zeros(ny + 2)
-    row = np.empty(ny)
     keep = np.empty(ny)
     q = np.searchsorted(o_idx, lo * ny)
     for i in range(lo, hi):
@@ -202,7 +198,7 @@ def _ftcs_rows(
             src[i, j] = o_val[q]
             q += 1
         _ftcs_row(
-            a, i, up, cur, down, cx, cy, src, dt, lose, row, s_lo, s_hi, max(c_lo - 1, 0),
+            a, i, up, cur, down, cx, cy, src, dt, lose, s_lo, s_hi, max(c_lo - 1, 0),
             min(c_hi + 1, ny),
         )  # fmt: skip
         for t in range(p, q):
