@@ -17,9 +17,10 @@ the cells it held (spec §5.3 S^eff = S (1 - H)): the override is written into t
 row just before the map computes that row and restored just after, so each map sees exactly the
 source it would see alone.
 
-A stack is stepped in one call, map after map (each map streams through memory once per
-step; stepping all maps row by row together was slower: 30 interleaved streams defeat the
-prefetcher). With 30 per-agent maps that replaces 30 calls from Python with one.
+A stack is stepped in one call, in bands of rows: every map steps the band in turn, so the
+band's face and source rows stay in cache while the maps read them, and each map streams a
+band at a time (stepping all maps row by row together was slower: 30 interleaved streams
+defeat the prefetcher). With 30 per-agent maps that replaces 30 calls from Python with one.
 """
 
 from __future__ import annotations
@@ -168,9 +169,13 @@ def _ftcs_rows(
     spans: IntArray,
     o_idx: IntArray,
     o_val: FloatArray,
+    prev: FloatArray,
+    cur: FloatArray,
+    keep: FloatArray,
 ) -> None:
     """Rows lo..hi-1 of one FTCS step of the (nx, ny) map ``a`` in place (:func:`_ftcs_row`
     per row), with the source ``src`` (nx, ny) overridden at the sorted flat cells ``o_idx``.
+    ``prev``, ``cur`` (ny + 2) and ``keep`` (ny) are scratch.
 
     The original values of rows i-1 and i are kept in two ghost-padded row buffers, so no
     second grid and no copy back are needed. ``up0`` (ny + 2, padded): the original row lo-1
@@ -179,9 +184,6 @@ def _ftcs_rows(
     over columns spans[i, 0]..spans[i, 1]-1 (empty when spans[i, 0] >= spans[i, 1]).
     """
     nx, ny = a.shape
-    prev = np.zeros(ny + 2)
-    cur = np.zeros(ny + 2)
-    keep = np.empty(ny)
     q = np.searchsorted(o_idx, lo * ny)
     for i in range(lo, hi):
         up = (up0 if lo > 0 else cur) if i == lo else prev
@@ -217,6 +219,68 @@ def _divide_means(means: FloatArray, k: int) -> None:
                 means[m, bi, bj] = means[m, bi, bj] / kk
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", inline="always")
+def _band_rows(n_maps: int, nx: int, ny: int) -> int:
+    """Rows per band: the whole map for one map; else about 16 K cells, so that a band of the
+    face and source rows (about 400 KB) stays in a core's cache while every map steps it."""
+    return nx if n_maps == 1 else max(8, (1 << 14) // ny)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", inline="always")
+def _ftcs_chunk(
+    a: FloatArray,
+    lo: int,
+    hi: int,
+    up_halo: FloatArray,
+    down_halo: FloatArray,
+    cx: FloatArray,
+    cy: FloatArray,
+    src: FloatArray,
+    dt: float,
+    lose: float,
+    k: int,
+    means: FloatArray,
+    last: bool,
+    spans: IntArray,
+    o_start: IntArray,
+    o_idx: IntArray,
+    o_val: FloatArray,
+) -> None:
+    """Rows lo..hi-1 of one FTCS step of every map of the stack ``a`` in place, in bands of
+    :func:`_band_rows` rows: each band of every map in turn (:func:`_ftcs_rows`).
+
+    ``up_halo`` (M, ny + 2): the original row lo-1 of each map, padded (unused for lo = 0);
+    ``down_halo`` (M, ny): the original row hi (unused for hi = nx). Before a map computes a
+    band, the band's last row is copied aside: the next band reads its original values.
+    """
+    n_maps, nx, ny = a.shape
+    band = _band_rows(n_maps, nx, ny)
+    halo = up_halo.copy()
+    nxt = np.empty_like(halo)
+    prev, cur, keep = np.zeros(ny + 2), np.zeros(ny + 2), np.empty(ny)
+    no_means = np.empty((0, 0))
+    b_lo = lo
+    while b_lo < hi:
+        b_hi = min(b_lo + band, hi)
+        for m in range(n_maps):
+            am = a[m]
+            if b_hi < hi:
+                nxt[m, 1 : ny + 1] = am[b_hi - 1]
+                nxt[m, 0] = am[b_hi - 1, 0]
+                nxt[m, ny + 1] = am[b_hi - 1, ny - 1]
+            down = am[b_hi] if b_hi < hi else down_halo[m]
+            mm = means[m] if last else no_means
+            sm = src[m] if src.shape[0] > 1 else src[0]
+            sp = spans[m] if spans.shape[0] > 1 else spans[0]
+            oi, ov = o_idx[o_start[m] : o_start[m + 1]], o_val[o_start[m] : o_start[m + 1]]
+            _ftcs_rows(
+                am, b_lo, b_hi, halo[m], down, cx, cy, sm, dt, lose, k, mm, last, sp, oi, ov,
+                prev, cur, keep,
+            )  # fmt: skip
+        halo, nxt = nxt, halo
+        b_lo = b_hi
+
+
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 def ftcs_stack_nb(
     a: FloatArray,
@@ -237,19 +301,17 @@ def ftcs_stack_nb(
     overrides) and evaporation fused, on one thread, each row over its span. If ``means`` is
     (M, nx/k, ny/k), the last step also writes each map's k x k block means into it (row-major
     summation order, the same as :func:`swarmcity.pheromone.block_means`)."""
-    n_maps, nx = a.shape[0], a.shape[1]
+    n_maps, nx, ny = a.shape
     do_means = means.shape[0] > 0
-    none, no_means = np.empty(0), np.empty((0, 0))
-    for m in range(n_maps):  # map by map: each streams through memory once per step
-        mm = means[m] if do_means else no_means
-        sm = src[m] if src.shape[0] > 1 else src[0]
-        sp = spans[m] if spans.shape[0] > 1 else spans[0]
-        oi, ov = o_idx[o_start[m] : o_start[m + 1]], o_val[o_start[m] : o_start[m + 1]]
-        for step in range(n_steps):
-            last = do_means and step == n_steps - 1
-            if last:
-                mm[:, :] = 0.0
-            _ftcs_rows(a[m], 0, nx, none, none, cx, cy, sm, dt, lose, k, mm, last, sp, oi, ov)
+    up, down = np.zeros((n_maps, ny + 2)), np.zeros((n_maps, ny))
+    for step in range(n_steps):
+        last = do_means and step == n_steps - 1
+        if last:
+            means[:, :, :] = 0.0
+        _ftcs_chunk(
+            a, 0, nx, up, down, cx, cy, src, dt, lose, k, means, last, spans, o_start, o_idx,
+            o_val,
+        )  # fmt: skip
     if do_means:
         _divide_means(means, k)
 
@@ -278,33 +340,27 @@ def ftcs_stack_parallel_nb(
     override is written and restored by the thread that owns its row."""
     n_maps, nx, ny = a.shape
     nch = bounds.shape[0] - 1
-    halo_up = np.empty((nch, ny + 2))
-    halo_down = np.empty((nch, ny))
+    halo_up = np.zeros((nch, n_maps, ny + 2))
+    halo_down = np.zeros((nch, n_maps, ny))
     do_means = means.shape[0] > 0
-    no_means = np.empty((0, 0))
-    for m in range(n_maps):
-        mm = means[m] if do_means else no_means
-        sm = src[m] if src.shape[0] > 1 else src[0]
-        sp = spans[m] if spans.shape[0] > 1 else spans[0]
-        oi, ov = o_idx[o_start[m] : o_start[m + 1]], o_val[o_start[m] : o_start[m + 1]]
-        am = a[m]
-        for step in range(n_steps):
-            last = do_means and step == n_steps - 1
-            if last:
-                mm[:, :] = 0.0
-            for c in range(nch):
-                lo, hi = bounds[c], bounds[c + 1]
+    for step in range(n_steps):
+        last = do_means and step == n_steps - 1
+        if last:
+            means[:, :, :] = 0.0
+        for c in range(nch):
+            lo, hi = bounds[c], bounds[c + 1]
+            for m in range(n_maps):
                 if lo > 0:
-                    halo_up[c, 1 : ny + 1] = am[lo - 1]
-                    halo_up[c, 0] = am[lo - 1, 0]
-                    halo_up[c, ny + 1] = am[lo - 1, ny - 1]
+                    halo_up[c, m, 1 : ny + 1] = a[m, lo - 1]
+                    halo_up[c, m, 0] = a[m, lo - 1, 0]
+                    halo_up[c, m, ny + 1] = a[m, lo - 1, ny - 1]
                 if hi < nx:
-                    halo_down[c, :] = am[hi]
-            for c in numba.prange(nch):
-                _ftcs_rows(
-                    am, bounds[c], bounds[c + 1], halo_up[c], halo_down[c], cx, cy, sm, dt,
-                    lose, k, mm, last, sp, oi, ov,
-                )  # fmt: skip
+                    halo_down[c, m, :] = a[m, hi]
+        for c in numba.prange(nch):
+            _ftcs_chunk(
+                a, bounds[c], bounds[c + 1], halo_up[c], halo_down[c], cx, cy, src, dt, lose,
+                k, means, last, spans, o_start, o_idx, o_val,
+            )  # fmt: skip
     if do_means:
         _divide_means(means, k)
 
