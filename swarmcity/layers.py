@@ -17,20 +17,19 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from swarmcity.grid import SearchGrid
-from swarmcity.params import LayerParams, RoadTaskParams
-from swarmcity.pheromone import (
-    FtcsOperator,
-    block_means,
-    face_diffusion,
-    max_face,
-    step_epochs,
-    widen_span,
+from swarmcity.layer_kernels import (
+    _add_sources_nb,
+    _concat_splits,
+    _consume_owners_nb,
+    _split_blocks_nb,
+    _window_source_nb,
 )
+from swarmcity.params import LayerParams, RoadTaskParams
+from swarmcity.pheromone import FtcsOperator, block_means, face_diffusion, max_face, step_epochs
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -47,126 +46,6 @@ _STENCIL = np.array([[di, dj] for di in (-1, 0, 1) for dj in (-1, 0, 1)], dtype=
 #: One entry of a layer's step window: (cells, lo, hi, c): the production of the window's
 #: epochs lo..hi-1 (0-based) in the sorted unique flat fine ``cells`` is multiplied by c.
 WindowEvent = tuple[IntArray, int, int, float]
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _split_blocks_nb(
-    fk: IntArray,
-    prev: IntArray,
-    entry: bool,
-    ny: int,
-    k: int,
-    n_blocks_j: int,
-    n_blocks: int,
-    h: IntArray,
-    touched: IntArray,
-    bi: IntArray,
-    bj: IntArray,
-) -> tuple[int, int, int]:
-    """One merge pass of the sorted unique flat cells ``fk`` (F_k) and ``prev`` (F_{k-1}):
-    h = fk & prev and touched = fk & ~prev (``entry``) or fk, both sorted, and the distinct
-    search-cell blocks (bi, bj) of the touched cells, in order of first appearance (block
-    (I, J) holds fine cells [kI, kI+k) x [kJ, kJ+k), spec §2). Writes the buffers
-    (each at least len(fk) long); returns (len h, len touched, number of blocks).
-    """
-    mark = np.zeros(n_blocks, dtype=np.bool_)
-    n_prev = prev.shape[0]
-    j = 0
-    nh = 0
-    nt = 0
-    nb = 0
-    for i in range(fk.shape[0]):
-        c = fk[i]
-        while j < n_prev and prev[j] < c:
-            j += 1
-        inside = j < n_prev and prev[j] == c
-        if inside:
-            h[nh] = c
-            nh += 1
-            if entry:
-                continue
-        touched[nt] = c
-        nt += 1
-        b = (c // ny) // k * n_blocks_j + (c % ny) // k
-        if not mark[b]:
-            mark[b] = True
-            bi[nb] = b // n_blocks_j
-            bj[nb] = b % n_blocks_j
-            nb += 1
-    return nh, nt, nb
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _window_source_nb(
-    flat: FloatArray,
-    cells: IntArray,
-    starts: IntArray,
-    lo: IntArray,
-    hi: IntArray,
-    c: FloatArray,
-    period: int,
-    slot: IntArray,
-) -> tuple[IntArray, FloatArray]:
-    """The step's S^eff where it differs from the source ``flat`` (nx*ny): each named cell's
-    source times its mean production weight over the step (see :func:`_step`); event ``e``
-    multiplies the weights of epochs lo[e]..hi[e]-1 of cells[starts[e]:starts[e+1]] by c[e].
-    Returns the distinct cells, sorted, and their S^eff (the kernel's source overrides,
-    :mod:`swarmcity.ftcs`); ``slot`` (nx*ny, all -1) is scratch and is left all -1."""
-    weights = np.ones((cells.shape[0], period))
-    idx = np.empty(cells.shape[0], dtype=np.int64)
-    n = 0
-    for ev in range(starts.shape[0] - 1):
-        for t in range(starts[ev], starts[ev + 1]):
-            cell = cells[t]
-            s = slot[cell]
-            if s < 0:
-                s = n
-                slot[cell] = n
-                idx[n] = cell
-                n += 1
-            for j in range(lo[ev], hi[ev]):
-                weights[s, j] *= c[ev]
-    val = np.empty(n)
-    for s in range(n):
-        total = 0.0
-        for j in range(period):
-            total += weights[s, j]
-        cell = idx[s]
-        slot[cell] = -1
-        val[s] = flat[cell] * (total / period)
-    order = np.argsort(idx[:n])
-    return idx[:n][order], val[order]
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _consume_nb(flat: FloatArray, idx: IntArray, zero: bool, factor: float) -> None:
-    """flat[idx] = 0 (``zero``) or flat[idx] *= factor (idx unique)."""
-    for i in range(idx.shape[0]):
-        if zero:
-            flat[idx[i]] = 0.0
-        else:
-            flat[idx[i]] *= factor
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _add_sources_nb(
-    s2: FloatArray, cells: IntArray, stencil: IntArray, v: float, spans: IntArray
-) -> None:
-    """s2[c + o] += v for each cell c of ``cells`` (K, 2), then each offset o of
-    ``stencil`` (9, 2), inside the grid: the order of ``np.add.at`` in :func:`add_sources`.
-    ``spans`` (nx, 2), or (0, 2) for none: the FTCS row spans of the layer that S2 feeds,
-    widened to every cell written (:func:`~swarmcity.pheromone.widen_span`)."""
-    nx = s2.shape[0]
-    ny = s2.shape[1]
-    widen = spans.shape[0] > 0
-    for r in range(cells.shape[0]):
-        for o in range(stencil.shape[0]):
-            i = cells[r, 0] + stencil[o, 0]
-            j = cells[r, 1] + stencil[o, 1]
-            if i >= 0 and i < nx and j >= 0 and j < ny:
-                s2[i, j] += v
-                if widen:
-                    widen_span(spans, i, j)
 
 
 @dataclass(frozen=True, eq=False)
@@ -552,6 +431,7 @@ def _owner_updates(layers: LayerSet, cur: list[IntArray], ny: int, k: int, fac: 
             hit = (h_buf[:nh], t_buf[:nt], bi_buf[:nb], bj_buf[:nb])
             splits[(id(layers.f_idx[m]), id(fk))] = hit
         per_owner.append(hit)
+    cat = _concat_splits(per_owner)
     for d in layers.defs:
         phis, coarse, windows = layers.phi[d.name], layers.coarse[d.name], layers.held[d.name]
         e = layers.epoch % d.period + 1  # position of this epoch in the layer's step
@@ -572,11 +452,8 @@ def _owner_updates(layers: LayerSet, cur: list[IntArray], ny: int, k: int, fac: 
             c = max(0.0, 1.0 - d.delta)
         else:
             c = fac
-        for m, (_, touched, bi, bj) in enumerate(per_owner):
-            if not touched.shape[0]:
-                continue
-            phi = phis[m]
-            _consume_nb(phi.reshape(-1), touched, c == 0.0, c)
-            if e < d.period:
-                windows[m].append((touched, 0, e, c))
-            block_means(phi, k, coarse[m], bi, bj)
+        if e < d.period:
+            for m, (_, touched, _, _) in enumerate(per_owner):
+                if touched.shape[0]:
+                    windows[m].append((touched, 0, e, c))
+        _consume_owners_nb(phis, k, coarse, *cat, c == 0.0, c)
