@@ -20,7 +20,7 @@ tick), so that growth with the number of drones is visible, and each configurati
 resident memory (of the longer run's process). Usage:
 ``python benchmarks/bench_scale.py [--duration 600] [--skip-large] [--plain | --plain-only]
 [--city-scale [--city-net NET] [--city-cars 1500] [--city-drones 100]] [--only KEY]
-[--set KEY=VALUE] [--json FILE]``. Start-up is timed separately (a short run of each
+[--set KEY=VALUE] [--repeat N] [--json FILE]``. Start-up is timed separately (a short run of each
 configuration) and removed; one untimed warm-up run fills the numba cache first.
 """
 
@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -155,6 +156,15 @@ def main() -> None:
     ap.add_argument("--city-cars", type=int, default=1500, help="cars kept in the city-scale run")
     ap.add_argument("--city-drones", type=int, default=100, help="drones of the city-scale run")
     ap.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        metavar="N",
+        help="time the selected configurations N times, interleaved (a, b, a, b, ...), and report"
+        " each one's median and every repeat's ratios: on a machine whose speed drifts, only"
+        " paired repeats show whether a target is met",
+    )
+    ap.add_argument(
         "--only",
         action="append",
         default=[],
@@ -172,6 +182,8 @@ def main() -> None:
         " (to time the same code with a setting changed); repeatable",
     )
     a = ap.parse_args()
+    if a.repeat < 1:
+        raise SystemExit(f"--repeat: {a.repeat} is not a positive count of repeats")
     d_s = a.duration
     short_s = min(20.0, d_s / 10)
     rows: list[dict[str, Any]] = []
@@ -184,14 +196,20 @@ def main() -> None:
         # a second warm-up over 3200 m: large maps use the threaded FTCS kernel (compiled then)
         big = ["--set", "area.width_m=3200", "--set", "area.height_m=3200", "--no-progress"]
         swarmcity("run", *PLAIN, *big, "--duration", "5", "--out", str(d / "b.mcap"))
-        if a.city_scale:
-            net = a.city_net or drt_net()
-            rows += city_scale_rows(d, common, d_s, short_s, net, a.city_cars, a.city_drones)
-        elif a.plain or a.plain_only:
-            rows += plain_rows(d, common, d_s, short_s, a.only)
-        if not (a.plain_only or a.city_scale):
-            rows += city_rows(d, common, d_s, short_s, a.skip_large)
-    report(rows, d_s, a.json)
+        reps: list[list[dict[str, Any]]] = []
+        for rep in range(a.repeat):
+            if a.repeat > 1:
+                print(f"repeat {rep + 1} of {a.repeat}", file=sys.stderr, flush=True)
+            rows = []
+            if a.city_scale:
+                net = a.city_net or drt_net()
+                rows += city_scale_rows(d, common, d_s, short_s, net, a.city_cars, a.city_drones)
+            elif a.plain or a.plain_only:
+                rows += plain_rows(d, common, d_s, short_s, a.only)
+            if not (a.plain_only or a.city_scale):
+                rows += city_rows(d, common, d_s, short_s, a.skip_large)
+            reps.append(rows)
+    report(reps, d_s, a.json)
 
 
 def plain_rows(
@@ -358,30 +376,53 @@ TARGETS = [
 ]
 
 
-def report(rows: list[dict[str, Any]], d_s: float, json_path: Path | None) -> None:
-    """Print the table (and the issue-15 ratios where their rows exist); write the JSON."""
+def report(reps: list[list[dict[str, Any]]], d_s: float, json_path: Path | None) -> None:
+    """Print the table (each configuration's median over the repeats, its largest peak RSS) and
+    the issue-15 ratios where their rows exist (of the medians, and of each repeat); write the
+    JSON (the medians, with every repeat's figure in ``per_sim_s_runs``)."""
     ticks_per_s = 1 / 0.1
-    print(f"cost of one simulated hour (runs of {d_s:g} s net of start-up, thin log)")
+    n_rep = len(reps)
+    for rows in reps:
+        for r in rows:
+            r["s_per_sim_h"] = float(r["per_sim_s"]) * 3600.0
+            r["us_per_drone_step"] = (
+                float(r["per_sim_s"]) / (max(int(r["drones"]), 1) * ticks_per_s) * 1e6
+            )
+    merged: list[dict[str, Any]] = []
+    for first in reps[0]:
+        runs = [r for rows in reps for r in rows if r["key"] == first["key"]]
+        m = dict(first)
+        for col in ("wall_s", "per_sim_s", "s_per_sim_h", "us_per_drone_step"):
+            m[col] = float(statistics.median(float(r[col]) for r in runs))
+        m["peak_rss_mib"] = max(float(r["peak_rss_mib"]) for r in runs)
+        m["per_sim_s_runs"] = [float(r["per_sim_s"]) for r in runs]
+        merged.append(m)
+    what = f"median of {n_rep} repeats, " if n_rep > 1 else ""
+    print(f"cost of one simulated hour ({what}runs of {d_s:g} s net of start-up, thin log)")
     print(f"{'configuration':46s} {'s / sim h':>10s} {'µs / drone-step':>16s} {'peak MiB':>9s}")
-    for r in rows:
-        per_s = float(r["per_sim_s"])
-        r["s_per_sim_h"] = per_s * 3600.0
-        r["us_per_drone_step"] = per_s / (max(int(r["drones"]), 1) * ticks_per_s) * 1e6
+    for r in merged:
         print(
             f"{r['configuration']:46s} {r['s_per_sim_h']:10.1f} {r['us_per_drone_step']:16.1f}"
             f" {r['peak_rss_mib']:9.0f}"
         )
-    by_key = {r["key"]: r for r in rows}
     for label, num, den, per_step, bound in TARGETS:
-        if num in by_key and den in by_key:
-            col = "us_per_drone_step" if per_step else "s_per_sim_h"
-            ratio = by_key[num][col] / max(by_key[den][col], 1e-12)
-            verdict = "met" if ratio <= bound else "NOT met"
-            print(f"{label}: {ratio:.2f} (target <= {bound:g}: {verdict})")
+        col = "us_per_drone_step" if per_step else "s_per_sim_h"
+        ratios = []
+        for rows in [merged, *reps]:
+            by_key = {r["key"]: r for r in rows}
+            if num in by_key and den in by_key:
+                ratios.append(by_key[num][col] / max(by_key[den][col], 1e-12))
+        if not ratios:
+            continue
+        verdict = "met" if ratios[0] <= bound else "NOT met"
+        each = f"; each repeat: {', '.join(f'{x:.2f}' for x in ratios[1:])}" if n_rep > 1 else ""
+        print(f"{label}: {ratios[0]:.2f} (target <= {bound:g}: {verdict}){each}")
     if json_path:
         import json
 
-        json_path.write_text(json.dumps({"duration_s": d_s, "rows": rows}, indent=1))
+        tmp = json_path.with_name(json_path.name + ".partial")  # written beside, then renamed
+        tmp.write_text(json.dumps({"duration_s": d_s, "repeats": n_rep, "rows": merged}, indent=1))
+        os.replace(tmp, json_path)
 
 
 if __name__ == "__main__":

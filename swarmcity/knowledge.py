@@ -24,7 +24,7 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
 
-__all__ = ["Knowledge", "neighbour_table", "suppress", "suppress_recent_nb"]
+__all__ = ["Knowledge", "neighbour_table", "suppress", "suppress_senders_nb"]
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
@@ -65,29 +65,97 @@ def _suppress_nb(cand: FloatArray, hist: FloatArray, r2: float, acc: BoolArray) 
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
-def suppress_recent_nb(
-    cand: FloatArray,
-    hist_t: FloatArray,
-    hist_xy: FloatArray,
+def suppress_senders_nb(
+    est_xy_m: FloatArray,
+    rel_xy_m: FloatArray,
+    sender: IntArray,
+    sensing: BoolArray,
+    h_start: IntArray,
+    h_t_s: FloatArray,
+    h_xy_m: FloatArray,
+    t_s: float,
     t_min_s: float,
     r2: float,
-    acc: BoolArray,
-) -> None:
-    """:func:`suppress` into ``acc`` (K,) bool (False on entry): candidates (K, 2) against the
-    history points (H, 2) whose times (H,) are > ``t_min_s`` = t - window, radius² ``r2``; the
-    float operations of :func:`_suppress_nb` on the recent points, in their order."""
-    h = 0
-    for q in range(hist_t.shape[0]):
-        if hist_t[q] > t_min_s:
-            h += 1
-    hist = np.empty((h, 2))
-    h = 0
-    for q in range(hist_t.shape[0]):
-        if hist_t[q] > t_min_s:
-            hist[h, 0] = hist_xy[q, 0]
-            hist[h, 1] = hist_xy[q, 1]
-            h += 1
-    _suppress_nb(cand, hist, r2, acc)
+) -> tuple[IntArray, FloatArray, IntArray, FloatArray, FloatArray]:
+    """One epoch's suppression of one kind for every sender (spec §4.2, §6.2; :func:`suppress`).
+
+    Detections (D,) grouped by ``sender`` (D,) in ascending order, offsets ``rel_xy_m`` (D, 2)
+    from the sender's estimate ``est_xy_m`` (N, 2), m; only ``sensing`` (N,) senders test. The
+    history is CSR per agent: agent a's source times and points are rows
+    ``h_start[a]:h_start[a+1]`` of ``h_t_s`` (H,) s and ``h_xy_m`` (H, 2) m. A candidate is
+    accepted unless a point with time > ``t_min_s`` = t - Δt_cars, or an earlier accepted
+    candidate, lies within radius² ``r2``; the float operations of :func:`_suppress_nb`.
+
+    Returns (sender (A,), points (A, 2)) of the accepted candidates in detection order, and the
+    new history (start (N+1,), times, points): each agent's points newer than ``t_min_s``
+    (older ones can never suppress again, as t only grows), then its accepted ones at ``t_s``.
+    """
+    n = h_start.shape[0] - 1
+    d = sender.shape[0]
+    acc = np.zeros(d, dtype=np.bool_)
+    cand = np.empty((d, 2))
+    for i in range(d):
+        cand[i, 0] = est_xy_m[sender[i], 0] + rel_xy_m[i, 0]
+        cand[i, 1] = est_xy_m[sender[i], 1] + rel_xy_m[i, 1]
+    lo = 0
+    while lo < d:
+        s = sender[lo]
+        hi = lo + 1
+        while hi < d and sender[hi] == s:
+            hi += 1
+        if sensing[s]:
+            h = 0
+            for q in range(h_start[s], h_start[s + 1]):
+                if h_t_s[q] > t_min_s:
+                    h += 1
+            hist = np.empty((h, 2))
+            h = 0
+            for q in range(h_start[s], h_start[s + 1]):
+                if h_t_s[q] > t_min_s:
+                    hist[h, 0] = h_xy_m[q, 0]
+                    hist[h, 1] = h_xy_m[q, 1]
+                    h += 1
+            _suppress_nb(cand[lo:hi], hist, r2, acc[lo:hi])
+        lo = hi
+    n_acc = 0
+    for i in range(d):
+        if acc[i]:
+            n_acc += 1
+    out_s = np.empty(n_acc, dtype=np.int64)
+    out_xy = np.empty((n_acc, 2))
+    new_start = np.zeros(n + 1, dtype=np.int64)
+    a = 0
+    for i in range(d):
+        if acc[i]:
+            out_s[a] = sender[i]
+            out_xy[a, 0] = cand[i, 0]
+            out_xy[a, 1] = cand[i, 1]
+            new_start[sender[i] + 1] += 1
+            a += 1
+    for s in range(n):
+        for q in range(h_start[s], h_start[s + 1]):
+            if h_t_s[q] > t_min_s:
+                new_start[s + 1] += 1
+    for s in range(n):
+        new_start[s + 1] += new_start[s]
+    new_t = np.empty(new_start[n])
+    new_xy = np.empty((new_start[n], 2))
+    a = 0
+    for s in range(n):
+        w = new_start[s]
+        for q in range(h_start[s], h_start[s + 1]):
+            if h_t_s[q] > t_min_s:
+                new_t[w] = h_t_s[q]
+                new_xy[w, 0] = h_xy_m[q, 0]
+                new_xy[w, 1] = h_xy_m[q, 1]
+                w += 1
+        while a < n_acc and out_s[a] == s:
+            new_t[w] = t_s
+            new_xy[w, 0] = out_xy[a, 0]
+            new_xy[w, 1] = out_xy[a, 1]
+            w += 1
+            a += 1
+    return out_s, out_xy, new_start, new_t, new_xy
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
@@ -209,11 +277,11 @@ class Knowledge:
         self.nb_exch = np.full((n, n, 2), -1, dtype=np.int64)
         self.nb_mode = np.full((n, n), int(Mode.LANDED), dtype=np.int8)
         self.nb_base = np.full((n, n), -1, dtype=np.int64)  # target base (-1 none)
-        # suppression history per agent: times (H,), positions (H, 2), per kind
-        self.sup_t: list[list[FloatArray]] = [[np.zeros(0), np.zeros(0)] for _ in range(n)]
-        self.sup_xy: list[list[FloatArray]] = [
-            [np.zeros((0, 2)), np.zeros((0, 2))] for _ in range(n)
-        ]
+        # suppression history per kind (cars, pedestrians), CSR per agent: agent a's source
+        # times (s) and points (m) are rows sup_start[kind][a]:sup_start[kind][a + 1]
+        self.sup_start: list[IntArray] = [np.zeros(n + 1, np.int64) for _ in range(2)]
+        self.sup_t: list[FloatArray] = [np.zeros(0) for _ in range(2)]
+        self.sup_xy: list[FloatArray] = [np.zeros((0, 2)) for _ in range(2)]
         self.coarse: dict[str, FloatArray] = layers.coarse  # kept by layers.epoch_update
 
     def receiver_of(self, owner: int) -> int:

@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 
 from swarmcity.footprints import footprint_union
 from swarmcity.forces import avoid_gate
-from swarmcity.knowledge import suppress_recent_nb
+from swarmcity.knowledge import suppress_senders_nb
 from swarmcity.layers import epoch_update
 from swarmcity.modes import LOST as _LOST
 from swarmcity.modes import SURVEY as _SURVEY
@@ -134,53 +134,35 @@ class SwarmEpoch:
         return out
 
     def _suppress(self, det: Detections, est: FloatArray) -> None:
-        """The suppression part of ``_accept_sources`` (spec §4.2, §6.2): each kind's
-        detections grouped by sender with one stable sort (the rows of each sender in their
-        order); entries that left the window dropped; a detection is accepted unless a source
-        lies within R_cars in the last Δt_cars (``knowledge.suppress_recent_nb``)."""
+        """The suppression part of ``_accept_sources`` (spec §4.2, §6.2): per kind, the
+        detections grouped by sender with one stable sort (each sender's rows in their order);
+        a detection is accepted unless a source lies within R_cars in the last Δt_cars
+        (``knowledge.suppress_senders_nb``, every sender in one call); accepted sources join
+        the sender's FIFO."""
         kn = self.knowledge
-        t_s = self.t_s
-        sensing = self.sensing.tolist()  # the modes do not change in this loop
-        kinds = det.kind
-        drone = det.drone
-        rel = det.rel_xy_m
+        sensing = np.ascontiguousarray(self.sensing, dtype=np.bool_)
+        est = np.ascontiguousarray(est, dtype=np.float64)
         for kind, task in ((0, self.params.layers.traffic), (1, self.params.layers.pedestrians)):
-            idx = np.flatnonzero(kinds == kind)
+            idx = np.flatnonzero(det.kind == kind)
             if not idx.size:
                 continue
-            d_k = drone[idx]
+            d_k = det.drone[idx]
             order = np.argsort(d_k, kind="stable")
-            idx = idx[order]
-            d_sorted = d_k[order].tolist()
-            cuts = [0, *(np.flatnonzero(np.diff(d_k[order])) + 1).tolist(), len(d_sorted)]
-            window = task.dt_cars_s
-            t_min = t_s - window
-            r2 = task.r_cars_m * task.r_cars_m
-            for g in range(len(cuts) - 1):
-                lo, hi = cuts[g], cuts[g + 1]
-                s = d_sorted[lo]
-                if not sensing[s]:
-                    continue
-                xy = est[s] + rel[idx[lo:hi]]
-                h_t, h_xy = kn.sup_t[s][kind], kn.sup_xy[s][kind]
-                if len(h_t) and not h_t[0] > t_min:
-                    # drop the entries that have left the window (times only grow, so
-                    # suppress would never look at them again)
-                    live = h_t > t_min
-                    h_t, h_xy = h_t[live], h_xy[live]
-                    kn.sup_t[s][kind], kn.sup_xy[s][kind] = h_t, h_xy
-                acc = np.zeros(hi - lo, dtype=bool)
-                suppress_recent_nb(
-                    np.ascontiguousarray(xy, dtype=np.float64),
-                    np.ascontiguousarray(h_t, dtype=np.float64),
-                    np.ascontiguousarray(h_xy, dtype=np.float64).reshape(-1, 2),
-                    t_min,
-                    r2,
-                    acc,
+            rows = idx[order]
+            acc_s, acc_xy, kn.sup_start[kind], kn.sup_t[kind], kn.sup_xy[kind] = (
+                suppress_senders_nb(
+                    est,
+                    np.ascontiguousarray(det.rel_xy_m[rows], dtype=np.float64),
+                    np.ascontiguousarray(d_k[order], dtype=np.int64),
+                    sensing,
+                    kn.sup_start[kind],
+                    kn.sup_t[kind],
+                    kn.sup_xy[kind],
+                    self.t_s,
+                    self.t_s - task.dt_cars_s,
+                    task.r_cars_m * task.r_cars_m,
                 )
-                if not acc.any():
-                    continue
-                xy = xy[acc]
-                kn.sup_t[s][kind] = np.concatenate([h_t, np.full(len(xy), t_s)])
-                kn.sup_xy[s][kind] = np.concatenate([h_xy, xy])
-                self._pending[s][kind].extend(map(tuple, xy.tolist()))
+            )
+            pending = self._pending
+            for s, xy in zip(acc_s.tolist(), acc_xy.tolist(), strict=True):
+                pending[s][kind].append((xy[0], xy[1]))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from swarmcity.grid import GridGeometry, SearchGrid
-from swarmcity.knowledge import suppress
+from swarmcity.knowledge import suppress, suppress_senders_nb
 from swarmcity.layers import add_sources, build_layers, epoch_update
 from swarmcity.params import LayerParams
 
@@ -71,6 +71,45 @@ def test_suppression_expires() -> None:
         20.0, np.array([[10.0, 0.0]]), np.array([1.0]), np.array([[10.0, 1.0]]), 10.0, 5.0
     )
     assert acc.tolist() == [True]
+
+
+def test_suppress_senders_equals_each_sender_alone() -> None:
+    """The one-call suppression of every sender equals :func:`suppress` per sender with its own
+    history list, over epochs where histories expire, senders stop sensing and detections
+    cluster (so candidates suppress each other and the history)."""
+    rng = np.random.default_rng(7)
+    n, window, radius = 5, 3.0, 2.0
+    ref_t = [np.zeros(0) for _ in range(n)]
+    ref_xy = [np.zeros((0, 2)) for _ in range(n)]
+    start, h_t, h_xy = np.zeros(n + 1, np.int64), np.zeros(0), np.zeros((0, 2))
+    n_acc = n_rej = 0
+    for epoch in range(40):
+        t = 0.5 * epoch
+        est = rng.uniform(0.0, 8.0, (n, 2))
+        sensing = rng.random(n) < 0.8
+        sender = np.sort(rng.integers(0, n, rng.integers(0, 12)))
+        rel = rng.uniform(-3.0, 3.0, (len(sender), 2))
+        got_s, got_xy, start, h_t, h_xy = suppress_senders_nb(
+            est, rel, sender, sensing, start, h_t, h_xy, t, t - window, radius * radius
+        )
+        want_s, want_xy = [], []
+        for s in np.unique(sender):
+            if not sensing[s]:
+                continue
+            cand = est[s] + rel[sender == s]
+            acc = suppress(t, cand, ref_t[s], ref_xy[s], window, radius)
+            n_acc, n_rej = n_acc + int(acc.sum()), n_rej + int((~acc).sum())
+            want_s += [s] * int(acc.sum())
+            want_xy += cand[acc].tolist()
+            ref_t[s] = np.concatenate([ref_t[s], np.full(int(acc.sum()), t)])
+            ref_xy[s] = np.concatenate([ref_xy[s], cand[acc]])
+        assert got_s.tolist() == want_s
+        assert got_xy.tolist() == want_xy
+        for s in range(n):  # the kept history is each sender's recent points, in order
+            recent = ref_t[s] > t - window
+            np.testing.assert_array_equal(h_t[start[s] : start[s + 1]], ref_t[s][recent])
+            np.testing.assert_array_equal(h_xy[start[s] : start[s + 1]], ref_xy[s][recent])
+    assert n_acc > 20 and n_rej > 20  # both outcomes exercised
 
 
 def _plain_layers(
