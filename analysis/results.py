@@ -9,6 +9,7 @@ which come from the logs the sweeps wrote.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -117,16 +118,23 @@ def tuned_lines(rows: Sequence[Mapping[str, Any]]) -> dict[str, str]:
 
 
 def scale_table(bench: Mapping[str, Any]) -> str:
-    """Markdown table of ``bench_scale.py --json``: s per simulated hour and µs per drone-step."""
+    """Markdown table of ``bench_scale.py --json``: s per simulated hour, µs per drone-step and
+    peak resident memory (each the median of the repeats, where the bench repeated)."""
+    reps = int(bench.get("repeats", 1))
+    what = f"the median of {reps} interleaved repeats" if reps > 1 else "one run each"
     lines = [
-        f"Runs of {bench['duration_s']:g} s of replayed traffic with a thin log, start-up removed;"
-        " a drone-step is one drone for one 0.1 s control tick.\n",
-        "| configuration | s per simulated hour | µs per drone-step |",
-        "|---|---|---|",
+        f"Runs of {bench['duration_s']:g} s with a thin log, start-up removed ({what}); the"
+        " cities replay recorded traffic; a drone-step is one drone for one 0.1 s control"
+        " tick.\n",
+        "| configuration | s per simulated hour | µs per drone-step | peak memory, MiB |",
+        "|---|---|---|---|",
     ]
     for r in bench["rows"]:
+        rss = r.get("peak_rss_mib")
+        mem = f"{rss:.0f}" if rss is not None else "–"
         lines.append(
-            f"| {r['configuration']} | {r['s_per_sim_h']:.1f} | {r['us_per_drone_step']:.1f} |"
+            f"| {r['configuration']} | {r['s_per_sim_h']:.1f} | {r['us_per_drone_step']:.1f}"
+            f" | {mem} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -286,5 +294,7 @@ def write_results_doc(
         "swarmcity results --notes docs/results-notes.md --out docs/results.md\n"
         "```\n",
     ]
-    out_md.write_text("\n".join(parts))
+    tmp = out_md.with_name(out_md.name + ".partial")  # written beside, then renamed
+    tmp.write_text("\n".join(parts))
+    os.replace(tmp, out_md)
     return out_md

@@ -150,3 +150,21 @@ def test_separation_table_quotes_every_run(tmp_path: Path) -> None:
     (sep / "results.json").write_text(json.dumps(rows))
     page = write_results_doc(main, tmp_path / "r.md", separation_dir=sep).read_text()
     assert "## Separation of the drones, every strategy" in page and lines[3] in page
+
+
+def test_scale_table_quotes_the_bench_medians_and_memory() -> None:
+    from analysis.results import scale_table
+
+    bench = {
+        "duration_s": 1800.0,
+        "repeats": 3,
+        "rows": [
+            {"configuration": "plain 800 m, 10 drones", "s_per_sim_h": 16.94,
+             "us_per_drone_step": 47.06, "peak_rss_mib": 193.6},
+            {"configuration": "older row", "s_per_sim_h": 5.0, "us_per_drone_step": 1.0},
+        ],
+    }  # fmt: skip
+    text = scale_table(bench)
+    assert "the median of 3 interleaved repeats" in text and "1800 s" in text
+    assert "| plain 800 m, 10 drones | 16.9 | 47.1 | 194 |" in text
+    assert "| older row | 5.0 | 1.0 | – |" in text  # a JSON from before memory was recorded
