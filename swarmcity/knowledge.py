@@ -91,6 +91,20 @@ def suppress_senders_nb(
     (older ones can never suppress again, as t only grows), then its accepted ones at ``t_s``.
     """
     n = h_start.shape[0] - 1
+    # the kept history: each agent's points newer than t_min_s, in order (CSR by agent)
+    k_start = np.zeros(n + 1, dtype=np.int64)
+    for s in range(n):
+        k_start[s + 1] = k_start[s]
+        for q in range(h_start[s], h_start[s + 1]):
+            if h_t_s[q] > t_min_s:
+                k_start[s + 1] += 1
+    k_t, k_xy = np.empty(k_start[n]), np.empty((k_start[n], 2))
+    for s in range(n):
+        w = k_start[s]
+        for q in range(h_start[s], h_start[s + 1]):
+            if h_t_s[q] > t_min_s:
+                k_t[w], k_xy[w, 0], k_xy[w, 1] = h_t_s[q], h_xy_m[q, 0], h_xy_m[q, 1]
+                w += 1
     d = sender.shape[0]
     acc = np.zeros(d, dtype=np.bool_)
     cand = np.empty((d, 2))
@@ -98,61 +112,36 @@ def suppress_senders_nb(
         cand[i, 0] = est_xy_m[sender[i], 0] + rel_xy_m[i, 0]
         cand[i, 1] = est_xy_m[sender[i], 1] + rel_xy_m[i, 1]
     lo = 0
-    while lo < d:
+    while lo < d:  # each sender's group of detections against its kept history
         s = sender[lo]
         hi = lo + 1
         while hi < d and sender[hi] == s:
             hi += 1
         if sensing[s]:
-            h = 0
-            for q in range(h_start[s], h_start[s + 1]):
-                if h_t_s[q] > t_min_s:
-                    h += 1
-            hist = np.empty((h, 2))
-            h = 0
-            for q in range(h_start[s], h_start[s + 1]):
-                if h_t_s[q] > t_min_s:
-                    hist[h, 0] = h_xy_m[q, 0]
-                    hist[h, 1] = h_xy_m[q, 1]
-                    h += 1
-            _suppress_nb(cand[lo:hi], hist, r2, acc[lo:hi])
+            _suppress_nb(cand[lo:hi], k_xy[k_start[s] : k_start[s + 1]], r2, acc[lo:hi])
         lo = hi
     n_acc = 0
     for i in range(d):
         if acc[i]:
             n_acc += 1
-    out_s = np.empty(n_acc, dtype=np.int64)
-    out_xy = np.empty((n_acc, 2))
-    new_start = np.zeros(n + 1, dtype=np.int64)
+    out_s, out_xy = np.empty(n_acc, dtype=np.int64), np.empty((n_acc, 2))
+    n_new = np.zeros(n + 1, dtype=np.int64)  # accepted per agent, at index agent + 1
     a = 0
     for i in range(d):
         if acc[i]:
-            out_s[a] = sender[i]
-            out_xy[a, 0] = cand[i, 0]
-            out_xy[a, 1] = cand[i, 1]
-            new_start[sender[i] + 1] += 1
+            out_s[a], out_xy[a, 0], out_xy[a, 1] = sender[i], cand[i, 0], cand[i, 1]
+            n_new[sender[i] + 1] += 1
             a += 1
-    for s in range(n):
-        for q in range(h_start[s], h_start[s + 1]):
-            if h_t_s[q] > t_min_s:
-                new_start[s + 1] += 1
-    for s in range(n):
-        new_start[s + 1] += new_start[s]
-    new_t = np.empty(new_start[n])
-    new_xy = np.empty((new_start[n], 2))
+    new_start = k_start + np.cumsum(n_new)
+    new_t, new_xy = np.empty(new_start[n]), np.empty((new_start[n], 2))
     a = 0
-    for s in range(n):
+    for s in range(n):  # kept points, then the agent's accepted ones at t_s
         w = new_start[s]
-        for q in range(h_start[s], h_start[s + 1]):
-            if h_t_s[q] > t_min_s:
-                new_t[w] = h_t_s[q]
-                new_xy[w, 0] = h_xy_m[q, 0]
-                new_xy[w, 1] = h_xy_m[q, 1]
-                w += 1
+        for q in range(k_start[s], k_start[s + 1]):
+            new_t[w], new_xy[w, 0], new_xy[w, 1] = k_t[q], k_xy[q, 0], k_xy[q, 1]
+            w += 1
         while a < n_acc and out_s[a] == s:
-            new_t[w] = t_s
-            new_xy[w, 0] = out_xy[a, 0]
-            new_xy[w, 1] = out_xy[a, 1]
+            new_t[w], new_xy[w, 0], new_xy[w, 1] = t_s, out_xy[a, 0], out_xy[a, 1]
             w += 1
             a += 1
     return out_s, out_xy, new_start, new_t, new_xy
