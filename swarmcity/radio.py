@@ -15,7 +15,8 @@ Message layout (spec §6.3)
 
 Vectorised quantisation (apply to (N, 2) / (N,) arrays in the hot loop; bit-identical to the
 decoded message values):
-    ``quantise_position(xy_m: (..., 2)) -> (..., 2)``   0.05 m, saturating int16
+    ``quantise_position(xy_m: (..., 2), step_m) -> (..., 2)``   ``step_m``, saturating int16
+    ``position_step_m(geometry) -> float``: the area's position step (0.05 m up to 1638 m)
     ``quantise_velocity(v_m_s: (..., 2)) -> (..., 2)``  0.01 m/s, saturating int16
     ``quantise_altitude(z_m: (...)) -> (...)``          0.2 m, saturating uint8
     ``quantise_soc(soc: (...)) -> (...)``               0..1 in 255 steps
@@ -65,6 +66,8 @@ MAX_MESSAGE_BYTES = HEADER_SIZE + 2 * MAX_SOURCES  # 79
 INVALID_CELL = -1  # decoded value of an invalid cell index (the excerpt's [-1, -1])
 _WIRE_INVALID = 255  # on-the-wire value of an invalid u8 index / base
 
+#: Position step of an area whose coordinates stay within 32767 x 0.05 = 1638.35 m of the
+#: origin; larger areas double it until the int16 codes reach (:func:`position_step_m`).
 POS_STEP_M = 0.05
 VEL_STEP_M_S = 0.01
 ALT_STEP_M = 0.2
@@ -135,14 +138,29 @@ def _sat_round(x: FloatArray, step: float, lo: int, hi: int) -> IntArray:
     return np.clip(q, lo, hi).astype(np.int64)
 
 
-def encode_position(xy_m: FloatArray) -> IntArray:
-    """int16 codes (..., 2) of positions (..., 2) m from the area origin (0.05 m, saturating)."""
-    return _sat_round(xy_m, POS_STEP_M, _I16_LO, _I16_HI)
+def position_step_m(geometry: GridGeometry) -> float:
+    """The position step of the area ``geometry`` covers (spec §6.3): POS_STEP_M * 2^k, m, for
+    the smallest k >= 0 whose int16 codes reach every point of the area from the origin (0.05 m
+    up to 1638.35 m, 0.1 m up to 3276.7 m, ...). Every agent knows the area, so sender and
+    receivers agree on it. A fixed 0.05 m step would saturate every position beyond 1638 m:
+    drones there would broadcast (and consume their maps at) the clamped position."""
+    x0, x1, y0, y1 = geometry.extent_m
+    reach = max(abs(x0), abs(x1), abs(y0), abs(y1))
+    step = POS_STEP_M
+    while _I16_HI * step < reach:
+        step *= 2.0
+    return step
 
 
-def decode_position(code: IntArray) -> FloatArray:
-    """Positions (..., 2) m of int16 codes (..., 2)."""
-    return np.asarray(code, dtype=np.float64) * POS_STEP_M
+def encode_position(xy_m: FloatArray, step_m: float = POS_STEP_M) -> IntArray:
+    """int16 codes (..., 2) of positions (..., 2) m from the area origin (``step_m``, the
+    area's :func:`position_step_m`; saturating)."""
+    return _sat_round(xy_m, step_m, _I16_LO, _I16_HI)
+
+
+def decode_position(code: IntArray, step_m: float = POS_STEP_M) -> FloatArray:
+    """Positions (..., 2) m of int16 codes (..., 2) in steps of ``step_m``."""
+    return np.asarray(code, dtype=np.float64) * step_m
 
 
 def encode_velocity(v_m_s: FloatArray) -> IntArray:
@@ -175,9 +193,10 @@ def decode_soc(code: IntArray) -> FloatArray:
     return np.asarray(code, dtype=np.float64) / SOC_STEPS
 
 
-def quantise_position(xy_m: FloatArray) -> FloatArray:
-    """Positions (..., 2) m as every receiver decodes them (spec §6.3: 0.05 m steps)."""
-    return decode_position(encode_position(xy_m))
+def quantise_position(xy_m: FloatArray, step_m: float = POS_STEP_M) -> FloatArray:
+    """Positions (..., 2) m as every receiver decodes them (spec §6.3: steps of ``step_m``, the
+    area's :func:`position_step_m`)."""
+    return decode_position(encode_position(xy_m, step_m), step_m)
 
 
 def quantise_velocity(v_m_s: FloatArray) -> FloatArray:
@@ -201,7 +220,8 @@ def source_offsets(fine: GridGeometry, sender_xy_m: FloatArray, cells: IntArray)
     The sender cell is that of the *quantised* position, so that every map decodes the same
     cells. Raises ``ValueError`` if an offset does not fit in int8.
     """
-    base = fine.index_of(quantise_position(np.asarray(sender_xy_m, dtype=np.float64)))
+    xy = np.asarray(sender_xy_m, dtype=np.float64)
+    base = fine.index_of(quantise_position(xy, position_step_m(fine)))
     off = np.asarray(cells, dtype=np.int64).reshape(-1, 2) - base
     if off.size and (off.min() < -128 or off.max() > 127):
         raise ValueError("detection source too far from the sender for an int8 offset")
@@ -210,7 +230,8 @@ def source_offsets(fine: GridGeometry, sender_xy_m: FloatArray, cells: IntArray)
 
 def source_cells(fine: GridGeometry, sender_xy_m: FloatArray, offsets: IntArray) -> IntArray:
     """Fine cells (K, 2) of offsets (K, 2) from the fine cell of the quantised sender position."""
-    base = fine.index_of(quantise_position(np.asarray(sender_xy_m, dtype=np.float64)))
+    xy = np.asarray(sender_xy_m, dtype=np.float64)
+    base = fine.index_of(quantise_position(xy, position_step_m(fine)))
     return np.asarray(offsets, dtype=np.int64).reshape(-1, 2) + base
 
 
@@ -230,8 +251,9 @@ def _cell_from_wire(i: int, j: int) -> tuple[int, int]:
     return i, j
 
 
-def pack_message(fields: MessageFields) -> bytes:
-    """Encode one message: 21-byte header plus 2 bytes per source, at most 79 bytes.
+def pack_message(fields: MessageFields, pos_step_m: float = POS_STEP_M) -> bytes:
+    """Encode one message: 21-byte header plus 2 bytes per source, at most 79 bytes
+    (positions in steps of ``pos_step_m``, the area's :func:`position_step_m`).
 
     Continuous values are quantised and saturated (see ``quantise_*``); raises ``ValueError`` on
     out-of-range discrete fields (ids, cells >= 255, mode > 7, task > 3, too many sources).
@@ -249,7 +271,7 @@ def pack_message(fields: MessageFields) -> bytes:
     if f.target_base > 254:
         raise ValueError("target base must be < 255")
     base = _WIRE_INVALID if f.target_base < 0 else int(f.target_base)
-    x, y = (int(c) for c in encode_position(np.array([f.x_m, f.y_m])))
+    x, y = (int(c) for c in encode_position(np.array([f.x_m, f.y_m]), pos_step_m))
     vx, vy = (int(c) for c in encode_velocity(np.array([f.vx_m_s, f.vy_m_s])))
     z = int(encode_altitude(np.array(f.z_m)))
     soc = int(encode_soc(np.array(f.soc)))
@@ -280,8 +302,9 @@ def pack_message(fields: MessageFields) -> bytes:
     return head + body
 
 
-def unpack_message(data: bytes) -> MessageFields:
-    """Decode one message produced by :func:`pack_message`; ``ValueError`` if malformed."""
+def unpack_message(data: bytes, pos_step_m: float = POS_STEP_M) -> MessageFields:
+    """Decode one message produced by :func:`pack_message` with the same ``pos_step_m``;
+    ``ValueError`` if malformed."""
     if len(data) < HEADER_SIZE:
         raise ValueError(f"message too short: {len(data)} bytes")
     (vt, sender, epoch, x, y, z, vx, vy, ni, nj, ei, ej, flags, soc, base, counts) = (
@@ -292,7 +315,7 @@ def unpack_message(data: bytes) -> MessageFields:
         raise ValueError("message length does not match its source counts")
     vals = struct.unpack_from(f"<{2 * (n_car + n_ped)}b", data, HEADER_SIZE)
     pairs = tuple((vals[2 * k], vals[2 * k + 1]) for k in range(n_car + n_ped))
-    xy = decode_position(np.array([x, y]))
+    xy = decode_position(np.array([x, y]), pos_step_m)
     v = decode_velocity(np.array([vx, vy]))
     return MessageFields(
         sender=sender,
@@ -316,9 +339,9 @@ def unpack_message(data: bytes) -> MessageFields:
     )
 
 
-def quantise_message(fields: MessageFields) -> MessageFields:
+def quantise_message(fields: MessageFields, pos_step_m: float = POS_STEP_M) -> MessageFields:
     """The record every receiver sees: ``unpack_message(pack_message(fields))``."""
-    return unpack_message(pack_message(fields))
+    return unpack_message(pack_message(fields, pos_step_m), pos_step_m)
 
 
 # --- delivery and faults (spec §6.4) ----------------------------------------------------------

@@ -60,6 +60,7 @@ from swarmcity.params import SwarmParams
 from swarmcity.radio import (
     failure_times,
     position_error_init,
+    position_step_m,
     quantise_position,
 )
 from swarmcity.strategies import make_strategy
@@ -184,7 +185,9 @@ class Swarm(SwarmEpoch, SwarmExchange, SwarmTick, SwarmDecisions):
         self.t_s = 0.0
         self._tick = 0
         self._events: list[dict[str, Any]] = []
-        self.broadcast_xy_m = quantise_position(self.est_xy_m)
+        #: the area's position step on the radio (spec §6.3), m
+        self.pos_step_m = position_step_m(grid.fine)
+        self.broadcast_xy_m = quantise_position(self.est_xy_m, self.pos_step_m)
         self.broadcast_sensing = self.sensing.copy()
         self._pending: list[list[list[tuple[float, float]]]] = [[[], []] for _ in range(n)]
         cs = grid.coarse

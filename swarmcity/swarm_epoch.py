@@ -39,7 +39,7 @@ class SwarmEpoch:
         self._apply_failures()
         self._err_m = position_error_step(self._err_m, p.faults, self.epoch_s, self._rng_err)
         est = self.est_xy_m
-        xy_q = quantise_position(est)
+        xy_q = quantise_position(est, self.pos_step_m)
         v_q = quantise_velocity(self.vel_m_s)
         sensing = self.sensing
         alive = self.mode != _LOST

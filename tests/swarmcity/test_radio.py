@@ -204,3 +204,60 @@ def test_quantisation_by_hand() -> None:
     assert not np.signbit(got[2, 1])
     got = quantise_velocity(np.array([[0.014, -0.016], [0.025, 1e6]]))
     np.testing.assert_array_equal(got, np.array([[1, -2], [2, 32767]]) * 0.01)
+
+
+def test_position_step_covers_the_area() -> None:
+    """Spec §6.3: 0.05 m while the area reaches at most 32767 x 0.05 = 1638.35 m from the
+    origin, doubled until the int16 codes reach it: 3200 m -> 0.1 m; the DRT city (1320 x 1672
+    fine cells of 2 m: 3344 m) -> 0.2 m (0.1 m reaches 3276.7 m only). A position near the far
+    corner survives quantisation and the message round trip to within half a step."""
+    from swarmcity.radio import position_step_m
+
+    assert position_step_m(GridGeometry((0.0, 0.0), 2.0, (400, 400))) == 0.05
+    assert position_step_m(GridGeometry((0.0, 0.0), 2.0, (819, 100))) == 0.05  # 1638 m
+    assert position_step_m(GridGeometry((0.0, 0.0), 2.0, (820, 100))) == 0.1  # 1640 m
+    assert position_step_m(GridGeometry((0.0, 0.0), 2.0, (1600, 1600))) == 0.1
+    assert position_step_m(GridGeometry((-2000.0, 0.0), 2.0, (10, 10))) == 0.1  # |x0| counts
+    drt = GridGeometry((0.0, 0.0), 2.0, (1320, 1672))
+    step = position_step_m(drt)
+    assert step == 0.2
+    xy = np.array([[2630.03, 3339.91], [1903.47, 400.21]])
+    assert np.all(np.abs(quantise_position(xy, step) - xy) <= step / 2 + 1e-9)
+    m = unpack_message(pack_message(MessageFields(1, 0, 2630.03, 3339.91), step), step)
+    assert abs(m.x_m - 2630.03) <= step / 2 and abs(m.y_m - 3339.91) <= step / 2
+    assert quantise_position(xy)[0, 0] == pytest.approx(1638.35, abs=1e-9)  # 0.05 m saturates
+
+
+def test_drone_far_from_the_origin_broadcasts_and_consumes_where_it_is() -> None:
+    """A drone surveying 2300 m from the origin (plain area 2400 x 160 m): its broadcast
+    position is its estimate to within half the area's step, and its footprint consumes the
+    map P under it (δ_P = 1 on entry; what diffuses back in stays far below the unobserved
+    level), not at a clamped position 1638 m out."""
+    from swarmcity.config import from_mapping
+    from swarmcity.grid import SearchGrid
+    from swarmcity.modes import Mode
+    from swarmcity.params import SwarmParams
+    from swarmcity.radio import position_step_m
+    from swarmcity.swarm import Detections, Swarm, World
+
+    grid = SearchGrid.build(
+        np.ones((1200, 80), bool), GridGeometry((0.0, 0.0), 2.0, (1200, 80)), 16.0
+    )
+    world = World.plain(grid, np.array([[2300.0, 80.0]]))
+    params = from_mapping(SwarmParams, {"battery": {"endurance_s": 1e6}})
+    sw = Swarm(world, params, 1, "bbsva", 1, "environment",
+               initial_age_s=np.full(grid.fine.shape, 100.0))  # fmt: skip
+    step = position_step_m(grid.fine)
+    assert step == 0.1
+    checked = 0
+    for k in range(120):
+        sw.epoch(k * sw.epoch_s, Detections.empty())
+        if sw.mode[0] == Mode.SURVEY and sw.sensing[0]:
+            assert np.all(np.abs(sw.broadcast_xy_m - sw.est_xy_m) <= step / 2 + 1e-9)
+            i, j = grid.fine.index_of(sw.est_xy_m)[0]
+            phi = sw.knowledge.layers.phi["environment/P"][0]
+            assert phi[i, j] < 0.2 * np.median(phi)  # consumed (unobserved cells: 100 s + t)
+            checked += 1
+        for _ in range(5):
+            sw.step()
+    assert checked > 50 and sw.est_xy_m[0, 0] > 2000.0
