@@ -224,6 +224,12 @@ def import_osm(osm_file: str | os.PathLike[str], out_dir: str | os.PathLike[str]
     out = Path(out_dir).expanduser().resolve()
     _check_out(out)
     check_osm(osm)
+    for what, path in (("the OSM file", osm.resolve()), ("--out", out)):
+        if "," in str(path):
+            raise InputError(
+                f"{what} {path}: netconvert splits its file lists at commas, so the path must "
+                "not contain ','; rename it or choose another directory"
+            )
     tmp = out.with_name(f".{out.name}.tmp{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)

@@ -78,6 +78,23 @@ def test_existing_output_is_never_touched(tmp_path: Path, capsys: pytest.Capture
     assert (out / "notes.txt").read_text() == "keep me"
 
 
+def test_a_comma_in_a_path_is_exit_2_before_netconvert(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """netconvert splits its file lists at commas: the import says so and writes nothing."""
+    out = tmp_path / "bs,drt"
+    assert main(["city", "import", str(FEW), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "must not contain ','" in err and str(out) in err and "Traceback" not in err
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+    odd = tmp_path / "a,b"
+    odd.mkdir()
+    osm = odd / "few.osm"
+    osm.write_bytes(FEW.read_bytes())
+    assert main(["city", "import", str(osm), "--out", str(tmp_path / "ok")]) == 2
+    assert "the OSM file" in capsys.readouterr().err and not (tmp_path / "ok").exists()
+
+
 def test_drivable_ways_follow_the_type_map(tmp_path: Path) -> None:
     # few_streets: 1 primary + 2 + 4 residential carry cars, the footway does not
     assert check_osm(FEW) == 7
