@@ -4,7 +4,9 @@ Flies the default swarm (10 drones, BB-SvA, traffic task, seed 1) for one hour o
 shipped with the eclipse-sumo wheel, each with and without its own route file where it has one:
 
 - ``bs``: Braunschweig, ``tools/game/bs3d/bs.net.xml`` (+ ``bs3d.rou.xml``);
-- ``drt``: the DRT city, ``tools/game/DRT/osm.net.xml`` (+ ``drt2.rou.xml``, its DRT buses);
+- ``drt``: the DRT city, ``tools/game/DRT/osm.net.xml`` (its route files hold only DRT buses
+  that name stops, no car trips: they would not weight the demand, and ``city.routes`` refuses
+  them);
 - ``ingolstadt``: ``tools/game/fkk_in/ingolstadt.net.xml.gz`` (+ ``fkk_in.rou.xml``);
 - ``spreewald``: converted here from OpenStreetMap (``tools/game/racing/spreewaldring.osm``) with
   ``swarmcity city import``.
@@ -58,7 +60,6 @@ def networks(work: Path) -> list[tuple[str, Path, Path | None]]:
         ("bs", bs / "bs.net.xml", None),
         ("bs+routes", bs / "bs.net.xml", bs / "bs3d.rou.xml"),
         ("drt", drt / "osm.net.xml", None),
-        ("drt+routes", drt / "osm.net.xml", drt / "drt2.rou.xml"),
         ("ingolstadt", ing / "ingolstadt.net.xml.gz", None),
         ("ingolstadt+routes", ing / "ingolstadt.net.xml.gz", ing / "fkk_in.rou.xml"),
         ("spreewald (osm)", osm_dir / "city.net.xml", None),

@@ -257,10 +257,16 @@ def parse_route_file(path: Path) -> ET.Element:
 
 def route_file_weights(path: Path, edges: tuple[str, ...]) -> FloatArray:
     """Weights (E,) of ``edges`` from a user route/trip file: 1 + how often each edge is a trip's
-    origin or destination (``from``/``to`` of trips and flows, first/last edge of routes)."""
+    origin or destination (``from``/``to`` of trips and flows, first/last edge of routes).
+
+    Raises:
+        InputError: naming ``city.routes`` and the file when no trip, flow or route of it ends
+            on one of ``edges`` (the car edges): the file would change nothing.
+    """
     root = parse_route_file(path)
     index = {e: i for i, e in enumerate(edges)}
     w = np.ones(len(edges))
+    n_trips = 0
     for el in root.iter():
         ends: list[str] = []
         if el.tag in ("trip", "flow"):
@@ -268,9 +274,16 @@ def route_file_weights(path: Path, edges: tuple[str, ...]) -> FloatArray:
         elif el.tag == "route" and el.get("edges"):
             es = el.get("edges", "").split()
             ends = [es[0], es[-1]]
+        n_trips += el.tag in ("trip", "flow", "route")
         for e in ends:
             if e in index:
                 w[index[e]] += 1.0
+    if not (w > 1.0).any():
+        raise InputError(
+            f"city.routes: no trip, flow or route of {path} starts or ends on a car edge of the "
+            f"network ({n_trips} found; trips that only name stops give none), so it would not "
+            "change the demand; give a file of car trips or routes, or leave city.routes out"
+        )
     return w
 
 

@@ -189,6 +189,15 @@ def test_bring_your_own_city(tmp_path: Path) -> None:
         own([list(far)])
     kept = own([list(c.bases_m[2])])
     assert np.allclose(kept.bases_m, c.bases_m[2:3])
+    # a route file none of whose trips ends on a car edge (the DRT game's buses name only
+    # stops) would change nothing: a clear error naming the file
+    stops = tmp_path / "stops.rou.xml"
+    stops.write_text('<routes><trip id="b" depart="0"><stop busStop="s1" duration="9"/></trip>'
+                     "</routes>\n")  # fmt: skip
+    with pytest.raises(InputError, match=r"city\.routes: no trip, flow or route of .*stops") as e:
+        load_city(load_city_settings({"city": {"net": str(net), "routes": str(stops),
+                                               "cache_dir": str(tmp_path / "c")}}))  # fmt: skip
+    assert "1 found" in str(e.value)
 
 
 def test_box_blur_by_hand() -> None:
