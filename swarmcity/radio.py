@@ -193,9 +193,9 @@ def decode_soc(code: IntArray) -> FloatArray:
     return np.asarray(code, dtype=np.float64) / SOC_STEPS
 
 
-def quantise_position(xy_m: FloatArray, step_m: float = POS_STEP_M) -> FloatArray:
+def quantise_position(xy_m: FloatArray, step_m: float) -> FloatArray:
     """Positions (..., 2) m as every receiver decodes them (spec §6.3: steps of ``step_m``, the
-    area's :func:`position_step_m`)."""
+    area's :func:`position_step_m`; no default, so that no caller saturates a large area)."""
     return decode_position(encode_position(xy_m, step_m), step_m)
 
 

@@ -16,6 +16,7 @@ from swarmcity.radio import (
     HEADER_FORMAT,
     HEADER_SIZE,
     MAX_MESSAGE_BYTES,
+    POS_STEP_M,
     FaultParams,
     MessageFields,
     delivery_mask,
@@ -92,7 +93,7 @@ def test_round_trip(msg: MessageFields) -> None:
     assert abs(dec.x_m - msg.x_m) <= 0.025 + 1e-9 and abs(dec.y_m - msg.y_m) <= 0.025 + 1e-9
     assert abs(dec.vx_m_s - msg.vx_m_s) <= 0.005 + 1e-9
     assert abs(dec.soc - msg.soc) <= 0.5 / 255 + 1e-12
-    q = quantise_position(np.array([msg.x_m, msg.y_m]))
+    q = quantise_position(np.array([msg.x_m, msg.y_m]), POS_STEP_M)
     assert (dec.x_m, dec.y_m) == (q[0], q[1])
     v = quantise_velocity(np.array([msg.vx_m_s, msg.vy_m_s]))
     assert (dec.vx_m_s, dec.vy_m_s) == (v[0], v[1])
@@ -108,7 +109,7 @@ def test_vectorised_quantise_equals_pack_unpack_on_arrays() -> None:
     xy = rng.uniform(-50, 900, (200, 2))
     v = rng.uniform(-8, 8, (200, 2))
     soc = rng.uniform(0, 1, 200)
-    qxy, qv, qs = quantise_position(xy), quantise_velocity(v), quantise_soc(soc)
+    qxy, qv, qs = quantise_position(xy, POS_STEP_M), quantise_velocity(v), quantise_soc(soc)
     for i in range(200):
         m = unpack_message(
             pack_message(
@@ -145,7 +146,7 @@ def test_source_offsets_round_trip() -> None:
     sender = np.array([101.37, 55.02])
     cells_in = np.array([[50, 27], [52, 30], [45, 20]])
     off = source_offsets(fine, sender, cells_in)
-    assert np.array_equal(source_cells(fine, quantise_position(sender), off), cells_in)
+    assert np.array_equal(source_cells(fine, quantise_position(sender, POS_STEP_M), off), cells_in)
 
 
 def test_delivery_mask() -> None:
@@ -198,7 +199,7 @@ def test_quantisation_by_hand() -> None:
     """
     from swarmcity.radio import quantise_position, quantise_velocity
 
-    got = quantise_position(np.array([[0.12, -0.13], [1e9, -1e9], [0.125, -0.0]]))
+    got = quantise_position(np.array([[0.12, -0.13], [1e9, -1e9], [0.125, -0.0]]), 0.05)
     want = np.array([[2, -3], [32767, -32768], [2, 0]]) * 0.05
     np.testing.assert_array_equal(got, want)
     assert not np.signbit(got[2, 1])
@@ -225,7 +226,7 @@ def test_position_step_covers_the_area() -> None:
     assert np.all(np.abs(quantise_position(xy, step) - xy) <= step / 2 + 1e-9)
     m = unpack_message(pack_message(MessageFields(1, 0, 2630.03, 3339.91), step), step)
     assert abs(m.x_m - 2630.03) <= step / 2 and abs(m.y_m - 3339.91) <= step / 2
-    assert quantise_position(xy)[0, 0] == pytest.approx(1638.35, abs=1e-9)  # 0.05 m saturates
+    assert quantise_position(xy, 0.05)[0, 0] == pytest.approx(1638.35, abs=1e-9)  # saturates
 
 
 def test_drone_far_from_the_origin_broadcasts_and_consumes_where_it_is() -> None:
