@@ -290,7 +290,10 @@ def write_results_doc(
         "swarmcity sweep scenarios/results/robustness-all.toml\n"
         "swarmcity sweep scenarios/results/separation.toml\n"
         "swarmcity sweep scenarios/results/ablation.toml\n"
-        "python benchmarks/bench_scale.py --json docs/results/data/bench_scale.json\n"
+        "python benchmarks/bench_scale.py --plain --duration 1800 --repeat 2 "
+        "--json docs/results/data/bench_scale.json\n"
+        "python benchmarks/bench_scale.py --city-scale --duration 900 --repeat 3\n"
+        "python benchmarks/bench_networks.py --duration 3600 --markdown\n"
         "swarmcity results --notes docs/results-notes.md --out docs/results.md\n"
         "```\n",
     ]
