@@ -62,6 +62,10 @@ then:
   or copy its "set = [...]" line into a sweep variant (swarmcity sweep --help)
 seeds: tuning uses 101..100+M, the held-out scores 1001..1000+K, so results sweeps over seeds 1..100
 never score a tuned row on traffic that tuning saw.
+resuming: a tune that stops (Ctrl-C, a lost node, a walltime) resumes when the same command is
+run again: the scores of finished evaluations are kept in --work-dir (keyed by the code, the
+scenario and the overrides, so an edit of either starts afresh); the result is the one an
+uninterrupted tune gives.
 """
 
 
@@ -126,7 +130,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     t.add_argument(
         "--out", metavar="PATH", help="TOML fragment to write (default out/tuned-*.toml)"
     )
-    t.add_argument("--work-dir", metavar="DIR", help="logs of the evaluations (default out/tune-*)")
+    t.add_argument(
+        "--work-dir",
+        metavar="DIR",
+        help="recorded traffic, evaluation logs and the scores of finished evaluations: run the"
+        " same command again with the same DIR and an interrupted tune resumes where it was"
+        " (default out/tune-<scenario>)",
+    )
     add_set_option(t, "override any scenario field of every evaluation (repeatable)")
     t.add_argument("--no-progress", action="store_true", help="no progress output")
     t.set_defaults(func=tune_command)

@@ -19,6 +19,9 @@
 * **Selection** (spec §12): the K best distinct members of the final population and the
   defaults are re-scored on fresh selection seeds (201..); the best mean there wins, so a
   candidate that was only lucky on the M tuning seeds is not kept.
+* **Resuming**: each finished evaluation's score is kept in the work directory
+  (:mod:`bridge.experiments.memo`); the same command run again after an interruption repeats
+  none of them and ends with the result an uninterrupted tune would have had.
 * **Result**: the best genes as a scenario TOML fragment (``[swarm.behaviours]``,
   ``[swarm.layers.*]`` tables) whose comment header gives the fitness of the defaults and of
   the tuned parameters on K fresh seeds (never used in tuning; their traffic is also recorded
@@ -42,6 +45,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from bridge.experiments import memo
 from bridge.experiments.evaluate import Evaluation
 from bridge.experiments.executors import Executor, make_executor
 from bridge.experiments.genes import (
@@ -78,6 +82,9 @@ class Objective:
     warmup_s: float | None
     work_dir: str
     cwd: str
+    #: where finished evaluations' scores are kept (:func:`bridge.experiments.memo.context_dir`);
+    #: "" keeps none
+    memo_dir: str = ""
 
     def fitnesses(self, x: Sequence[float], replays: Sequence[tuple[int, str]] = ()) -> list[float]:
         """Fitness of ``x`` on each seed (``replays`` default: the tuning seeds), in order."""
@@ -85,8 +92,11 @@ class Objective:
         return [self.one(x, seed, log, sets) for seed, log in replays or self.replays]
 
     def one(self, x: Sequence[float], seed: int, log: str, sets: Sequence[str] = ()) -> float:
-        """Fitness of ``x`` on one seed whose traffic is recorded in ``log`` (0 on failure)."""
+        """Fitness of ``x`` on one seed whose traffic is recorded in ``log`` (0 on failure);
+        read from :attr:`memo_dir` when this evaluation finished before (an interrupted tune)."""
         sets = list(sets) or as_overrides(decode(x, self.genes, self.swarm, self.task))
+        if self.memo_dir and (kept := memo.recall(self.memo_dir, sets, seed, log)) is not None:
+            return kept
         path = str(Path(self.work_dir) / f"{uuid.uuid4().hex}.mcap")
         ev = Evaluation(
             self.scenario,
@@ -103,6 +113,8 @@ class Objective:
             self.cwd,
         )
         f = ev()
+        if self.memo_dir:
+            memo.keep(self.memo_dir, sets, seed, log, f)
         return 0.0 if not math.isfinite(f) else f
 
     def __call__(self, x: Sequence[float]) -> float:
@@ -257,6 +269,9 @@ def tune(
     replays = _record(
         executor, scen, rec_base, tune_seeds + sel_seeds + held_out, wd / "traffic", cwd
     )
+    ctx = memo.context_dir(wd, scen, task, warmup_s, base)
+    if n_kept := memo.count(ctx):
+        say(f"resuming: {n_kept} evaluations of an earlier run of this tune are kept in {ctx}")
     obj = Objective(
         scen,
         tuple(base),
@@ -267,6 +282,7 @@ def tune(
         warmup_s,
         str(wd / "eval"),
         cwd,
+        str(ctx),
     )
     x0 = default_vector(genes, sc.swarm, task)
     n_eval = [0]
@@ -370,6 +386,7 @@ def tune(
             "overrides": list(overrides),
             "model": "PM",
             "code": _code_version(),
+            "resumed_evaluations": n_kept,
         },
         adopted=adopt,
     )
@@ -458,7 +475,12 @@ def fragment_text(r: TuneResult) -> str:
         f"# task {s['task']}, {s['drones']} drones, {s['duration_s']:g} s per evaluation, "
         f"model {s['model']}, tuning seeds {s['tuning_seeds']}",
         f"# budget: maxiter {s['maxiter']}, popsize {s['popsize']}, DE seed {s['de_seed']}; "
-        f"{r.evaluations} runs, {r.wall_s:.0f} s wall",
+        f"{r.evaluations} runs, {r.wall_s:.0f} s wall"
+        + (
+            f" (resumed: {s['resumed_evaluations']} runs' scores kept from before)"
+            if s.get("resumed_evaluations")
+            else ""
+        ),
         f"# genes: {', '.join(r.genes)}; code {s.get('code', 'unknown')}",
         f"# fitness on the tuning seeds: defaults {r.tuning_fitness_default:.4f}, "
         f"tuned {r.tuning_fitness_best:.4f}",

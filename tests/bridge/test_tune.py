@@ -67,11 +67,9 @@ def test_gene_ranges_and_weight_normalisation() -> None:
     assert by["n_s"].value(0.99) == 4 and by["d_r"].value(0.0) == 16.0
 
 
-@pytest.mark.sumo
-def test_tiny_tune_end_to_end(tmp_path: Path) -> None:
-    out = tmp_path / "tuned.toml"
+def _tiny_tune(tmp_path: Path, out: Path) -> TuneResult:
     with LocalExecutor(2) as ex:
-        r = tune(
+        return tune(
             str(REPO / "scenarios" / "traffic.toml"),
             executor=ex,
             overrides=["traffic.cars=60"],
@@ -89,6 +87,12 @@ def test_tiny_tune_end_to_end(tmp_path: Path) -> None:
             work_dir=tmp_path / "work",
             progress=False,
         )
+
+
+@pytest.mark.sumo
+def test_tiny_tune_end_to_end(tmp_path: Path) -> None:
+    out = tmp_path / "tuned.toml"
+    r = _tiny_tune(tmp_path, out)
     assert math.isfinite(r.tuning_fitness_best) and math.isfinite(r.tuning_fitness_default)
     # selection: the 2 best distinct members plus the defaults, re-scored on seed 201; the kept
     # parameters are the best there
@@ -113,6 +117,23 @@ def test_tiny_tune_end_to_end(tmp_path: Path) -> None:
     )
     assert merged.run.task == "traffic"
     assert not list((tmp_path / "work" / "eval").glob("*.mcap")), "evaluation logs not removed"
+    assert r.settings["resumed_evaluations"] == 0
+    # Interrupted: two of the finished evaluations are lost (as if killed before they ended).
+    # The same command again runs only those two and ends with the same result.
+    (ctx,) = (tmp_path / "work" / "memo").iterdir()
+    kept = sorted(ctx.glob("*.json"))
+    # every distinct evaluation is kept (the defaults on the tuning seeds are DE's first member)
+    assert 3 <= len(kept) <= r.evaluations
+    for f in kept[:2]:
+        f.unlink()
+    again = _tiny_tune(tmp_path, tmp_path / "again.toml")
+    assert again.settings["resumed_evaluations"] == len(kept) - 2
+    assert len(list(ctx.glob("*.json"))) == len(kept)
+    assert again.best_x == r.best_x and again.best_values == r.best_values
+    assert again.test_default == r.test_default and again.test_tuned == r.test_tuned
+    assert again.tuning_fitness_best == r.tuning_fitness_best
+    assert again.settings["selection"] == r.settings["selection"]
+    assert "resumed: " in (tmp_path / "again.toml").read_text()
 
 
 def test_selection_without_seeds_is_a_config_error(tmp_path: Path) -> None:
