@@ -138,17 +138,30 @@ def _add_row_to_means(a: FloatArray, i: int, k: int, means: FloatArray, bj0: int
     """Add row ``i`` of ``a`` to the k x k block sums in ``means`` (row-major order), blocks
     bj0..nb-1 (the others hold only zeros of this row: adding them changes no sum).
 
-    Column t of every block at once (the inner loop over blocks is independent lanes, which
-    LLVM vectorises); each block still adds its k values in column order, so the sums are
-    those of :func:`swarmcity.pheromone.block_means`.
+    Each block adds its k values in column order, so the sums are those of
+    :func:`swarmcity.pheromone.block_means`; four blocks at a time, as four independent chains
+    of additions (one chain per block is bound by the adder's latency; lanes across blocks
+    need strided loads: both about 2.3x slower here).
     """
-    mrow = means[i // k, bj0:nb]  # views from block bj0, so that indices count from 0
-    ai = a[i, bj0 * k : nb * k]
-    nbl = nb - bj0
-    for t in range(k):
-        col = ai[t:]
-        for b in range(nbl):
-            mrow[b] += col[b * k]
+    mrow = means[i // k]
+    ai = a[i]
+    b = bj0
+    while b + 4 <= nb:
+        r0, r1, r2, r3 = ai[b * k :], ai[(b + 1) * k :], ai[(b + 2) * k :], ai[(b + 3) * k :]
+        s0, s1, s2, s3 = mrow[b], mrow[b + 1], mrow[b + 2], mrow[b + 3]
+        for t in range(k):
+            s0 += r0[t]
+            s1 += r1[t]
+            s2 += r2[t]
+            s3 += r3[t]
+        mrow[b], mrow[b + 1], mrow[b + 2], mrow[b + 3] = s0, s1, s2, s3
+        b += 4
+    while b < nb:
+        r0, s0 = ai[b * k :], mrow[b]
+        for t in range(k):
+            s0 += r0[t]
+        mrow[b] = s0
+        b += 1
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", inline="always")
