@@ -23,6 +23,7 @@ from scipy import stats
 from analysis.metrics import footprints
 from analysis.ragged import Ragged
 from swarmcity.grid import GridGeometry, SearchGrid
+from swarmcity.knowledge import suppress
 from swarmcity.layers import add_sources
 from swarmcity.params import RoadTaskParams
 
@@ -130,21 +131,20 @@ def rebuild_s2(
 
     Each accepted detection at fine cell c* adds s_car/9 to c* and its 8 neighbours; a detection
     at x is rejected if a source was added within ``r_cars_m`` of x in the last ``dt_cars_s``
-    seconds (algorithm.md §4.2). The stencil is :func:`swarmcity.layers.add_sources`; the
-    suppression is re-implemented here (swarmcity exposes no suppression function).
-    Detections are processed in time order, and in logged order
-    within an instant (one global map, no radio).
+    seconds (algorithm.md §4.2). Both are the swarm's own functions: the suppression is
+    :func:`swarmcity.knowledge.suppress` (a source at exactly ``r_cars_m``, or exactly
+    ``dt_cars_s`` old, does not suppress), the stencil :func:`swarmcity.layers.add_sources`.
+    Detections are processed in time order, and in logged order within an instant, against one
+    history for the whole swarm (a baseline has no radio: one global map).
 
     Args:
         fine: the fine grid.
         t_s: (n,) sensing instants, seconds.
         detections_xy: n rows of (k, 2) detected object positions, metres.
     """
-    nx, ny = fine.shape
-    s2 = np.zeros((nx, ny))
-    acc_t: list[float] = []
-    acc_xy: list[tuple[float, float]] = []
-    r2 = r_cars_m * r_cars_m
+    s2 = np.zeros(fine.shape)
+    hist_t = np.zeros(0)
+    hist_xy = np.zeros((0, 2))
     accepted_xy = []
     t = np.asarray(t_s, dtype=np.float64)
     for i in range(detections_xy.n_rows):
@@ -152,23 +152,19 @@ def rebuild_s2(
         if len(pts) == 0:
             continue
         ti = float(t[i])
-        # Drop sources older than the suppression horizon.
-        j0 = 0
-        while j0 < len(acc_t) and acc_t[j0] < ti - dt_cars_s - 1e-9:
-            j0 += 1
-        if j0:
-            del acc_t[:j0], acc_xy[:j0]
-        recent = np.asarray(acc_xy, dtype=np.float64).reshape(-1, 2)
-        for p in pts:
-            if len(recent) and np.min(np.sum((recent - p) ** 2, axis=1)) <= r2:
-                continue
-            acc_t.append(ti)
-            acc_xy.append((float(p[0]), float(p[1])))
-            recent = np.vstack([recent, p[None, :]])
-            accepted_xy.append(p)
+        live = hist_t > ti - dt_cars_s  # older sources can never suppress again (t grows)
+        hist_t, hist_xy = hist_t[live], hist_xy[live]
+        new = np.asarray(pts, dtype=np.float64)[
+            suppress(ti, pts, hist_t, hist_xy, dt_cars_s, r_cars_m)
+        ]
+        if len(new):
+            hist_t = np.concatenate([hist_t, np.full(len(new), ti)])
+            hist_xy = np.concatenate([hist_xy, new])
+            accepted_xy.append(new)
     if not accepted_xy:
         return s2
-    add_sources(s2, fine.index_of(np.asarray(accepted_xy)), s_car)  # the swarm's own stencil
+    cells = fine.index_of(np.concatenate(accepted_xy))
+    add_sources(s2, cells, s_car)  # the swarm's own stencil
     return s2
 
 

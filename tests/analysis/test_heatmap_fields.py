@@ -101,6 +101,15 @@ def test_rebuild_s2_suppression_and_score() -> None:
     # Accepted: (10,10)@0, (40,40)@0, (10,10)@20; rejected: (12,10)@0 and (11,11)@1.
     assert s2.sum() == pytest.approx(3.0)
     assert s2[5, 5] == pytest.approx(2 / 9)
+    # The swarm's rule at the edges (swarmcity.knowledge.suppress): a source exactly R_cars away,
+    # or exactly dt_cars old, does not suppress. Accepted: (10,10)@0, (15,10)@0 (5 m away),
+    # (10,10)@10 (the first is 10 s old); rejected: (14,10)@0 (4 m from (10,10)), (14,10)@19.5
+    # (4 m from (10,10)@10, 9.5 s old).
+    det = Ragged.from_rows(
+        [[[10, 10], [15, 10], [14, 10]], [[10, 10]], [[14, 10]]], dtype=np.float64, width=2
+    )
+    s2 = rebuild_s2(fine, np.array([0.0, 10.0, 19.5]), det, r_cars_m=5.0, dt_cars_s=10.0)
+    assert s2.sum() == pytest.approx(3.0)
     # A rebuilt map from dense detections ranks the cells like the truth.
     grid, road = _grid()
     area, comp = comparison_cells(grid, road)
