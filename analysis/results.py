@@ -284,6 +284,8 @@ def write_results_doc(
     parts += [
         "## How to reproduce\n",
         "```bash\n"
+        "bash scenarios/results/tune-all.sh"
+        "  # the tunes; adopted ones go into main.toml's tuned variant\n"
         "swarmcity sweep scenarios/results/main.toml\n"
         "swarmcity sweep scenarios/results/scaling.toml\n"
         "swarmcity sweep scenarios/results/robustness.toml\n"
