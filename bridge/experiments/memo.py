@@ -10,7 +10,9 @@ Layout: ``<work dir>/memo/<context>/<job>.json``, one small JSON file per finish
 ``context`` is a digest of everything shared by the evaluations of one tune: the source of the
 four packages (any edit of the code starts a new context, so a changed formula is never scored
 by an old run), the scenario file's bytes, the task, the warm-up and the overrides of every
-evaluation. ``job`` is a digest of the candidate's overrides, the seed and the traffic log's name.
+evaluation (files that the scenario or an override names, such as a network or a route file, are
+taken by name, as the work directory's recorded traffic is). ``job`` is a digest of the
+candidate's overrides, the seed and the traffic log's name.
 Each file is written beside its final name and renamed, so a reader never sees half of one, and
 any number of worker processes (local or on a cluster that shares the directory) can write at once.
 Failed evaluations are not kept: a run that was killed is run again on resume.
@@ -31,12 +33,13 @@ from swarmcity.files import replace_when_done
 PACKAGES = ("city", "swarmcity", "bridge", "analysis")
 
 
-def code_digest(root: Path | None = None) -> str:
-    """SHA-256 (hex) of the ``.py`` files of :data:`PACKAGES` under ``root`` (default: this
-    checkout), in path order: it changes with any edit of the code, whether committed or not."""
+def code_digest(root: Path | None = None, packages: Sequence[str] = PACKAGES) -> str:
+    """SHA-256 (hex) of the ``.py`` files under ``packages`` (directories relative to ``root``,
+    default: this checkout's :data:`PACKAGES`), in path order: it changes with any edit of that
+    code, whether committed or not."""
     top = root or Path(__file__).resolve().parents[2]
     h = hashlib.sha256()
-    for pkg in PACKAGES:
+    for pkg in packages:
         for f in sorted((top / pkg).rglob("*.py")):
             h.update(f.relative_to(top).as_posix().encode() + b"\0")
             h.update(f.read_bytes() + b"\0")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import functools
 import json
 import math
 import sys
@@ -117,14 +118,29 @@ def key_metrics(rep: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+#: The code a log's metrics are computed by: the analysis, the formulas of the swarm it calls
+#: (efficiency, ages, health, ...) and :func:`key_metrics`.
+METRICS_CODE = ("analysis", "swarmcity", "bridge/experiments")
+
+
+@functools.lru_cache(maxsize=1)
+def metrics_code() -> str:
+    """Digest of :data:`METRICS_CODE` (:func:`bridge.experiments.memo.code_digest`), 16 hex."""
+    from bridge.experiments.memo import code_digest
+
+    return code_digest(packages=METRICS_CODE)[:16]
+
+
 def log_metrics(path: str | Path) -> dict[str, Any]:
-    """Key metrics of a log, cached in ``LOG.metrics.json`` (keyed by the log's size and mtime)."""
+    """Key metrics of a log, cached in ``LOG.metrics.json``, keyed by the log's size and mtime
+    and by the code that computes them (:func:`metrics_code`): after an edit of a metric's
+    formula, every log's metrics are computed again."""
     from analysis.loader import load_log
     from analysis.report import compute_report
 
     p = Path(path)
     st = p.stat()
-    stamp = [st.st_size, st.st_mtime_ns]
+    stamp = [st.st_size, st.st_mtime_ns, metrics_code()]
     cache = p.with_name(p.name + ".metrics.json")
     if cache.is_file():
         with contextlib.suppress(ValueError, OSError):
