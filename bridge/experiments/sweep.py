@@ -16,8 +16,9 @@ LOG`` for the key metrics of :func:`analysis.report.compute_report`. The same fu
 this machine's cores or on a Dask cluster (:mod:`bridge.experiments.executors`).
 
 **Resumable.** A run whose log is complete (``/run/end`` says ``completed``) is not run again (its
-metrics are cached beside it in ``LOG.metrics.json``); a missing, truncated or interrupted log is
-redone. A failed run is reported with its error and does not stop the sweep.
+metrics are cached beside it in ``LOG.metrics.json``, computed again when the code that computes
+them has changed); a missing, truncated or interrupted log is redone. A failed run is reported
+with its error and does not stop the sweep.
 
 **Results.** ``results.csv`` / ``results.json`` (one row per run, plan order) and ``summary.csv`` /
 ``summary.json`` (per scenario/variant/strategy/drones group: n, mean, sd and 95 % t-interval of
