@@ -119,8 +119,8 @@ def key_metrics(rep: Mapping[str, Any]) -> dict[str, Any]:
 
 
 #: The code a log's metrics are computed by: the analysis, the formulas of the swarm it calls
-#: (efficiency, ages, health, ...) and :func:`key_metrics`.
-METRICS_CODE = ("analysis", "swarmcity", "bridge/experiments")
+#: (efficiency, ages, health, ...) and this module (:func:`key_metrics`).
+METRICS_CODE = ("analysis", "swarmcity", "bridge/experiments/results.py")
 
 
 @functools.lru_cache(maxsize=1)

@@ -61,6 +61,15 @@ def test_the_code_digest_follows_every_source_file(tmp_path: Path) -> None:
     d1 = memo.code_digest(tmp_path)
     (tmp_path / "analysis" / "sub" / "notes.txt").write_text("not code")
     assert d0 != d1 and memo.code_digest(tmp_path) == d1
+    # a single file can be named too
+    one = memo.code_digest(tmp_path, ["analysis/sub/m.py"])
+    assert (
+        one
+        == memo.code_digest(tmp_path, ["analysis/sub/m.py"])
+        != memo.code_digest(tmp_path, ["swarmcity"])
+    )
+    (tmp_path / "analysis" / "sub" / "m.py").write_text("x = 3\n")
+    assert memo.code_digest(tmp_path, ["analysis/sub/m.py"]) != one
     assert memo.code_digest() == memo.code_digest()  # this checkout, stable
 
 

@@ -49,4 +49,5 @@ def test_the_metrics_code_covers_the_analysis_and_the_swarm_formulas() -> None:
     assert set(R.METRICS_CODE) >= {"analysis", "swarmcity"}
     root = Path(R.__file__).resolve().parents[2]
     for d in R.METRICS_CODE:
-        assert (root / d).is_dir() and any((root / d).glob("*.py")), d
+        assert (root / d).is_file() or any((root / d).glob("*.py")), d
+    assert Path(R.__file__).resolve() in {(root / d).resolve() for d in R.METRICS_CODE}
