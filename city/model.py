@@ -10,6 +10,7 @@ user net the offset is the lower-left corner of its ``convBoundary``.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
+from city import assembled
 from city.bases import open_ground, place_bases, road_medoids
 from city.build import BuildResult, build_layout_net, import_net
 from city.config import CitySettings
@@ -155,7 +157,12 @@ def _closure(
 
 
 def load_city(settings: CitySettings, force_build: bool = False) -> City:
-    """Build (or fetch from the cache) and assemble the city described by ``settings``."""
+    """Build (or fetch from the cache) and assemble the city described by ``settings``.
+
+    The network is built once per content (:mod:`city.build`), and the assembled city is kept
+    beside it (:mod:`city.assembled`): a second load with the same network, route file,
+    settings and code reads it back, bit for bit. ``force_build`` rebuilds both.
+    """
     cc = settings.city
     t0 = time.perf_counter()
     layout: Layout | None = None
@@ -164,6 +171,22 @@ def load_city(settings: CitySettings, force_build: bool = False) -> City:
     else:
         layout = swarmcity_layout(cc.size_m)
         build = build_layout_net(layout, cc.cache_dir, force=force_build)
+    kept = assembled.kept_path(build, settings)
+    if kept is not None and not force_build:
+        city = assembled.recall(kept)
+        if isinstance(city, City):
+            vtypes = write_vtypes(build.directory / "vtypes.add.xml")
+            stats = {**city.stats, "load_s": time.perf_counter() - t0}
+            return dataclasses.replace(city, vtypes_file=vtypes, build=build, stats=stats)
+    city = _assemble(settings, build, layout, t0)
+    if kept is not None:
+        assembled.keep(kept, city)
+    return city
+
+
+def _assemble(settings: CitySettings, build: BuildResult, layout: Layout | None, t0: float) -> City:
+    """The city of ``settings`` on the built network ``build`` (:func:`load_city`'s work)."""
+    cc = settings.city
     net = read_net(build.net_file)
     if layout is not None:
         offset = np.zeros(2)

@@ -28,23 +28,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from swarmcity.files import replace_when_done
+from swarmcity.provenance import PACKAGES, code_digest
 
-#: The packages whose source decides a run's score.
-PACKAGES = ("city", "swarmcity", "bridge", "analysis")
-
-
-def code_digest(root: Path | None = None, packages: Sequence[str] = PACKAGES) -> str:
-    """SHA-256 (hex) of the ``.py`` files of ``packages`` (directories, or single files,
-    relative to ``root``; default: this checkout's :data:`PACKAGES`), in path order: it changes
-    with any edit of that code, whether committed or not."""
-    top = root or Path(__file__).resolve().parents[2]
-    h = hashlib.sha256()
-    for pkg in packages:
-        here = top / pkg
-        for f in [here] if here.is_file() else sorted(here.rglob("*.py")):
-            h.update(f.relative_to(top).as_posix().encode() + b"\0")
-            h.update(f.read_bytes() + b"\0")
-    return h.hexdigest()
+__all__ = ["PACKAGES", "code_digest", "context_dir", "count", "keep", "recall"]
 
 
 def _digest(parts: Sequence[object]) -> str:

@@ -125,8 +125,8 @@ METRICS_CODE = ("analysis", "swarmcity", "bridge/experiments/results.py")
 
 @functools.lru_cache(maxsize=1)
 def metrics_code() -> str:
-    """Digest of :data:`METRICS_CODE` (:func:`bridge.experiments.memo.code_digest`), 16 hex."""
-    from bridge.experiments.memo import code_digest
+    """Digest of :data:`METRICS_CODE` (:func:`swarmcity.provenance.code_digest`), 16 hex."""
+    from swarmcity.provenance import code_digest
 
     return code_digest(packages=METRICS_CODE)[:16]
 

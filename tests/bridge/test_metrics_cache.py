@@ -10,8 +10,8 @@ import pytest
 
 import analysis.loader
 import analysis.report
-from bridge.experiments import memo
 from bridge.experiments import results as R
+from swarmcity import provenance
 
 
 def test_metrics_are_cached_per_log_and_recomputed_when_the_code_changes(
@@ -35,7 +35,7 @@ def test_metrics_are_cached_per_log_and_recomputed_when_the_code_changes(
     stamp = json.loads((tmp_path / "run.mcap.metrics.json").read_text())["stamp"]
     assert stamp[2] == R.metrics_code() and len(stamp[2]) == 16
     # an edit of the metrics' code (a new digest) computes them again
-    monkeypatch.setattr(memo, "code_digest", lambda **kw: "f" * 64)
+    monkeypatch.setattr(provenance, "code_digest", lambda **kw: "f" * 64)
     R.metrics_code.cache_clear()
     try:
         again = R.log_metrics(log)

@@ -1,0 +1,72 @@
+"""The assembled city, kept beside its built network, so that the next run loads it in one read.
+
+Assembling a :class:`city.model.City` from its network (parsing the ``.net.xml``, rasterising
+lanes and junctions, the bases, the demand tables, the environment fields) takes about 2.5 s for
+the built-in city, a large share of a short run (a tune's evaluation, a test). The result
+depends only on the network, the route file, the settings and the code, so it is kept as a
+pickle in the network's build directory, under a digest of all four:
+
+- the network's build digest (its content, :class:`city.build.BuildResult`);
+- the bytes of the user's route file, if any;
+- ``repr`` of the :class:`city.config.CitySettings` (frozen dataclasses: every field);
+- the source of ``city/`` and ``swarmcity/`` (:func:`swarmcity.provenance.code_digest`), so an
+  edit of a formula is never hidden behind a city assembled by the old code.
+
+A pickle round trip is exact, so a run from a kept city is bit for bit the run from a fresh
+one. The file is written beside its name and renamed (a concurrent run reads a whole file or
+none); one that cannot be read is ignored and replaced. Deleting the build cache deletes it too.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import pickle
+from pathlib import Path
+from typing import Any
+
+from city.build import BuildResult
+from city.config import CitySettings
+from swarmcity.files import replace_when_done
+from swarmcity.provenance import code_digest
+
+#: The code an assembled city depends on.
+CITY_CODE = ("city", "swarmcity")
+
+
+@functools.lru_cache(maxsize=1)
+def _code() -> str:
+    return code_digest(packages=CITY_CODE)
+
+
+def kept_path(build: BuildResult, settings: CitySettings) -> Path | None:
+    """Where the city assembled from ``build`` with ``settings`` is kept; None when its route
+    file cannot be read (assembling it then says what is wrong)."""
+    h = hashlib.sha256()
+    for part in (build.digest, repr(settings), _code()):
+        h.update(part.encode() + b"\0")
+    routes = settings.city.routes
+    if routes:
+        try:
+            h.update(Path(routes).expanduser().read_bytes())
+        except OSError:
+            return None
+    return build.directory / f"city-{h.hexdigest()[:24]}.pkl"
+
+
+def recall(path: Path) -> Any | None:
+    """The kept city at ``path``, or None (absent, or unreadable: assemble it again)."""
+    try:
+        with open(path, "rb") as fh:
+            return pickle.load(fh)
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError):
+        return None
+
+
+def keep(path: Path, city: Any) -> None:
+    """Keep ``city`` at ``path`` (a city that cannot be written is simply not kept)."""
+    try:
+        with replace_when_done(path, "wb") as fh:
+            pickle.dump(city, fh, protocol=pickle.HIGHEST_PROTOCOL)
+    except (OSError, pickle.PicklingError, TypeError, AttributeError):
+        pass
