@@ -57,17 +57,18 @@ def cache_dir() -> Path:
     return base / "analysis"
 
 
+#: The code a log's report is computed by: the analysis, the swarm's formulas it calls
+#: (window efficiency, ages, health, suppression, ...) and the log reader.
+REPORT_CODE = ("analysis", "swarmcity", "bridge/log/reader.py")
+
+
 def _code_digest() -> str:
-    """Digest of the analysis sources and the log reader (a code change invalidates the cache)."""
-    here = Path(__file__).resolve().parent
-    h = hashlib.sha256(str(CACHE_VERSION).encode())
-    files = [*sorted(here.glob("*.py")), here.parent / "bridge" / "log" / "reader.py"]
-    for f in files:
-        try:
-            h.update(f.read_bytes())
-        except OSError:
-            h.update(f.name.encode())
-    return h.hexdigest()[:16]
+    """Digest of :data:`REPORT_CODE` and :data:`CACHE_VERSION` (a code change invalidates the
+    cache; :func:`swarmcity.provenance.code_digest`)."""
+    from swarmcity.provenance import code_digest
+
+    code = code_digest(packages=REPORT_CODE)
+    return hashlib.sha256(f"{CACHE_VERSION}:{code}".encode()).hexdigest()[:16]
 
 
 def _key(path: Path, options: dict[str, Any], code: str) -> str | None:
