@@ -14,13 +14,15 @@ pickle in the network's build directory, under a digest of all four:
 
 A pickle round trip is exact, so a run from a kept city is bit for bit the run from a fresh
 one. The file is written beside its name and renamed (a concurrent run reads a whole file or
-none); one that cannot be read is ignored and replaced. Deleting the build cache deletes it too.
+none); one that cannot be read is ignored and replaced. At most :data:`MAX_KEPT` are kept per
+network, the least recently used go first; deleting the build cache deletes them too.
 """
 
 from __future__ import annotations
 
 import functools
 import hashlib
+import os
 import pickle
 from pathlib import Path
 from typing import Any
@@ -54,19 +56,33 @@ def kept_path(build: BuildResult, settings: CitySettings) -> Path | None:
     return build.directory / f"city-{h.hexdigest()[:24]}.pkl"
 
 
+#: Kept cities per network: each edit of the code or new combination of settings adds one (the
+#: built-in city's is about 6 MB); beyond this many, the least recently used are removed.
+MAX_KEPT = 8
+
+
 def recall(path: Path) -> Any | None:
     """The kept city at ``path``, or None (absent, or unreadable: assemble it again)."""
     try:
         with open(path, "rb") as fh:
-            return pickle.load(fh)
+            city = pickle.load(fh)
+        os.utime(path)  # recently used
     except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError):
         return None
+    return city
 
 
 def keep(path: Path, city: Any) -> None:
-    """Keep ``city`` at ``path`` (a city that cannot be written is simply not kept)."""
+    """Keep ``city`` at ``path`` (a city that cannot be written is simply not kept), and remove
+    the least recently used kept cities of its network beyond :data:`MAX_KEPT`."""
     try:
         with replace_when_done(path, "wb") as fh:
             pickle.dump(city, fh, protocol=pickle.HIGHEST_PROTOCOL)
     except (OSError, pickle.PicklingError, TypeError, AttributeError):
-        pass
+        return
+    try:
+        kept = sorted(path.parent.glob("city-*.pkl"), key=lambda f: f.stat().st_mtime_ns)
+        for old in kept[:-MAX_KEPT]:
+            old.unlink(missing_ok=True)
+    except OSError:
+        pass  # another run pruned at the same time

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+import pickle
 from pathlib import Path
 from typing import Any
 
@@ -83,3 +85,17 @@ def test_the_kept_name_follows_the_route_file_and_the_settings(tmp_path: Path) -
     assert assembled.kept_path(other, s) not in (a, assembled.kept_path(build, s))
     routes.unlink()  # unreadable: not kept (assembling it says what is wrong)
     assert assembled.kept_path(build, s) is None
+
+
+def test_at_most_max_kept_cities_stay_the_least_recently_used_go(tmp_path: Path) -> None:
+    n = assembled.MAX_KEPT + 2
+    files = [tmp_path / f"city-{i:02d}.pkl" for i in range(n)]
+    for i, f in enumerate(files):  # kept earlier, oldest first
+        f.write_bytes(pickle.dumps({"i": i}))
+        os.utime(f, ns=(i * 10**9, i * 10**9))
+    assert assembled.recall(files[0]) == {"i": 0}  # used now: the most recent
+    assembled.keep(tmp_path / "city-new.pkl", {"i": "new"})
+    left = sorted(f.name for f in tmp_path.glob("city-*.pkl"))
+    assert len(left) == assembled.MAX_KEPT
+    assert "city-new.pkl" in left and files[0].name in left
+    assert files[1].name not in left and files[2].name not in left and files[3].name not in left
