@@ -67,8 +67,11 @@ def recall(path: Path) -> Any | None:
         with open(path, "rb") as fh:
             city = pickle.load(fh)
         os.utime(path)  # recently used
-    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError):
-        return None
+    except (
+        OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError,
+        ValueError, IndexError, KeyError,
+    ):  # fmt: skip
+        return None  # unreadable, truncated or from other classes: assemble it again
     return city
 
 

@@ -99,3 +99,13 @@ def test_at_most_max_kept_cities_stay_the_least_recently_used_go(tmp_path: Path)
     assert len(left) == assembled.MAX_KEPT
     assert "city-new.pkl" in left and files[0].name in left
     assert files[1].name not in left and files[2].name not in left and files[3].name not in left
+
+
+def test_a_truncated_or_foreign_file_is_not_a_kept_city(tmp_path: Path) -> None:
+    whole = pickle.dumps({"a": np.arange(1000.0)}, protocol=pickle.HIGHEST_PROTOCOL)
+    f = tmp_path / "city-x.pkl"
+    for cut in (1, len(whole) // 3, len(whole) - 1):
+        f.write_bytes(whole[:cut])
+        assert assembled.recall(f) is None, cut
+    f.write_bytes(whole)
+    assert np.array_equal(assembled.recall(f)["a"], np.arange(1000.0))
