@@ -28,9 +28,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from swarmcity.files import replace_when_done
-from swarmcity.provenance import PACKAGES, code_digest
-
-__all__ = ["PACKAGES", "code_digest", "context_dir", "count", "keep", "recall"]
+from swarmcity.provenance import code_digest
 
 
 def _digest(parts: Sequence[object]) -> str:

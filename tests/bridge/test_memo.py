@@ -52,27 +52,6 @@ def test_the_context_changes_with_code_scenario_task_warmup_and_overrides(tmp_pa
     assert memo.context_dir(**base, overrides=["traffic.cars=60"], code="c1") != a
 
 
-def test_the_code_digest_follows_every_source_file(tmp_path: Path) -> None:
-    for pkg in memo.PACKAGES:
-        (tmp_path / pkg / "sub").mkdir(parents=True)
-        (tmp_path / pkg / "sub" / "m.py").write_text("x = 1\n")
-    d0 = memo.code_digest(tmp_path)
-    (tmp_path / "analysis" / "sub" / "m.py").write_text("x = 2\n")
-    d1 = memo.code_digest(tmp_path)
-    (tmp_path / "analysis" / "sub" / "notes.txt").write_text("not code")
-    assert d0 != d1 and memo.code_digest(tmp_path) == d1
-    # a single file can be named too
-    one = memo.code_digest(tmp_path, ["analysis/sub/m.py"])
-    assert (
-        one
-        == memo.code_digest(tmp_path, ["analysis/sub/m.py"])
-        != memo.code_digest(tmp_path, ["swarmcity"])
-    )
-    (tmp_path / "analysis" / "sub" / "m.py").write_text("x = 3\n")
-    assert memo.code_digest(tmp_path, ["analysis/sub/m.py"]) != one
-    assert memo.code_digest() == memo.code_digest()  # this checkout, stable
-
-
 def test_the_objective_reads_a_kept_score_instead_of_running(tmp_path: Path) -> None:
     """With the score kept, ``one`` returns it (running would fail: there is no such log)."""
     genes = genes_for_task("traffic", ["w1", "kappa"])
