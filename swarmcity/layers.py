@@ -110,8 +110,10 @@ class LayerSet:
 
     @property
     def shape(self) -> tuple[int, int]:
-        """(nx, ny) fine grid shape."""
-        first = next(iter(self.phi.values()))
+        """(nx, ny) fine grid shape (of the layers, else of the S2 fields)."""
+        first = next(iter(self.phi.values()), None)
+        if first is None:
+            first = next(iter(self.s2.values()))
         return (int(first.shape[1]), int(first.shape[2]))
 
     @property
@@ -193,6 +195,7 @@ def build_layers(
     epoch_s: float,
     n_owners: int,
     initial_age_s: FloatArray,
+    diffusing: bool = True,
 ) -> LayerSet:
     """Build the layers of the tasks present and their initial state (spec §4, §5.4).
 
@@ -204,6 +207,8 @@ def build_layers(
         epoch_s: T_b, s.
         n_owners: M, number of map copies (1 shared, N per agent).
         initial_age_s: (nx, ny) a(0), s (metrics.md §1).
+        diffusing: False for a strategy that reads no layer (``uses_layers``): only the S2
+            source fields are kept (the metrics and the log use them); no P, L1 or L2.
     """
     dl = grid.dl_m
     # Cells of valid search cells (spec §4.1 "source on valid cells") and flyable.
@@ -246,15 +251,15 @@ def build_layers(
             )
             lam[f"{task}/S2"] = p.lambda_s_1_s
     shape = (n_owners, *grid.fine.shape)
+    s2 = {d.s2_name: np.zeros(shape) for d in defs if d.s2_name is not None}
+    if not diffusing:
+        defs = []
     phi: dict[str, FloatArray] = {}
-    s2: dict[str, FloatArray] = {}
     for d in defs:
         if d.init_from_age and d.source is not None:
             phi[d.name] = np.broadcast_to(d.source * initial_age_s, shape).copy()
         else:
             phi[d.name] = np.zeros(shape)
-        if d.s2_name is not None:
-            s2[d.s2_name] = np.zeros(shape)
     empty = [np.zeros(0, dtype=np.int64) for _ in range(n_owners)]
     ls = LayerSet(defs, phi, s2, empty, lam, params.consumption, params.k_delta_1_s, grid.k)
     for d in defs:
@@ -331,14 +336,14 @@ def epoch_update(
     """
     m_own = len(layers.f_idx)
     cur = _index_lists(f_k, m_own)
-    if not layers.held:
-        layers.held = {d.name: [[] for _ in range(m_own)] for d in layers.defs}
-    ny = layers.shape[1]
-    if layers.slot.shape[0] != ny * layers.shape[0]:
-        layers.slot = np.full(ny * layers.shape[0], -1, dtype=np.int64)
-    k = layers.k
-    fac = float(np.exp(-layers.k_delta_1_s * epoch_s))
-    _owner_updates(layers, cur, ny, k, fac)
+    if layers.defs:  # none for a strategy that reads no layer (build_layers ``diffusing``)
+        if not layers.held:
+            layers.held = {d.name: [[] for _ in range(m_own)] for d in layers.defs}
+        ny = layers.shape[1]
+        if layers.slot.shape[0] != ny * layers.shape[0]:
+            layers.slot = np.full(ny * layers.shape[0], -1, dtype=np.int64)
+        fac = float(np.exp(-layers.k_delta_1_s * epoch_s))
+        _owner_updates(layers, cur, ny, layers.k, fac)
     for name, s2 in layers.s2.items():
         lam = layers.lambda_s.get(name, 0.0)
         if lam > 0:

@@ -15,6 +15,9 @@ stay the same.
 - ``sweep``: N vertical strips of equal width, one per drone, lanes 2·R_f apart, waypoints in
   metres (``uses_waypoints``): closed circuit with an even number of lanes, back and forth
   otherwise; resumes where it left off after a battery exchange.
+
+``random``, ``evap``, ``kn-repel`` and ``sweep`` read no pheromone layer (``uses_layers`` False):
+their runs skip the layers' diffusion and consumption and log only the S2 source fields.
 """
 
 from __future__ import annotations
@@ -149,6 +152,8 @@ class BBSvA(_Base):
 class RandomWalk(_Base):
     """Uniform among the valid cells of N8(g) (the same as w6 = 1)."""
 
+    uses_layers = False
+
     def choose(self, swarm: Swarm, ctx: DecisionContext, u_tie: FloatArray) -> Choice:
         v = np.where(ctx.valid, ctx.u_random, -np.inf)
         idx, tie = argmax_ties(v, u_tie)
@@ -184,6 +189,7 @@ class Greedy(BBSvA):
 class _Marked(_Base):
     """EVAP marker per search cell and map owner (spec §13, after [CH07])."""
 
+    uses_layers = False
     marker: FloatArray
 
     def setup(self, swarm: Swarm) -> None:
@@ -273,6 +279,7 @@ class Sweep(_Base):
     """
 
     uses_waypoints = True
+    uses_layers = False
 
     def setup(self, swarm: Swarm) -> None:
         grid = swarm.world.grid

@@ -11,6 +11,12 @@ calls, in this order:
    strategy with ``uses_waypoints``, ``waypoints(swarm, agents)``;
 5. ``on_return`` / ``on_resume`` around each battery exchange.
 
+One optional member: ``uses_layers`` (default True, as in :class:`BaseStrategy`). A strategy
+whose ``choose`` never reads the task pheromone layers (``ctx.coarse``: P, L1, L2) sets it to
+False; the swarm then neither diffuses nor consumes those layers (the costliest map work,
+per map owner), and the log holds only the detection source fields S2 (which the metrics
+use). ``ctx.coarse`` is then empty.
+
 A strategy is instantiated with no arguments, once per run. :class:`BaseStrategy` gives every
 method but ``choose`` a neutral default; subclass it and write ``choose``.
 """
@@ -115,6 +121,8 @@ class BaseStrategy:
 
     name = ""
     uses_waypoints = False
+    #: Whether ``choose`` reads the task pheromone layers (module docstring); optional member.
+    uses_layers = True
 
     def adjust_params(self, params: SwarmParams) -> SwarmParams:
         return params

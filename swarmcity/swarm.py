@@ -155,6 +155,7 @@ class Swarm(SwarmEpoch, SwarmExchange, SwarmTick, SwarmDecisions):
             self.initial_age_s
             if params.knowledge.initial_maps == "truth"
             else np.zeros_like(self.initial_age_s),
+            diffusing=bool(getattr(self._strategy, "uses_layers", True)),
         )
         self.knowledge = Knowledge(n, shared, layers, grid)
         self.n_owners = self.knowledge.n_owners

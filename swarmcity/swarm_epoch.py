@@ -58,15 +58,20 @@ class SwarmEpoch:
         lay = kn.layers
         sources: dict[str, list[IntArray]] = {name: [] for name in lay.s2}
         # owners that received the same drones' footprints share one union (one array object,
-        # which epoch_update also reuses per distinct input): with lossless radio every owner
+        # which epoch_update also reuses per distinct input): with lossless radio every owner.
+        # A strategy that reads no layer has none (build_layers ``diffusing``): no union needed.
         unions: dict[bytes, IntArray] = {}
+        no_cells = np.zeros(0, dtype=np.int64)
         for m in range(kn.n_owners):
             rcv = kn.receiver_of(m)
-            who = delivered[:, rcv] & self.broadcast_sensing
-            key = np.packbits(who).tobytes()
-            if (cells_k := unions.get(key)) is None:
-                cells_k = unions[key] = footprint_union(grid.fine, xy_q, r_f, who)
-            f_k.append(cells_k)
+            if not lay.defs:
+                f_k.append(no_cells)
+            else:
+                who = delivered[:, rcv] & self.broadcast_sensing
+                key = np.packbits(who).tobytes()
+                if (cells_k := unions.get(key)) is None:
+                    cells_k = unions[key] = footprint_union(grid.fine, xy_q, r_f, who)
+                f_k.append(cells_k)
             for kind, task in ((0, "traffic"), (1, "pedestrians")):
                 name = f"{task}/S2"
                 if name in sources:

@@ -45,3 +45,55 @@ def test_greedy_adjusts_layers() -> None:
     p = make_strategy("greedy").adjust_params(small_params())
     assert p.layers.environment.d_p_m2_s == 0.0 and p.behaviours.weights[0] == 1.0
     assert p.layers.max_step_epochs == 1  # the ages every epoch, as before the step period
+
+
+LAYERED = """
+from swarmcity.strategies import Evap, KnRepel, RandomWalk, Sweep
+
+class RandomL(RandomWalk):
+    uses_layers = True
+
+class EvapL(Evap):
+    uses_layers = True
+
+class KnRepelL(KnRepel):
+    uses_layers = True
+
+class SweepL(Sweep):
+    uses_layers = True
+"""
+
+
+@pytest.mark.parametrize(
+    "name,layered", [("random", "RandomL"), ("evap", "EvapL"), ("kn-repel", "KnRepelL"),
+                     ("sweep", "SweepL")],
+)  # fmt: skip
+def test_strategy_without_layers_flies_as_with_them(
+    name: str, layered: str, tmp_path: pytest.TempPathFactory
+) -> None:
+    """A strategy that reads no layer (uses_layers False) skips their diffusion and consumption,
+    and flies exactly as the same strategy computing them (per-agent maps, lossy radio, detections
+    feeding S2): only the layers are missing from its maps."""
+    from _reference import _run, city_world
+
+    f = tmp_path / "layered.py"  # type: ignore[operator]
+    f.write_text(LAYERED)
+    p = small_params(knowledge={"map_mode": "per_agent"}, faults={"p_loss": 0.3})
+    recs = []
+    for spec in (name, f"{f}:{layered}"):
+        sw = Swarm(city_world(120), p, 4, spec, 5, "traffic")
+        l1_0 = {k: v.copy() for k, v in sw.knowledge.layers.phi.items()}
+        recs.append((sw, l1_0, _run(sw, 40.0, 3, 4)))
+    (bare, _, a), (full, full_0, b) = recs
+    assert bare.knowledge.layers.phi == {} and bare.knowledge.layers.defs == []
+    assert set(full.knowledge.layers.phi) == {"traffic/L1", "traffic/L2"}
+    assert bare.knowledge.layers.s2["traffic/S2"].shape[0] == 4  # per-agent S2 kept
+    # the layered twin did diffuse and consume
+    assert not np.array_equal(full.knowledge.layers.phi["traffic/L1"], full_0["traffic/L1"])
+    for x, y in zip(a.ticks + a.epochs, b.ticks + b.epochs, strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert set(a.end) == set(b.end) - {"traffic/L1", "traffic/L2"}
+    for k in a.end:
+        np.testing.assert_array_equal(a.end[k], b.end[k])
+    assert np.any(a.end["traffic/S2"] > 0)  # detections did feed S2
+    assert a.events == b.events
