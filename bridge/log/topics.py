@@ -30,7 +30,7 @@ field, "epoch" = every epoch, 0.5 s = 2 Hz):
 - ``/truth/environment/<field>`` [60 s], foxglove.Grid: truth field coarsened x4 (8 m cells),
   quantised uint16, scale in ``/maps/meta``.
 - ``/maps/<task>/<layer>`` [10 s], foxglove.Grid: pheromone layers, quantised uint8, scale in
-  ``/maps/meta``.
+  ``/maps/meta`` (only S2 for a strategy that reads no layer, ``uses_layers`` False).
 - ``/maps/final/<task>/<layer>`` [once, at the end], foxglove.Grid float32: final S2, exact.
 - ``/maps/meta`` [with every quantised Grid], swarmcity.GridScale: value = offset + scale * code,
   same log_time as its Grid.
