@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from swarmcity.errors import ConfigError
 from swarmcity.grid import SearchGrid
 from swarmcity.layer_kernels import (
     _add_sources_nb,
@@ -269,8 +270,21 @@ def build_layers(
         ls.spans[d.name] = np.broadcast_to(
             d.op.spans(live), (n_owners, grid.fine.shape[0], 2)
         ).copy()
+    if not diffusing:
+        ls.coarse = _NoLayers()
     ls.refresh_coarse()
     return ls
+
+
+class _NoLayers(dict[str, FloatArray]):
+    """The (empty) search-cell means of a strategy that reads no layer: asking for one says so."""
+
+    def __missing__(self, name: str) -> FloatArray:
+        raise ConfigError(
+            "", "strategy",
+            f"reads the layer {name!r} (ctx.coarse) but declares uses_layers = False, so the "
+            "swarm keeps no layer; drop uses_layers = False from the strategy class",
+        )  # fmt: skip
 
 
 def add_sources(

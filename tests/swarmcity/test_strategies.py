@@ -97,3 +97,32 @@ def test_strategy_without_layers_flies_as_with_them(
         np.testing.assert_array_equal(a.end[k], b.end[k])
     assert np.any(a.end["traffic/S2"] > 0)  # detections did feed S2
     assert a.events == b.events
+
+
+PEEK = """
+import numpy as np
+from swarmcity.decision import argmax_ties
+from swarmcity.strategy_api import BaseStrategy, Choice
+
+class Peek(BaseStrategy):
+    uses_layers = False
+
+    def choose(self, swarm, ctx, u_tie):
+        ctx.coarse["environment/P"]
+        v = np.where(ctx.valid, 0.0, -np.inf)
+        idx, tie = argmax_ties(v, u_tie)
+        return Choice(idx, None, v, tie)
+"""
+
+
+def test_reading_a_layer_without_layers_says_so(tmp_path: pytest.TempPathFactory) -> None:
+    """A strategy that declares uses_layers = False and still reads a layer gets a ConfigError
+    naming the layer and the fix, not a bare KeyError."""
+    f = tmp_path / "peek.py"  # type: ignore[operator]
+    f.write_text(PEEK)
+    sw = Swarm(plain_world(40, 30), small_params(), 2, f"{f}:Peek", 3)
+    with pytest.raises(ConfigError, match=r"'environment/P'.*uses_layers = False"):
+        for k in range(20):
+            sw.epoch(k * 0.5, Detections.empty())
+            for _ in range(5):
+                sw.step()
