@@ -169,6 +169,7 @@ def sweep_command(args: argparse.Namespace) -> int:
         rows = completed_rows(runs)
         write_results(rows, out_dir)
         print(f"{len(rows)} of {len(runs)} runs complete; tables written to {out_dir}")
+        _print_left_overs(out_dir)
         return 0
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", "workers", f"expected at least 1, got {args.workers}")
@@ -187,9 +188,25 @@ def sweep_command(args: argparse.Namespace) -> int:
     )
     for r in failed:
         print(f"  failed: {r['run_id']}: {r['error']}", file=sys.stderr)
+    _print_left_overs(out_dir)
     print(f"results: {paths['results.csv']}  summary: {paths['summary.csv']}")
     _print_summary(json.loads(paths["summary.json"].read_text()))
     return 1 if failed else 0
+
+
+def _print_left_overs(out_dir: str) -> None:
+    """Name the partial logs that interrupted runs left (kept, never deleted: they hold what was
+    recorded; each run was redone from the start)."""
+    from bridge.log.output import left_overs
+
+    found = left_overs(out_dir)
+    if found:
+        print(
+            f"kept: {len(found)} partial log(s) of interrupted runs (each run was redone; the "
+            "analysis reads them up to their last complete chunk; delete them when not needed):"
+        )
+        for p in found:
+            print(f"  {p}")
 
 
 def _print_summary(summary: list[dict]) -> None:

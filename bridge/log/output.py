@@ -65,6 +65,12 @@ def _aside_path(partial: Path) -> Path:
         k += 1
 
 
+def left_overs(directory: str | os.PathLike[str]) -> list[Path]:
+    """The partial logs of interrupted runs moved aside (:func:`_aside_path`) anywhere under
+    ``directory``, sorted: ``*.partial-<UTC time>[-k].mcap``."""
+    return sorted(Path(directory).rglob("*.partial-*Z*.mcap"))
+
+
 def check_out_path(out: str, field: str = OUT_FIELD) -> Path:
     """``out`` as a path after the checks that need no writing: not empty, not a directory, not
     another kind of file, under a directory that exists or can be created. Raises

@@ -27,7 +27,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from bridge.cli import main
 from bridge.log import LogReader, LogWriter
 from bridge.log import topics as T
-from bridge.log.output import LogOutput, OutputBusyError, partial_path
+from bridge.log.output import LogOutput, OutputBusyError, left_overs, partial_path
 from swarmcity.errors import SwarmCityError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -182,6 +182,7 @@ def test_left_over_partial_is_moved_aside_never_deleted(tmp_path: Path) -> None:
     kept = [p for p in tmp_path.iterdir() if p.name.startswith("run.partial-")]
     assert len(kept) == 1 and kept[0].read_bytes() == before
     assert re.fullmatch(r"run\.partial-\d{8}T\d{6}Z\.mcap", kept[0].name)
+    assert left_overs(tmp_path) == kept  # what a sweep names at its end
     with LogReader(out) as r:
         assert r.topics()[T.EVENTS] == 5
 

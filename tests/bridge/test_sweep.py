@@ -160,6 +160,9 @@ def test_tables_only_rebuilds_the_same_table_from_the_logs(
     shutil.copytree(dask_reference, out)
     for f in ("results.csv", "results.json", "summary.csv", "summary.json"):
         (out / f).unlink()
+    left = out / "traffic" / "run.partial-20261218T165954Z.mcap"  # as an interrupted run leaves
+    left.parent.mkdir(parents=True, exist_ok=True)
+    left.write_bytes(b"\x89MCAP0\r\n")
     proc = subprocess.run(
         [
             sys.executable,
@@ -175,6 +178,7 @@ def test_tables_only_rebuilds_the_same_table_from_the_logs(
     )
     assert proc.returncode == 0, proc.stderr
     assert "6 of 6 runs complete" in proc.stdout
+    assert "kept: 1 partial log(s) of interrupted runs" in proc.stdout and str(left) in proc.stdout
     assert _table(out) == _table(dask_reference)
 
 
