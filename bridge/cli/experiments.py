@@ -44,6 +44,7 @@ examples:
   swarmcity sweep scenarios/sweep-demo.toml --workers 4 --out-dir out/demo2
   swarmcity sweep scenarios/sweep-demo.toml --scheduler tcp://10.0.0.5:8786
   swarmcity sweep scenarios/sweep-demo.toml --dry-run     # list the runs only
+  swarmcity sweep scenarios/results/main.toml --only '*/tuned/*'   # one variant's runs only
 """
 
 TUNE_HELP = """\
@@ -86,6 +87,15 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         help="directory of logs and tables (default: the file's out_dir)",
     )
     p.add_argument("--dry-run", action="store_true", help="print the planned runs and stop")
+    p.add_argument(
+        "--only",
+        action="append",
+        default=[],
+        metavar="PATTERN",
+        help="only the runs whose id matches this shell pattern (repeatable), e.g."
+        " 'traffic/tuned/*' or '*/s1': a part of the sweep, in the same places (see --dry-run for"
+        " the ids); the first selected run of each traffic group simulates SUMO",
+    )
     p.add_argument(
         "--tables-only",
         action="store_true",
@@ -156,7 +166,12 @@ def sweep_command(args: argparse.Namespace) -> int:
 
     spec = load_sweep(args.sweep_file)
     out_dir = args.out_dir or spec.out_dir
-    runs = plan_sweep(spec, out_dir)
+    runs = plan_sweep(spec, out_dir, args.only)
+    if args.only and not runs:
+        raise ConfigError(
+            str(args.sweep_file), "--only",
+            f"no run id matches {', '.join(args.only)} (list them with --dry-run)",
+        )  # fmt: skip
     if args.dry_run:
         for r in rows_as_dicts(runs):
             src = f"  (replays {r['source_id']})" if r["source_id"] else "  (live traffic)"

@@ -35,6 +35,7 @@ has finished.
 
 from __future__ import annotations
 
+import fnmatch
 import os
 import re
 import sys
@@ -218,10 +219,16 @@ class RunSpec:
         return cmd
 
 
-def plan_sweep(spec: SweepSpec, out_dir: str | Path | None = None) -> list[RunSpec]:
+def plan_sweep(
+    spec: SweepSpec, out_dir: str | Path | None = None, only: Sequence[str] = ()
+) -> list[RunSpec]:
     """Expand the sweep into runs, validating every resolved scenario.
 
     Order: scenario, variant, seed, strategy, drones (the traffic source of each group first).
+    ``only``: shell patterns over run ids (``traffic/tuned/*``); with any, only the runs that
+    match one are planned, and the first of them in each traffic group simulates SUMO (a run
+    whose group source is left out does not wait for it). Run ids and log paths stay those of
+    the whole plan, so the runs land where the whole sweep would put them.
 
     Raises:
         ConfigError: a scenario file or an override is wrong (names the file and the field).
@@ -257,6 +264,8 @@ def plan_sweep(spec: SweepSpec, out_dir: str | Path | None = None) -> list[RunSp
                         )
                         label = strategy_label(strategy)  # file-name safe (user code)
                         run_id = f"{stem}/{vname}/{label}/n{n}/s{seed}"
+                        if only and not any(fnmatch.fnmatchcase(run_id, o) for o in only):
+                            continue
                         out = root / stem / vname / f"{label}-n{n}-s{seed}.mcap"
                         run = RunSpec(
                             run_id,

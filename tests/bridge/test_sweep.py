@@ -82,6 +82,24 @@ def test_plan_replays_first_strategy(tmp_path: Path) -> None:
             assert "run.traffic_source=replay" in r.command()
 
 
+def test_only_plans_the_matching_runs_in_their_places(tmp_path: Path) -> None:
+    """``--only`` keeps the matching runs with the ids and paths of the whole plan; a run whose
+    traffic source is left out simulates SUMO itself, the others replay the first selected."""
+    spec = load_sweep(_sweep_file(tmp_path, tmp_path / "o"))
+    whole = {r.run_id: r for r in plan_sweep(spec)}
+    part = plan_sweep(spec, None, ["*/random/*/s2", "*/s3"])
+    assert [r.run_id for r in part] == [
+        "traffic/default/random/n2/s2",
+        "traffic/default/bbsva/n2/s3",
+        "traffic/default/random/n2/s3",
+    ]
+    assert all(r.out == whole[r.run_id].out for r in part)
+    s2, s3_live, s3 = part
+    assert s2.source_id is None and "run.traffic_source=replay" not in s2.command()
+    assert s3_live.source_id is None and s3.source_id == s3_live.run_id
+    assert plan_sweep(spec, None, ["nothing/*"]) == []
+
+
 def test_variant_limited_to_strategies_and_scenarios_replays_the_shared_traffic(
     tmp_path: Path,
 ) -> None:
