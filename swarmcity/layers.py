@@ -111,10 +111,8 @@ class LayerSet:
 
     @property
     def shape(self) -> tuple[int, int]:
-        """(nx, ny) fine grid shape (of the layers, else of the S2 fields)."""
-        first = next(iter(self.phi.values()), None)
-        if first is None:
-            first = next(iter(self.s2.values()))
+        """(nx, ny) fine grid shape (needs a layer: :func:`epoch_update` asks only then)."""
+        first = next(iter(self.phi.values()))
         return (int(first.shape[1]), int(first.shape[2]))
 
     @property
